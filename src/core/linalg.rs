@@ -1,0 +1,444 @@
+//! Small dense linear algebra for the hot paths: balancing, characteristic polynomials,
+//! the matrix exponential. Hand-written on stack arrays because the loops here are 4×4 to
+//! 12×12 and run millions of times; nalgebra is used for eigenvalues, where speed matters less.
+
+use nalgebra::DMatrix;
+
+/// Largest state dimension the stack-allocated routines take (plant order + 2·reference order).
+pub const MAX_DIM: usize = 16;
+
+/// A square matrix of runtime size n ≤ [`MAX_DIM`], row-major on the stack.
+#[derive(Clone, Copy)]
+pub struct SmallMat {
+    pub n: usize,
+    pub a: [f64; MAX_DIM * MAX_DIM],
+}
+
+impl SmallMat {
+    pub fn zeros(n: usize) -> Self {
+        assert!(n <= MAX_DIM, "SmallMat: dimension {n} exceeds {MAX_DIM}");
+        SmallMat {
+            n,
+            a: [0.0; MAX_DIM * MAX_DIM],
+        }
+    }
+    pub fn identity(n: usize) -> Self {
+        let mut m = Self::zeros(n);
+        for i in 0..n {
+            m.a[i * MAX_DIM + i] = 1.0;
+        }
+        m
+    }
+    #[inline]
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.a[i * MAX_DIM + j]
+    }
+    #[inline]
+    pub fn set(&mut self, i: usize, j: usize, v: f64) {
+        self.a[i * MAX_DIM + j] = v;
+    }
+    #[inline]
+    pub fn add_to(&mut self, i: usize, j: usize, v: f64) {
+        self.a[i * MAX_DIM + j] += v;
+    }
+    pub fn from_dmatrix(m: &DMatrix<f64>) -> Self {
+        let mut s = Self::zeros(m.nrows());
+        for i in 0..m.nrows() {
+            for j in 0..m.ncols() {
+                s.set(i, j, m[(i, j)]);
+            }
+        }
+        s
+    }
+    pub fn to_dmatrix(&self) -> DMatrix<f64> {
+        DMatrix::from_fn(self.n, self.n, |i, j| self.get(i, j))
+    }
+    pub fn mul(&self, o: &SmallMat) -> SmallMat {
+        let n = self.n;
+        let mut r = SmallMat::zeros(n);
+        for i in 0..n {
+            let ri = i * MAX_DIM;
+            for k in 0..n {
+                let aik = self.a[ri + k];
+                if aik == 0.0 {
+                    continue;
+                }
+                let rk = k * MAX_DIM;
+                for j in 0..n {
+                    r.a[ri + j] += aik * o.a[rk + j];
+                }
+            }
+        }
+        r
+    }
+    pub fn mul_vec(&self, v: &[f64], out: &mut [f64]) {
+        for i in 0..self.n {
+            let mut s = 0.0;
+            for j in 0..self.n {
+                s += self.get(i, j) * v[j];
+            }
+            out[i] = s;
+        }
+    }
+    pub fn scale(&mut self, c: f64) {
+        for i in 0..self.n {
+            for j in 0..self.n {
+                self.a[i * MAX_DIM + j] *= c;
+            }
+        }
+    }
+    /// self + c·o
+    pub fn axpy(&mut self, c: f64, o: &SmallMat) {
+        for i in 0..self.n {
+            for j in 0..self.n {
+                self.a[i * MAX_DIM + j] += c * o.a[i * MAX_DIM + j];
+            }
+        }
+    }
+    pub fn norm1(&self) -> f64 {
+        (0..self.n)
+            .map(|j| (0..self.n).map(|i| self.get(i, j).abs()).sum::<f64>())
+            .fold(0.0, f64::max)
+    }
+    pub fn is_finite(&self) -> bool {
+        (0..self.n).all(|i| (0..self.n).all(|j| self.get(i, j).is_finite()))
+    }
+}
+
+/// Parlett–Reinsch balancing with powers of two (so it is exact): returns the diagonal `d`
+/// with `D⁻¹ A D` balanced, and applies it to `a` in place. Needed because the hydraulic loop
+/// mixes states of scale 1 with P_L of scale 1e6 (see NOTES.md, "Conditioning").
+pub fn balance(a: &mut SmallMat) -> [f64; MAX_DIM] {
+    let n = a.n;
+    let mut d = [1.0f64; MAX_DIM];
+    let radix = 2.0f64;
+    let mut converged = false;
+    let mut sweeps = 0;
+    while !converged && sweeps < 100 {
+        converged = true;
+        sweeps += 1;
+        for i in 0..n {
+            let mut c = 0.0;
+            let mut r = 0.0;
+            for j in 0..n {
+                if j != i {
+                    c += a.get(j, i).abs();
+                    r += a.get(i, j).abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 || !c.is_finite() || !r.is_finite() {
+                continue;
+            }
+            let s = c + r;
+            let mut f = 1.0;
+            let mut cc = c;
+            let mut rr = r;
+            while cc < rr / radix {
+                f *= radix;
+                cc *= radix;
+                rr /= radix;
+            }
+            while cc >= rr * radix {
+                f /= radix;
+                cc /= radix;
+                rr *= radix;
+            }
+            if (cc + rr) < 0.95 * s {
+                converged = false;
+                d[i] *= f;
+                // Column i times f, row i divided by f.
+                for j in 0..n {
+                    a.set(j, i, a.get(j, i) * f);
+                    a.set(i, j, a.get(i, j) / f);
+                }
+            }
+        }
+    }
+    d
+}
+
+/// Characteristic polynomial det(sI − A), highest power first, via balancing, Householder
+/// reduction to Hessenberg form and the Hessenberg determinant recurrence. Similarity
+/// transforms leave it unchanged, and both are backward stable.
+pub fn char_poly(m: &SmallMat) -> Vec<f64> {
+    let mut a = *m;
+    let n = a.n;
+    if n == 0 {
+        return vec![1.0];
+    }
+    balance(&mut a);
+    hessenberg_in_place(&mut a);
+    // p_k(s) = det(sI − H[0..k, 0..k]); p_k = (s − h_kk) p_{k−1} − Σ_{i<k} h_ik (Π h_{j,j−1}) p_i.
+    // Stored lowest power first while building.
+    let mut p: Vec<Vec<f64>> = Vec::with_capacity(n + 1);
+    p.push(vec![1.0]);
+    for k in 0..n {
+        let mut next = vec![0.0; k + 2];
+        // s·p_k − h_kk p_k
+        for (idx, &c) in p[k].iter().enumerate() {
+            next[idx + 1] += c;
+            next[idx] -= a.get(k, k) * c;
+        }
+        let mut prod = 1.0;
+        for i in (0..k).rev() {
+            prod *= a.get(i + 1, i);
+            let coef = a.get(i, k) * prod;
+            if coef != 0.0 {
+                for (idx, &c) in p[i].iter().enumerate() {
+                    next[idx] -= coef * c;
+                }
+            }
+        }
+        p.push(next);
+    }
+    let mut out = p.pop().unwrap_or_else(|| vec![1.0]);
+    out.reverse();
+    out
+}
+
+fn hessenberg_in_place(a: &mut SmallMat) {
+    let n = a.n;
+    if n < 3 {
+        return;
+    }
+    let mut v = [0.0f64; MAX_DIM];
+    for k in 0..n - 2 {
+        let mut alpha = 0.0;
+        for i in k + 1..n {
+            alpha += a.get(i, k) * a.get(i, k);
+        }
+        let alpha = alpha.sqrt();
+        if alpha == 0.0 {
+            continue;
+        }
+        let x0 = a.get(k + 1, k);
+        let alpha = if x0 > 0.0 { -alpha } else { alpha };
+        for (i, vi) in v.iter_mut().enumerate().take(n) {
+            *vi = if i <= k { 0.0 } else { a.get(i, k) };
+        }
+        v[k + 1] -= alpha;
+        let vnorm2: f64 = v[k + 1..n].iter().map(|x| x * x).sum();
+        if vnorm2 == 0.0 {
+            continue;
+        }
+        // A ← (I − 2vvᵀ/vᵀv) A (I − 2vvᵀ/vᵀv)
+        for j in 0..n {
+            let mut s = 0.0;
+            for i in k + 1..n {
+                s += v[i] * a.get(i, j);
+            }
+            let s = 2.0 * s / vnorm2;
+            for i in k + 1..n {
+                a.add_to(i, j, -s * v[i]);
+            }
+        }
+        for i in 0..n {
+            let mut s = 0.0;
+            for j in k + 1..n {
+                s += a.get(i, j) * v[j];
+            }
+            let s = 2.0 * s / vnorm2;
+            for j in k + 1..n {
+                a.add_to(i, j, -s * v[j]);
+            }
+        }
+    }
+}
+
+/// Solve `A X = B` for small square A by Gaussian elimination with partial pivoting.
+/// Returns None when A is singular to working precision.
+pub fn solve(a: &SmallMat, b: &SmallMat) -> Option<SmallMat> {
+    let n = a.n;
+    let mut m = *a;
+    let mut x = *b;
+    for col in 0..n {
+        let mut piv = col;
+        let mut best = m.get(col, col).abs();
+        for r in col + 1..n {
+            let v = m.get(r, col).abs();
+            if v > best {
+                best = v;
+                piv = r;
+            }
+        }
+        if best == 0.0 || !best.is_finite() {
+            return None;
+        }
+        if piv != col {
+            for j in 0..n {
+                let t = m.get(col, j);
+                m.set(col, j, m.get(piv, j));
+                m.set(piv, j, t);
+                let t = x.get(col, j);
+                x.set(col, j, x.get(piv, j));
+                x.set(piv, j, t);
+            }
+        }
+        let inv = 1.0 / m.get(col, col);
+        for r in col + 1..n {
+            let f = m.get(r, col) * inv;
+            if f == 0.0 {
+                continue;
+            }
+            for j in col..n {
+                m.add_to(r, j, -f * m.get(col, j));
+            }
+            for j in 0..n {
+                x.add_to(r, j, -f * x.get(col, j));
+            }
+        }
+    }
+    for col in (0..n).rev() {
+        let inv = 1.0 / m.get(col, col);
+        for j in 0..n {
+            let mut s = x.get(col, j);
+            for k in col + 1..n {
+                s -= m.get(col, k) * x.get(k, j);
+            }
+            x.set(col, j, s * inv);
+        }
+    }
+    Some(x)
+}
+
+/// Matrix exponential e^{A} by scaling and squaring with the [13/13] Padé approximant
+/// (Higham 2005). The caller balances first when the matrix is badly scaled.
+pub fn expm(a: &SmallMat) -> Option<SmallMat> {
+    const B: [f64; 14] = [
+        64764752532480000.0,
+        32382376266240000.0,
+        7771770303897600.0,
+        1187353796428800.0,
+        129060195264000.0,
+        10559470521600.0,
+        670442572800.0,
+        33522128640.0,
+        1323241920.0,
+        40840800.0,
+        960960.0,
+        16380.0,
+        182.0,
+        1.0,
+    ];
+    const THETA13: f64 = 5.371920351148152;
+    let n = a.n;
+    if !a.is_finite() {
+        return None;
+    }
+    let norm = a.norm1();
+    let s = if norm > THETA13 {
+        (norm / THETA13).log2().ceil().max(0.0) as i32
+    } else {
+        0
+    };
+    if s > 1000 {
+        return None;
+    }
+    let mut x = *a;
+    x.scale(0.5f64.powi(s));
+    let i = SmallMat::identity(n);
+    let x2 = x.mul(&x);
+    let x4 = x2.mul(&x2);
+    let x6 = x4.mul(&x2);
+    // U = X [X6 (b13 X6 + b11 X4 + b9 X2) + b7 X6 + b5 X4 + b3 X2 + b1 I]
+    let mut t = SmallMat::zeros(n);
+    t.axpy(B[13], &x6);
+    t.axpy(B[11], &x4);
+    t.axpy(B[9], &x2);
+    let mut u = x6.mul(&t);
+    u.axpy(B[7], &x6);
+    u.axpy(B[5], &x4);
+    u.axpy(B[3], &x2);
+    u.axpy(B[1], &i);
+    let u = x.mul(&u);
+    // V = X6 (b12 X6 + b10 X4 + b8 X2) + b6 X6 + b4 X4 + b2 X2 + b0 I
+    let mut t = SmallMat::zeros(n);
+    t.axpy(B[12], &x6);
+    t.axpy(B[10], &x4);
+    t.axpy(B[8], &x2);
+    let mut v = x6.mul(&t);
+    v.axpy(B[6], &x6);
+    v.axpy(B[4], &x4);
+    v.axpy(B[2], &x2);
+    v.axpy(B[0], &i);
+    let mut p = v;
+    p.axpy(1.0, &u);
+    let mut q = v;
+    q.axpy(-1.0, &u);
+    let mut r = solve(&q, &p)?;
+    for _ in 0..s {
+        r = r.mul(&r);
+    }
+    if r.is_finite() { Some(r) } else { None }
+}
+
+/// e^{A t} for a badly scaled A: balance, exponentiate, undo the (exact, power-of-two)
+/// diagonal similarity.
+pub fn expm_balanced(a: &SmallMat, t: f64) -> Option<SmallMat> {
+    let mut b = *a;
+    let d = balance(&mut b);
+    b.scale(t);
+    let mut e = expm(&b)?;
+    let n = a.n;
+    for i in 0..n {
+        for j in 0..n {
+            e.set(i, j, e.get(i, j) * d[i] / d[j]);
+        }
+    }
+    Some(e)
+}
+
+/// Eigenvalues as (re, im) pairs, sorted by real part then imaginary part (deterministic).
+pub fn eigenvalues(m: &DMatrix<f64>) -> Vec<(f64, f64)> {
+    let mut s = SmallMat::zeros(m.nrows().min(MAX_DIM));
+    let balanced = if m.nrows() <= MAX_DIM {
+        s = SmallMat::from_dmatrix(m);
+        balance(&mut s);
+        s.to_dmatrix()
+    } else {
+        let _ = &mut s;
+        m.clone()
+    };
+    let ev = balanced.complex_eigenvalues();
+    let mut out: Vec<(f64, f64)> = ev.iter().map(|c| (c.re, c.im)).collect();
+    out.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn char_poly_of_companion_recovers_coefficients() {
+        let p = [1.0, 7.0, -3.0, 2.5, 11.0];
+        let n = 4;
+        let mut m = SmallMat::zeros(n);
+        for j in 0..n {
+            m.set(0, j, -p[j + 1]);
+        }
+        for i in 1..n {
+            m.set(i, i - 1, 1.0);
+        }
+        let c = char_poly(&m);
+        for (x, y) in c.iter().zip(p.iter()) {
+            assert!((x - y).abs() < 1e-12 * (1.0 + y.abs()), "{c:?}");
+        }
+    }
+
+    #[test]
+    fn expm_of_diagonal_and_rotation() {
+        let mut m = SmallMat::zeros(2);
+        m.set(0, 1, 1.0);
+        m.set(1, 0, -1.0);
+        let e = expm(&m).unwrap();
+        assert!((e.get(0, 0) - 1f64.cos()).abs() < 1e-14);
+        assert!((e.get(0, 1) - 1f64.sin()).abs() < 1e-14);
+        let mut d = SmallMat::zeros(2);
+        d.set(0, 0, -40.0);
+        d.set(1, 1, 3.0);
+        let e = expm(&d).unwrap();
+        assert!((e.get(0, 0) / (-40f64).exp() - 1.0).abs() < 1e-12);
+        assert!((e.get(1, 1) / 3f64.exp() - 1.0).abs() < 1e-13);
+    }
+}

@@ -1,0 +1,11 @@
+//! The numeric core. It never imports egui, wgpu or winit: everything here is plain data and
+//! functions, usable from the CLI, the GUI's worker pool and the tests alike.
+
+pub mod config;
+pub mod cost;
+pub mod error;
+pub mod linalg;
+pub mod plant;
+pub mod poly;
+pub mod problem;
+pub mod tracking;
