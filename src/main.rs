@@ -1,1 +1,4 @@
-fn main() {}
+//! hipso's binary: it only launches the command-line front.
+fn main() -> std::process::ExitCode {
+    hipso::cli::main()
+}

@@ -144,17 +144,28 @@ fn w_star_matches_the_papers_definition() {
 #[test]
 fn exact_ise_matches_fine_simulation_on_the_papers_design() {
     let p = problem();
-    for q in [p.qbox.nominal_q(), p.grid()[0].clone(), p.grid()[80].clone()] {
+    for q in [
+        p.qbox.nominal_q(),
+        p.grid()[0].clone(),
+        p.grid()[80].clone(),
+    ] {
         let cost = p.cost_at(&q);
         let exact = cost.ise(&PAPER_GAINS);
         let cl = p.closed_loop(&p.qbox.point(&q), &PAPER_GAINS).unwrap();
         let x0 = cl.initial_state(&[0.0; 4], &p.reference);
         let sim = ise_by_quadrature(&cl, &x0, p.t0);
         let rel = (exact - sim).abs() / sim;
-        assert!(rel < 1e-8, "q={q:?}: exact {exact:e} vs simulated {sim:e} (rel {rel:e})");
+        assert!(
+            rel < 1e-8,
+            "q={q:?}: exact {exact:e} vs simulated {sim:e} (rel {rel:e})"
+        );
         // And the infinite-horizon value differs from it by the (small, positive) tail.
-        let inf = hipso::core::cost::IseCost::new(cost.polys.clone(), f64::INFINITY).ise(&PAPER_GAINS);
+        let inf =
+            hipso::core::cost::IseCost::new(cost.polys.clone(), f64::INFINITY).ise(&PAPER_GAINS);
         assert!(inf >= exact);
-        eprintln!("q={q:?}: ISE[0,20] = {exact:.12e}, sim {sim:.12e}, tail {:.3e}", (inf - exact) / inf);
+        eprintln!(
+            "q={q:?}: ISE[0,20] = {exact:.12e}, sim {sim:.12e}, tail {:.3e}",
+            (inf - exact) / inf
+        );
     }
 }

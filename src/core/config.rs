@@ -189,17 +189,19 @@ impl Config {
 
     /// The default with the keys of `text` laid over it, validated.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {
-        let base: toml::Table = DEFAULT_TOML.parse().map_err(|e| toml_error(DEFAULT_TOML, "the embedded default", e))?;
+        let base: toml::Table = DEFAULT_TOML
+            .parse()
+            .map_err(|e| toml_error(DEFAULT_TOML, "the embedded default", e))?;
         let user: toml::Table = text.parse().map_err(|e| toml_error(text, origin, e))?;
         check_known_keys(&user, &base)?;
         let mut merged = base;
         merge(&mut merged, user);
-        let cfg: Config = toml::Value::Table(merged).try_into().map_err(|e: toml::de::Error| {
-            HipsoError::Toml {
+        let cfg: Config = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| HipsoError::Toml {
                 origin: origin.to_string(),
                 message: one_line(e.message()),
-            }
-        })?;
+            })?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -288,7 +290,7 @@ impl Config {
         }
         let nominal = self.nominal_vector()?;
         for (spec, &v) in specs.iter().zip(&nominal) {
-            check_domain(&format!("{}", spec.name), v, spec.domain)?;
+            check_domain(spec.name, v, spec.domain)?;
         }
         for (key, r) in &self.uncertainty {
             let field = format!("uncertainty.{key}");
@@ -301,23 +303,35 @@ impl Config {
             check_domain(&field, r[0], spec.domain)?;
             check_domain(&field, r[1], spec.domain)?;
             if r[0] > r[1] {
-                return Err(HipsoError::invalid(field, format!("lo = {} > hi = {}", r[0], r[1])));
+                return Err(HipsoError::invalid(
+                    field,
+                    format!("lo = {} > hi = {}", r[0], r[1]),
+                ));
             }
         }
         let r = self.reference.d.len();
         if r == 0 {
-            return Err(HipsoError::invalid("reference.d", "needs at least one coefficient"));
+            return Err(HipsoError::invalid(
+                "reference.d",
+                "needs at least one coefficient",
+            ));
         }
         finite_all("reference.d", &self.reference.d)?;
         finite_all("reference.x0", &self.reference.x0)?;
         if self.reference.x0.len() != r {
             return Err(HipsoError::invalid(
                 "reference.x0",
-                format!("has {} entries, reference.d has {r}", self.reference.x0.len()),
+                format!(
+                    "has {} entries, reference.d has {r}",
+                    self.reference.x0.len()
+                ),
             ));
         }
         if plant.order() + 2 * r > crate::core::linalg::MAX_DIM {
-            return Err(HipsoError::invalid("reference.d", "reference order too high"));
+            return Err(HipsoError::invalid(
+                "reference.d",
+                "reference order too high",
+            ));
         }
         let p = &self.pso;
         if p.particles == 0 {
@@ -333,24 +347,36 @@ impl Config {
             return Err(HipsoError::invalid("pso.c1/c2", "must be non-negative"));
         }
         if !(p.velocity_clamp.is_finite() && p.velocity_clamp > 0.0) {
-            return Err(HipsoError::invalid("pso.velocity_clamp", "must be a positive number"));
+            return Err(HipsoError::invalid(
+                "pso.velocity_clamp",
+                "must be a positive number",
+            ));
         }
         let d = &self.design;
-        if !(d.t0 > 0.0) || d.t0.is_nan() {
-            return Err(HipsoError::invalid("design.t0", "must be positive (inf for [0, inf))"));
+        if d.t0.is_nan() || d.t0 <= 0.0 {
+            return Err(HipsoError::invalid(
+                "design.t0",
+                "must be positive (inf for [0, inf))",
+            ));
         }
         if d.grid_levels == 0 {
-            return Err(HipsoError::invalid("design.grid_levels", "must be at least 1"));
+            return Err(HipsoError::invalid(
+                "design.grid_levels",
+                "must be at least 1",
+            ));
         }
         if !(d.pick > 0.0 && d.pick < 1.0) {
             return Err(HipsoError::invalid("design.pick", "must lie in (0, 1)"));
         }
         match &d.bounds {
-            BoundsSpec::Named(s) if s == "algorithm1" || s == "modified" => {}
+            BoundsSpec::Named(s)
+                if ["algorithm1", "modified", "paper", "paper-modified"].contains(&s.as_str()) => {}
             BoundsSpec::Named(s) => {
                 return Err(HipsoError::invalid(
                     "design.bounds",
-                    format!("unknown \"{s}\" (use \"algorithm1\", \"modified\" or [[lo, hi], ...])"),
+                    format!(
+                        "unknown \"{s}\" (use \"algorithm1\", \"modified\", \"paper\", \"paper-modified\" or [[lo, hi], ...])"
+                    ),
                 ));
             }
             BoundsSpec::Explicit(b) => {
@@ -361,7 +387,10 @@ impl Config {
                     }
                     finite_all(&field, iv)?;
                     if iv[0] > iv[1] {
-                        return Err(HipsoError::invalid(field, format!("lo = {} > hi = {}", iv[0], iv[1])));
+                        return Err(HipsoError::invalid(
+                            field,
+                            format!("lo = {} > hi = {}", iv[0], iv[1]),
+                        ));
                     }
                 }
             }
@@ -391,17 +420,29 @@ impl Config {
         if mc.runs == 0 {
             return Err(HipsoError::invalid("montecarlo.runs", "must be at least 1"));
         }
-        if !(mc.variation >= 0.0) || !mc.variation.is_finite() {
-            return Err(HipsoError::invalid("montecarlo.variation", "must be a non-negative percentage"));
+        if mc.variation.is_nan() || mc.variation < 0.0 || !mc.variation.is_finite() {
+            return Err(HipsoError::invalid(
+                "montecarlo.variation",
+                "must be a non-negative percentage",
+            ));
         }
         if !(mc.horizon > 0.0 && mc.horizon.is_finite()) {
-            return Err(HipsoError::invalid("montecarlo.horizon", "must be positive"));
+            return Err(HipsoError::invalid(
+                "montecarlo.horizon",
+                "must be positive",
+            ));
         }
         if !(mc.dt > 0.0 && mc.dt.is_finite() && mc.dt < mc.horizon) {
-            return Err(HipsoError::invalid("montecarlo.dt", "must be positive and below the horizon"));
+            return Err(HipsoError::invalid(
+                "montecarlo.dt",
+                "must be positive and below the horizon",
+            ));
         }
         if !(mc.settling_band > 0.0 && mc.settling_band < 1.0) {
-            return Err(HipsoError::invalid("montecarlo.settling_band", "must lie in (0, 1)"));
+            return Err(HipsoError::invalid(
+                "montecarlo.settling_band",
+                "must lie in (0, 1)",
+            ));
         }
         finite("montecarlo.initial_angle_deg", mc.initial_angle_deg)?;
         Ok(())
@@ -433,7 +474,10 @@ fn finite(field: &str, v: f64) -> Result<()> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(HipsoError::invalid(field, format!("must be finite, got {v}")))
+        Err(HipsoError::invalid(
+            field,
+            format!("must be finite, got {v}"),
+        ))
     }
 }
 
@@ -444,8 +488,14 @@ fn finite_all(field: &str, v: &[f64]) -> Result<()> {
 fn check_domain(field: &str, v: f64, domain: Domain) -> Result<()> {
     finite(field, v)?;
     match domain {
-        Domain::Positive if v <= 0.0 => Err(HipsoError::invalid(field, format!("must be positive, got {v}"))),
-        Domain::NonNegative if v < 0.0 => Err(HipsoError::invalid(field, format!("must be non-negative, got {v}"))),
+        Domain::Positive if v <= 0.0 => Err(HipsoError::invalid(
+            field,
+            format!("must be positive, got {v}"),
+        )),
+        Domain::NonNegative if v < 0.0 => Err(HipsoError::invalid(
+            field,
+            format!("must be non-negative, got {v}"),
+        )),
         _ => Ok(()),
     }
 }
@@ -522,7 +572,11 @@ mod tests {
 
     #[test]
     fn partial_file_keeps_defaults() {
-        let c = Config::from_toml_str("[pso]\nparticles = 30\n[uncertainty]\nm2 = [0.15, 0.25]\n", "t").unwrap();
+        let c = Config::from_toml_str(
+            "[pso]\nparticles = 30\n[uncertainty]\nm2 = [0.15, 0.25]\n",
+            "t",
+        )
+        .unwrap();
         assert_eq!(c.pso.particles, 30);
         assert_eq!(c.pso.iterations, 50);
         assert_eq!(c.uncertain_box().unwrap().dim(), 5);

@@ -48,26 +48,108 @@ pub fn ise_of(b: &[f64], a: &[f64], t0: f64) -> f64 {
 }
 
 /// ∫_{t0}^∞ ε² dt through the observer canonical realization of B/A.
+///
+/// Fast real roots are split off first: with A = (s − λ) Ã and B/A = c/(s − λ) + B̃/Ã, the
+/// term c e^{λt} is below e^{−40} of its size by t0 when λ t0 < −40, so the tail is that of
+/// B̃/Ã, whose companion matrix has a far smaller norm (fewer squarings in the exponential).
+/// The root is found by Newton from the root sum −a1 (to the left of every root, so Newton
+/// converges to the leftmost one when it is real) and deflated backwards (from the constant
+/// term), which is the stable direction for the largest root.
 fn tail(b: &[f64], a: &[f64], t0: f64) -> Option<f64> {
     let n = a.len() - 1;
     let a0 = a[0];
-    let mut m = SmallMat::zeros(n);
-    for i in 0..n {
-        m.set(i, 0, -a[i + 1] / a0);
-        if i + 1 < n {
-            m.set(i, i + 1, 1.0);
-        }
+    let mut am = [0.0f64; MAX_DIM + 1];
+    let mut bm = [0.0f64; MAX_DIM];
+    for k in 0..=n {
+        am[k] = a[k] / a0;
     }
-    let mut w0 = [0.0f64; MAX_DIM];
     let off = n - b.len();
     for (k, &c) in b.iter().enumerate() {
-        w0[off + k] = c / a0;
+        bm[off + k] = c / a0;
     }
-    let e = expm_balanced(&m, t0)?;
+    let mut deg = n;
+    let kappa = 40.0 / t0;
+    while deg >= 2 {
+        let s0 = -am[1];
+        if s0 > -2.0 * kappa {
+            break;
+        }
+        let Some(x) = newton_root(&am[..=deg], s0) else {
+            break;
+        };
+        if x >= -kappa {
+            break;
+        }
+        // Backward deflation (from the constant term): stable for the largest root.
+        // a_k = q_k − x q_{k−1}, so q_{k−1} = (q_k − a_k)/x from q_deg = 0.
+        let mut q = [0.0f64; MAX_DIM + 1];
+        let mut next = 0.0;
+        for k in (1..=deg).rev() {
+            next = (next - am[k]) / x;
+            q[k - 1] = next;
+        }
+        let qx = poly::eval(&q[..deg], x);
+        if qx == 0.0 || !qx.is_finite() {
+            break;
+        }
+        let c = poly::eval(&bm[..deg], x) / qx;
+        // B̃ = (B − c Q)/(s − x), by the same backward recurrence.
+        let mut nb = [0.0f64; MAX_DIM];
+        let mut next = 0.0;
+        for k in (1..deg).rev() {
+            next = (next - (bm[k] - c * q[k])) / x;
+            nb[k - 1] = next;
+        }
+        am[..deg].copy_from_slice(&q[..deg]);
+        deg -= 1;
+        bm[..deg].copy_from_slice(&nb[..deg]);
+    }
+    let m = deg;
+    let mut comp = [0.0f64; MAX_DIM * MAX_DIM];
+    for i in 0..m {
+        comp[i * m] = -am[i + 1];
+        if i + 1 < m {
+            comp[i * m + i + 1] = 1.0;
+        }
+    }
+    let mut bal = comp;
+    let d = crate::core::linalg::balance_strided(&mut bal, m, m);
     let mut wt = [0.0f64; MAX_DIM];
-    e.mul_vec(&w0[..n], &mut wt[..n]);
-    let monic: Vec<f64> = a.iter().map(|c| c / a0).collect();
-    poly::ise(&wt[..n], &monic)
+    if m <= 12 {
+        if !crate::core::fixed::expm_apply(&comp[..m * m], m, t0, &d[..m], &bm[..m], &mut wt[..m]) {
+            return None;
+        }
+    } else {
+        let mut sm = SmallMat::zeros(m);
+        for i in 0..m {
+            for j in 0..m {
+                sm.set(i, j, comp[i * m + j]);
+            }
+        }
+        let e = expm_balanced(&sm, t0)?;
+        e.mul_vec(&bm[..m], &mut wt[..m]);
+    }
+    poly::ise(&wt[..m], &am[..=m])
+}
+
+/// A real root by Newton's method from `x`, or None if it does not converge.
+fn newton_root(p: &[f64], mut x: f64) -> Option<f64> {
+    for _ in 0..60 {
+        let (mut v, mut dv) = (0.0, 0.0);
+        for &c in p {
+            dv = dv * x + v;
+            v = v * x + c;
+        }
+        if dv == 0.0 || !dv.is_finite() || !v.is_finite() {
+            return None;
+        }
+        let dx = v / dv;
+        x -= dx;
+        if dx.abs() <= 1e-15 * x.abs() {
+            return Some(x);
+        }
+    }
+    None
 }
 
 /// The exact ISE at one uncertainty point, as a function of the gains.

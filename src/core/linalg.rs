@@ -110,6 +110,11 @@ impl SmallMat {
 /// mixes states of scale 1 with P_L of scale 1e6 (see NOTES.md, "Conditioning").
 pub fn balance(a: &mut SmallMat) -> [f64; MAX_DIM] {
     let n = a.n;
+    balance_strided(&mut a.a, n, MAX_DIM)
+}
+
+/// [`balance`] on an n×n matrix stored row-major with row stride `stride`.
+pub fn balance_strided(a: &mut [f64], n: usize, stride: usize) -> [f64; MAX_DIM] {
     let mut d = [1.0f64; MAX_DIM];
     let radix = 2.0f64;
     let mut converged = false;
@@ -122,8 +127,8 @@ pub fn balance(a: &mut SmallMat) -> [f64; MAX_DIM] {
             let mut r = 0.0;
             for j in 0..n {
                 if j != i {
-                    c += a.get(j, i).abs();
-                    r += a.get(i, j).abs();
+                    c += a[j * stride + i].abs();
+                    r += a[i * stride + j].abs();
                 }
             }
             if c == 0.0 || r == 0.0 || !c.is_finite() || !r.is_finite() {
@@ -148,8 +153,8 @@ pub fn balance(a: &mut SmallMat) -> [f64; MAX_DIM] {
                 d[i] *= f;
                 // Column i times f, row i divided by f.
                 for j in 0..n {
-                    a.set(j, i, a.get(j, i) * f);
-                    a.set(i, j, a.get(i, j) / f);
+                    a[j * stride + i] *= f;
+                    a[i * stride + j] /= f;
                 }
             }
         }

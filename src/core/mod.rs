@@ -3,9 +3,16 @@
 
 pub mod config;
 pub mod cost;
+pub mod design;
 pub mod error;
+pub mod fixed;
 pub mod linalg;
+pub mod metrics;
+pub mod montecarlo;
 pub mod plant;
 pub mod poly;
 pub mod problem;
+pub mod pso;
+pub mod regions;
+pub mod sim;
 pub mod tracking;

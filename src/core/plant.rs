@@ -78,7 +78,7 @@ pub trait NonlinearPlant: Send + Sync {
     /// Deviation state of the linear model (what the controller measures).
     fn to_linear(&self, s: &[f64], x: &mut [f64]);
     /// Full state at the operating point displaced by the linear deviation `x`.
-    fn from_linear(&self, x: &[f64], s: &mut [f64]);
+    fn lift_linear(&self, x: &[f64], s: &mut [f64]);
     /// Values of [`Plant::signals`] from the full state.
     fn signal_values(&self, s: &[f64], out: &mut [f64]);
 }
@@ -103,26 +103,106 @@ pub mod idx {
 }
 
 const HYDRAULIC_PARAMS: [ParamSpec; 12] = [
-    ParamSpec { name: "m1", unit: "kg", domain: Domain::Positive, description: "cart mass" },
-    ParamSpec { name: "m2", unit: "kg", domain: Domain::Positive, description: "pendulum mass" },
-    ParamSpec { name: "I2", unit: "kg m^2", domain: Domain::Positive, description: "pendulum inertia" },
-    ParamSpec { name: "L", unit: "m", domain: Domain::Positive, description: "pendulum centre-of-mass distance" },
-    ParamSpec { name: "g", unit: "m/s^2", domain: Domain::Positive, description: "gravity" },
-    ParamSpec { name: "b", unit: "N s/m", domain: Domain::NonNegative, description: "viscous friction" },
-    ParamSpec { name: "Ap", unit: "m^2", domain: Domain::Positive, description: "piston area" },
-    ParamSpec { name: "Vt", unit: "m^3", domain: Domain::Positive, description: "total fluid volume" },
-    ParamSpec { name: "Kq", unit: "m^2/s", domain: Domain::Positive, description: "valve flow gain" },
-    ParamSpec { name: "Cleak", unit: "m^5/(N s)", domain: Domain::NonNegative, description: "leakage coefficient" },
-    ParamSpec { name: "Kc", unit: "m^5/(N s)", domain: Domain::NonNegative, description: "flow-pressure coefficient" },
-    ParamSpec { name: "beta", unit: "Pa", domain: Domain::Positive, description: "bulk modulus" },
+    ParamSpec {
+        name: "m1",
+        unit: "kg",
+        domain: Domain::Positive,
+        description: "cart mass",
+    },
+    ParamSpec {
+        name: "m2",
+        unit: "kg",
+        domain: Domain::Positive,
+        description: "pendulum mass",
+    },
+    ParamSpec {
+        name: "I2",
+        unit: "kg m^2",
+        domain: Domain::Positive,
+        description: "pendulum inertia",
+    },
+    ParamSpec {
+        name: "L",
+        unit: "m",
+        domain: Domain::Positive,
+        description: "pendulum centre-of-mass distance",
+    },
+    ParamSpec {
+        name: "g",
+        unit: "m/s^2",
+        domain: Domain::Positive,
+        description: "gravity",
+    },
+    ParamSpec {
+        name: "b",
+        unit: "N s/m",
+        domain: Domain::NonNegative,
+        description: "viscous friction",
+    },
+    ParamSpec {
+        name: "Ap",
+        unit: "m^2",
+        domain: Domain::Positive,
+        description: "piston area",
+    },
+    ParamSpec {
+        name: "Vt",
+        unit: "m^3",
+        domain: Domain::Positive,
+        description: "total fluid volume",
+    },
+    ParamSpec {
+        name: "Kq",
+        unit: "m^2/s",
+        domain: Domain::Positive,
+        description: "valve flow gain",
+    },
+    ParamSpec {
+        name: "Cleak",
+        unit: "m^5/(N s)",
+        domain: Domain::NonNegative,
+        description: "leakage coefficient",
+    },
+    ParamSpec {
+        name: "Kc",
+        unit: "m^5/(N s)",
+        domain: Domain::NonNegative,
+        description: "flow-pressure coefficient",
+    },
+    ParamSpec {
+        name: "beta",
+        unit: "Pa",
+        domain: Domain::Positive,
+        description: "bulk modulus",
+    },
 ];
 
 const HYDRAULIC_SIGNALS: [Signal; 5] = [
-    Signal { name: "phi", unit: "rad", source: SignalSource::State(1) },
-    Signal { name: "phi_dot", unit: "rad/s", source: SignalSource::State(2) },
-    Signal { name: "cart_position", unit: "m", source: SignalSource::Integral(0) },
-    Signal { name: "cart_velocity", unit: "m/s", source: SignalSource::State(0) },
-    Signal { name: "P_L", unit: "Pa", source: SignalSource::State(3) },
+    Signal {
+        name: "phi",
+        unit: "rad",
+        source: SignalSource::State(1),
+    },
+    Signal {
+        name: "phi_dot",
+        unit: "rad/s",
+        source: SignalSource::State(2),
+    },
+    Signal {
+        name: "cart_position",
+        unit: "m",
+        source: SignalSource::Integral(0),
+    },
+    Signal {
+        name: "cart_velocity",
+        unit: "m/s",
+        source: SignalSource::State(0),
+    },
+    Signal {
+        name: "P_L",
+        unit: "Pa",
+        source: SignalSource::State(3),
+    },
 ];
 
 impl Plant for HydraulicPendulum {
@@ -202,7 +282,7 @@ impl NonlinearPlant for HydraulicPendulum {
         x[2] = s[3];
         x[3] = s[4];
     }
-    fn from_linear(&self, x: &[f64], s: &mut [f64]) {
+    fn lift_linear(&self, x: &[f64], s: &mut [f64]) {
         s[0] = 0.0;
         s[1] = x[0];
         s[2] = std::f64::consts::PI + x[1];
@@ -223,7 +303,9 @@ mod tests {
     use super::*;
 
     fn paper_p() -> Vec<f64> {
-        vec![1.5, 0.2, 0.006, 0.3, 9.81, 65.0, 6.33e-4, 0.468, 1.02, 0.0, 1.65e-11, 689e6]
+        vec![
+            1.5, 0.2, 0.006, 0.3, 9.81, 65.0, 6.33e-4, 0.468, 1.02, 0.0, 1.65e-11, 689e6,
+        ]
     }
 
     #[test]
@@ -234,7 +316,7 @@ mod tests {
         let lin = plant.linearize(&p);
         let nl = plant.nonlinear().unwrap();
         let mut s0 = [0.0; 5];
-        nl.from_linear(&[0.0; 4], &mut s0);
+        nl.lift_linear(&[0.0; 4], &mut s0);
         for j in 0..5 {
             let mut sp = s0;
             let mut sm = s0;

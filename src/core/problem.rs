@@ -6,7 +6,9 @@ use crate::core::config::{Config, UncertainBox};
 use crate::core::cost::IseCost;
 use crate::core::error::Result;
 use crate::core::plant::Plant;
-use crate::core::tracking::{ClosedLoop, LoopPolys, Realization, ReferenceGenerator, convert_gains};
+use crate::core::tracking::{
+    ClosedLoop, LoopPolys, Realization, ReferenceGenerator, convert_gains,
+};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -146,6 +148,10 @@ impl Problem {
 
     pub fn closed_loop(&self, p: &[f64], f: &[f64]) -> Result<ClosedLoop> {
         let model = self.plant.linearize(p);
-        Ok(ClosedLoop::new(&model, &self.reference, &self.to_augmented(f)?))
+        Ok(ClosedLoop::new(
+            &model,
+            &self.reference,
+            &self.to_augmented(f)?,
+        ))
     }
 }

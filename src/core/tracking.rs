@@ -314,7 +314,12 @@ impl LoopPolys {
         let b0: Vec<f64> = poly::mul(&nr, &a_poly).iter().map(|c| -c).collect();
         set_col(&mut wb, big_n, 0, &trim_leading(&b0, big_n));
         for i in 0..n {
-            set_col(&mut wb, big_n, r + 1 + i, &trim_leading(&poly::mul(&nr, &ni[i]), big_n));
+            set_col(
+                &mut wb,
+                big_n,
+                r + 1 + i,
+                &trim_leading(&poly::mul(&nr, &ni[i]), big_n),
+            );
         }
         let mut lp = LoopPolys {
             degree: big_n,

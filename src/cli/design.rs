@@ -1,0 +1,190 @@
+//! `hipso design`.
+
+use super::output::{fmt_gains, named, num, nums, print_json};
+use super::{CliResult, Common, load_config, progress_bar};
+use crate::core::config::BoundsSpec;
+use crate::core::design::{Hooks, Mode, design};
+use crate::core::problem::Problem;
+use clap::{Args, ValueEnum};
+use serde_json::json;
+
+#[derive(Debug, Clone, Copy, ValueEnum, Default)]
+pub enum ModeArg {
+    /// Eq. 16 as printed: 81 inner PSO runs, then the 81×81 cross-evaluation.
+    #[default]
+    Paper,
+    /// One PSO on the mean ISE over the grid, admitting only robustly stable candidates.
+    Robust,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct DesignArgs {
+    #[command(flatten)]
+    pub common: Common,
+    #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
+    pub mode: ModeArg,
+    /// PSO seed (ChaCha); default from the configuration.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Number of particles.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub particles: Option<u64>,
+    /// Number of PSO iterations.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub iterations: Option<u64>,
+    /// PSO bounds: paper-modified, paper, algorithm1 or modified.
+    #[arg(long)]
+    pub bounds: Option<String>,
+}
+
+impl Default for DesignArgs {
+    fn default() -> Self {
+        DesignArgs {
+            common: Common {
+                config: None,
+                json: false,
+            },
+            mode: ModeArg::Paper,
+            seed: None,
+            particles: None,
+            iterations: None,
+            bounds: None,
+        }
+    }
+}
+
+pub fn run(args: &DesignArgs) -> CliResult<()> {
+    let mut cfg = load_config(&args.common.config)?;
+    if let Some(s) = args.seed {
+        cfg.pso.seed = s;
+    }
+    if let Some(p) = args.particles {
+        cfg.pso.particles = p as usize;
+    }
+    if let Some(i) = args.iterations {
+        cfg.pso.iterations = i as usize;
+    }
+    if let Some(b) = &args.bounds {
+        cfg.design.bounds = BoundsSpec::Named(b.clone());
+    }
+    let problem = Problem::new(cfg)?;
+    let mode = match args.mode {
+        ModeArg::Paper => Mode::Paper,
+        ModeArg::Robust => Mode::Robust,
+    };
+    let grid_len = problem.grid().len() as u64;
+    let pb = progress_bar(grid_len + 1, "inner PSO");
+    let progress = |done: usize, _total: usize| pb.set_position(done as u64);
+    let hooks = Hooks {
+        progress: if mode == Mode::Paper {
+            Some(&progress)
+        } else {
+            None
+        },
+        ..Hooks::default()
+    };
+    let result = design(&problem, mode, hooks);
+    pb.finish_and_clear();
+    let d = result?;
+    let names = problem.qbox.names();
+    if args.common.json {
+        let regions = d
+            .regions
+            .as_ref()
+            .map(|r| serde_json::to_value(r).unwrap_or_default());
+        return print_json(&json!({
+            "mode": d.mode,
+            "realization": d.realization.as_str(),
+            "gains": nums(&d.gains),
+            "gains_augmented": nums(&d.gains_augmented),
+            "eps": nums(&d.eps),
+            "mean_ise": num(d.mean_ise),
+            "nominal_ise": num(d.nominal_ise),
+            "t0": num(problem.t0),
+            "box": d.bounds.iter().map(|b| nums(b)).collect::<Vec<_>>(),
+            "regions": regions,
+            "evaluations": d.evaluations,
+            "elapsed_s": d.elapsed_s,
+            "robust_stable": d.verification.robust_stable,
+            "max_real_part": num(d.verification.max_real_part),
+            "worst_q": named(&names, &d.verification.worst_q),
+            "checked_points": d.verification.checked_points,
+            "chosen_case": d.chosen_case,
+            "case_best_costs": nums(&d.case_best_costs),
+            "candidate_mean_costs": nums(&d.candidate_mean_costs),
+            "best_history": nums(&d.best_history),
+            "mean_history": nums(&d.mean_history),
+            "pso": {
+                "particles": problem.config.pso.particles,
+                "iterations": problem.config.pso.iterations,
+                "w": problem.config.pso.w, "c1": problem.config.pso.c1, "c2": problem.config.pso.c2,
+                "seed": problem.config.pso.seed,
+            },
+        }));
+    }
+    let mode_name = match d.mode {
+        Mode::Paper => "paper (eq. 16: inner PSO per grid case, then cross-evaluation)",
+        Mode::Robust => "robust (one PSO on the grid's mean ISE)",
+    };
+    println!("hipso design — mode {mode_name}");
+    println!(
+        "  PSO: {} particles × {} iterations, w = {}, c1 = {}, c2 = {}, seed {}",
+        problem.config.pso.particles,
+        problem.config.pso.iterations,
+        problem.config.pso.w,
+        problem.config.pso.c1,
+        problem.config.pso.c2,
+        problem.config.pso.seed
+    );
+    println!("  stability box (eps):");
+    for (i, b) in d.bounds.iter().enumerate() {
+        println!(
+            "    I{} = [{:.6e}, {:.6e}]   eps{} = {:.6e}",
+            i + 1,
+            b[0],
+            b[1],
+            i + 1,
+            d.eps[i]
+        );
+    }
+    println!("  gains ({} realization):", d.realization.as_str());
+    for (i, g) in d.gains.iter().enumerate() {
+        println!("    f{} = {:+.9e}", i + 1, g);
+    }
+    println!("  as a flag: --gains {}", fmt_gains(&d.gains));
+    let horizon = if problem.t0.is_finite() {
+        format!("[0, {} s]", problem.t0)
+    } else {
+        "[0, inf)".into()
+    };
+    println!(
+        "  ISE over {horizon}: mean over the grid {:.9e}, nominal {:.9e}",
+        d.mean_ise, d.nominal_ise
+    );
+    if let Some(c) = d.chosen_case {
+        println!(
+            "  chosen candidate: the best of grid case {c} ({})",
+            fmt_q(&names, &problem.grid()[c])
+        );
+    }
+    println!(
+        "  verified: robustly stable on {} points (grid + samples), worst pole real part {:.6e} at {}",
+        d.verification.checked_points,
+        d.verification.max_real_part,
+        fmt_q(&names, &d.verification.worst_q)
+    );
+    println!(
+        "  {} cost evaluations in {:.3} s",
+        d.evaluations, d.elapsed_s
+    );
+    Ok(())
+}
+
+pub fn fmt_q(names: &[&str], q: &[f64]) -> String {
+    names
+        .iter()
+        .zip(q)
+        .map(|(n, v)| format!("{n}={v:.4e}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}

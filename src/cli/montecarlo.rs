@@ -1,0 +1,152 @@
+//! `hipso montecarlo`.
+
+use super::output::{named, num, print_json};
+use super::{
+    CliError, CliResult, Common, SamplingArg, gains_or_paper, load_config, parse_gains,
+    parse_non_negative, progress_bar,
+};
+use crate::core::montecarlo::{MonteCarloOverrides, MonteCarloSettings, run as run_mc, write_csv};
+use crate::core::problem::Problem;
+use clap::Args;
+use serde_json::json;
+
+#[derive(Args, Debug, Clone)]
+pub struct MonteCarloArgs {
+    #[command(flatten)]
+    pub common: Common,
+    /// Gains f1,…,f(n+r) in the configured realization (default: the paper's).
+    #[arg(long, value_parser = parse_gains, allow_hyphen_values = true)]
+    pub gains: Option<Vec<f64>>,
+    /// Number of draws.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub runs: Option<u64>,
+    /// Variation in percent (paper and percent sampling).
+    #[arg(long, value_parser = parse_non_negative, allow_hyphen_values = true)]
+    pub variation: Option<f64>,
+    #[arg(long, value_enum)]
+    pub sampling: Option<SamplingArg>,
+    /// Simulate the full nonlinear plant.
+    #[arg(long)]
+    pub nonlinear: bool,
+    /// Initial pendulum offset from upright, degrees.
+    #[arg(long, allow_hyphen_values = true)]
+    pub initial_angle: Option<f64>,
+    /// Settling band as a fraction of the peak (default 0.02).
+    #[arg(long)]
+    pub band: Option<f64>,
+    /// Simulated time, seconds.
+    #[arg(long)]
+    pub horizon: Option<f64>,
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Write per-run results as CSV.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<String>,
+}
+
+pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
+    let cfg = load_config(&args.common.config)?;
+    let problem = Problem::new(cfg)?;
+    let f = gains_or_paper(&problem, &args.gains.as_ref().map(|g| g.to_vec()))?;
+    let settings =
+        MonteCarloSettings::from_config(&problem.config).with_overrides(&MonteCarloOverrides {
+            runs: args.runs.map(|r| r as usize),
+            sampling: args.sampling.map(Into::into),
+            variation: args.variation,
+            horizon: args.horizon,
+            settling_band: args.band,
+            initial_angle_deg: args.initial_angle,
+            nonlinear: if args.nonlinear { Some(true) } else { None },
+            seed: args.seed,
+            ..Default::default()
+        });
+    settings.validate()?;
+    let pb = progress_bar(settings.runs as u64, "Monte Carlo");
+    let progress = |done: usize| pb.set_position(done as u64);
+    let report = run_mc(&problem, &f, &settings, Some(&progress));
+    pb.finish_and_clear();
+    let report = report?;
+    if let Some(path) = &args.csv {
+        let file = std::fs::File::create(path).map_err(|source| CliError::Write {
+            path: path.clone(),
+            source,
+        })?;
+        write_csv(&report, std::io::BufWriter::new(file)).map_err(|source| CliError::Write {
+            path: path.clone(),
+            source,
+        })?;
+    }
+    let names = problem.qbox.names();
+    let a = &report.average;
+    if args.common.json {
+        let runs: Vec<_> = report
+            .runs
+            .iter()
+            .map(|r| {
+                json!({
+                    "q": named(&names, &r.q),
+                    "stable": r.stable,
+                    "max_real_part": num(r.max_real_part),
+                    "metrics": r.metrics.as_ref().map(|m| json!({
+                        "steady_state_error": num(m.steady_state_error),
+                        "time_to_peak": num(m.time_to_peak),
+                        "settling_time": num(m.settling_time),
+                        "rise_time": num(m.rise_time),
+                        "ise": num(m.ise),
+                    })),
+                })
+            })
+            .collect();
+        return print_json(&json!({
+            "gains": f,
+            "runs": settings.runs,
+            "sampling": settings.sampling,
+            "variation": settings.variation,
+            "nonlinear": settings.nonlinear,
+            "initial_angle_deg": settings.initial_angle_deg,
+            "settling_band": settings.settling_band,
+            "horizon": settings.horizon,
+            "seed": settings.seed,
+            "unstable_runs": report.unstable_runs,
+            "average": {
+                "steady_state_error": num(a.steady_state_error),
+                "time_to_peak": num(a.time_to_peak),
+                "settling_time": num(a.settling_time),
+                "rise_time": num(a.rise_time),
+                "ise": num(a.ise),
+            },
+            "per_run": runs,
+        }));
+    }
+    println!(
+        "hipso montecarlo — {} runs, {:?} sampling at {} %, {} plant, initial angle {}°, seed {}",
+        settings.runs,
+        settings.sampling,
+        settings.variation,
+        if settings.nonlinear {
+            "nonlinear"
+        } else {
+            "linear"
+        },
+        settings.initial_angle_deg,
+        settings.seed
+    );
+    println!(
+        "  unstable or diverging runs: {} of {}",
+        report.unstable_runs, settings.runs
+    );
+    println!(
+        "  averages over the stable runs (horizon {} s, settling band {} %):",
+        settings.horizon,
+        settings.settling_band * 100.0
+    );
+    println!("    steady-state error  {:.3e} rad", a.steady_state_error);
+    println!("    time to peak        {:.4} s", a.time_to_peak);
+    println!("    settling time       {:.4} s", a.settling_time);
+    println!("    rise time (10-90%)  {:.4} s", a.rise_time);
+    println!("    ISE (sampled)       {:.6e}", a.ise);
+    if let Some(p) = &args.csv {
+        println!("  per-run results written to {p}");
+    }
+    Ok(())
+}
