@@ -1,1 +1,67 @@
-fn main() {}
+//! Speed targets of the design engine (issue "The design engine and CLI"), on 2 cores:
+//! one exact ISE evaluation under 2 µs, the full `paper` pipeline (10 particles × 50
+//! iterations: 81 × 510 + 6561 ≈ 48k evaluations) under 100 ms.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use hipso::core::config::Config;
+use hipso::core::cost::IseCost;
+use hipso::core::design::{Hooks, Mode, design};
+use hipso::core::problem::{Problem, rng, stream};
+use hipso::core::pso::{PsoSettings, minimize};
+use hipso::core::regions::RegionContext;
+use std::hint::black_box;
+
+const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
+
+fn benches(c: &mut Criterion) {
+    let p = Problem::new(Config::paper()).expect("paper config");
+    let q = p.qbox.nominal_q();
+    let cost = p.cost_at(&q);
+    c.bench_function("ise_evaluation_t0_20s", |b| {
+        b.iter(|| cost.ise(black_box(&PAPER_GAINS)))
+    });
+    let inf = IseCost::new(cost.polys.clone(), f64::INFINITY);
+    c.bench_function("ise_evaluation_t0_inf", |b| {
+        b.iter(|| inf.ise(black_box(&PAPER_GAINS)))
+    });
+    c.bench_function("loop_polynomials_one_q", |b| {
+        b.iter(|| p.polys_at(black_box(&q)))
+    });
+
+    let checks = p.check_set();
+    let ctx = RegionContext::new(&p, &checks).expect("regions");
+    let bounds = hipso::core::regions::PAPER_MODIFIED_BOX.to_vec();
+    let settings = PsoSettings::from(&p.config.pso);
+    let f = |eps: &[f64]| {
+        ctx.aug
+            .gains(&ctx.transform, eps)
+            .map_or(f64::INFINITY, |g| cost.ise(&g))
+    };
+    c.bench_function("pso_10x50_one_q", |b| {
+        b.iter(|| {
+            minimize(
+                &f,
+                &bounds,
+                &settings,
+                rng(1, stream::PSO, 0),
+                None,
+                None,
+                false,
+            )
+            .expect("pso")
+        })
+    });
+
+    let mut g = c.benchmark_group("pipeline");
+    g.sample_size(20);
+    g.bench_function("paper_10x50_81_cases", |b| {
+        b.iter(|| design(&p, Mode::Paper, Hooks::default()).expect("design"))
+    });
+    g.bench_function("robust_10x50", |b| {
+        b.iter(|| design(&p, Mode::Robust, Hooks::default()).expect("design"))
+    });
+    g.finish();
+}
+
+criterion_group!(engine, benches);
+criterion_main!(engine);

@@ -2,7 +2,7 @@
 
 use super::design::fmt_q;
 use super::output::{named, num, nums, print_json};
-use super::{CliResult, Common, gains_or_paper, load_config, parse_gains};
+use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains};
 use crate::core::design::verify;
 use crate::core::metrics::StepMetrics;
 use crate::core::problem::Problem;
@@ -16,13 +16,13 @@ pub struct EvaluateArgs {
     pub common: Common,
     /// Gains f1,…,f(n+r) in the configured realization (default: the paper's).
     #[arg(long, value_parser = parse_gains, allow_hyphen_values = true)]
-    pub gains: Option<Vec<f64>>,
+    pub gains: Option<Gains>,
 }
 
 pub fn run(args: &EvaluateArgs) -> CliResult<()> {
     let cfg = load_config(&args.common.config)?;
     let problem = Problem::new(cfg)?;
-    let f = gains_or_paper(&problem, &args.gains.as_ref().map(|g| g.to_vec()))?;
+    let f = gains_or_paper(&problem, &args.gains)?;
     let checks = problem.check_set();
     let v = verify(&problem, &f, &checks)?;
     let qn = problem.qbox.nominal_q();

@@ -137,8 +137,12 @@ pub fn load_config(path: &Option<String>) -> CliResult<Config> {
     })
 }
 
+/// The value of `--gains`: a newtype, so clap takes one comma-separated argument.
+#[derive(Debug, Clone)]
+pub struct Gains(pub Vec<f64>);
+
 /// `--gains` parsed as comma-separated finite numbers.
-pub fn parse_gains(s: &str) -> Result<Vec<f64>, String> {
+pub fn parse_gains(s: &str) -> Result<Gains, String> {
     s.split(',')
         .map(|t| {
             let t = t.trim();
@@ -149,7 +153,8 @@ pub fn parse_gains(s: &str) -> Result<Vec<f64>, String> {
                 Err(format!("'{t}' is not finite"))
             }
         })
-        .collect()
+        .collect::<Result<Vec<f64>, String>>()
+        .map(Gains)
 }
 
 /// A non-negative finite number (percentages).
@@ -164,10 +169,10 @@ pub fn parse_non_negative(s: &str) -> Result<f64, String> {
 
 /// Gains from `--gains` (in the configured realization) or, if omitted, the paper's printed
 /// gains converted to that realization. Checked against the number of controller parameters.
-pub fn gains_or_paper(problem: &Problem, gains: &Option<Vec<f64>>) -> CliResult<Vec<f64>> {
+pub fn gains_or_paper(problem: &Problem, gains: &Option<Gains>) -> CliResult<Vec<f64>> {
     let n = problem.gains_dim();
     let f = match gains {
-        Some(g) => g.clone(),
+        Some(g) => g.0.clone(),
         None => {
             if n != PAPER_GAINS.len() {
                 return Err(HipsoError::invalid(

@@ -2,7 +2,7 @@
 
 use super::output::{named, num, print_json};
 use super::{
-    CliError, CliResult, Common, SamplingArg, gains_or_paper, load_config, parse_gains,
+    CliError, CliResult, Common, Gains, SamplingArg, gains_or_paper, load_config, parse_gains,
     parse_non_negative, progress_bar,
 };
 use crate::core::montecarlo::{MonteCarloOverrides, MonteCarloSettings, run as run_mc, write_csv};
@@ -16,7 +16,7 @@ pub struct MonteCarloArgs {
     pub common: Common,
     /// Gains f1,…,f(n+r) in the configured realization (default: the paper's).
     #[arg(long, value_parser = parse_gains, allow_hyphen_values = true)]
-    pub gains: Option<Vec<f64>>,
+    pub gains: Option<Gains>,
     /// Number of draws.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub runs: Option<u64>,
@@ -47,7 +47,7 @@ pub struct MonteCarloArgs {
 pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
     let cfg = load_config(&args.common.config)?;
     let problem = Problem::new(cfg)?;
-    let f = gains_or_paper(&problem, &args.gains.as_ref().map(|g| g.to_vec()))?;
+    let f = gains_or_paper(&problem, &args.gains)?;
     let settings =
         MonteCarloSettings::from_config(&problem.config).with_overrides(&MonteCarloOverrides {
             runs: args.runs.map(|r| r as usize),

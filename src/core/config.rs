@@ -290,7 +290,12 @@ impl Config {
         }
         let nominal = self.nominal_vector()?;
         for (spec, &v) in specs.iter().zip(&nominal) {
-            check_domain(spec.name, v, spec.domain)?;
+            let table = if self.nominal.contains_key(spec.name) {
+                "nominal"
+            } else {
+                "plant"
+            };
+            check_domain(&format!("{table}.{}", spec.name), v, spec.domain)?;
         }
         for (key, r) in &self.uncertainty {
             let field = format!("uncertainty.{key}");

@@ -2,6 +2,8 @@
 //! the design code: the design engine only ever asks for the linear model (A(q), b(q), c(q))
 //! at a full parameter vector, and the simulator for the nonlinear right-hand side.
 
+use crate::core::interval::Interval;
+
 /// What a parameter may be: the configuration is checked against this.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Domain {
@@ -34,6 +36,22 @@ impl LinearModel {
     }
 }
 
+/// x' = A x + b u, y = c x with interval entries: an enclosure of the linear models over a
+/// box of parameters, for the robust-stability certificate ([`crate::core::certify`]).
+#[derive(Debug, Clone)]
+pub struct IntervalModel {
+    pub n: usize,
+    pub a: Vec<Interval>,
+    pub b: Vec<Interval>,
+    pub c: Vec<Interval>,
+}
+
+impl IntervalModel {
+    pub fn a(&self, i: usize, j: usize) -> Interval {
+        self.a[i * self.n + j]
+    }
+}
+
 /// A signal the simulator records for plots and metrics.
 #[derive(Debug, Clone, Copy)]
 pub enum SignalSource {
@@ -59,6 +77,13 @@ pub trait Plant: Send + Sync {
     fn order(&self) -> usize;
     /// The linear model about the operating point at parameters `p`.
     fn linearize(&self, p: &[f64]) -> LinearModel;
+    /// An enclosure of [`Plant::linearize`] over a box of parameters: every entry contains the
+    /// exact real entry for every parameter vector in the box `p` (outward-rounded interval
+    /// arithmetic). `None` when the plant has no such evaluation; certification needs one.
+    fn linearize_interval(&self, p: &[Interval]) -> Option<IntervalModel> {
+        let _ = p;
+        None
+    }
     /// Signals recorded by simulations, in terms of the linear state.
     fn signals(&self) -> &'static [Signal];
     /// The nonlinear model, if the plant has one.
@@ -242,6 +267,39 @@ impl Plant for HydraulicPendulum {
             b: vec![0.0, 0.0, 0.0, b1],
             c: vec![0.0, 1.0, 0.0, 0.0],
         }
+    }
+    /// Eq. 23 in interval arithmetic, term for term as [`Plant::linearize`].
+    fn linearize_interval(&self, p: &[Interval]) -> Option<IntervalModel> {
+        use idx::*;
+        if p.len() != HYDRAULIC_PARAMS.len() {
+            return None;
+        }
+        let (m1, m2, i2, l, g, b) = (p[M1], p[M2], p[I2], p[L], p[G], p[B]);
+        let (ap, vt, kq, cleak, kc, beta) = (p[AP], p[VT], p[KQ], p[CLEAK], p[KC], p[BETA]);
+        let four = Interval::point(4.0);
+        let j = i2 + l.sqr() * m2;
+        let d = m1 * j + i2 * m2;
+        let a1 = -(b * j / d);
+        let a2 = g * l.sqr() * m2.sqr() / d;
+        let a3 = ap * j / d;
+        let a4 = -(b * l * m2 / d);
+        let a5 = g * l * m2 * (m1 + m2) / d;
+        let a6 = l * m2 * ap / d;
+        let a7 = -(four * ap * beta / vt);
+        let a8 = -(four * (cleak + kc) * beta / vt);
+        let b1 = four * kq * beta / vt;
+        let (z, one) = (Interval::ZERO, Interval::ONE);
+        Some(IntervalModel {
+            n: 4,
+            a: vec![
+                a1, a2, z, a3, //
+                z, z, one, z, //
+                a4, a5, z, a6, //
+                a7, z, z, a8,
+            ],
+            b: vec![z, z, z, b1],
+            c: vec![z, one, z, z],
+        })
     }
     fn signals(&self) -> &'static [Signal] {
         &HYDRAULIC_SIGNALS
