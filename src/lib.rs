@@ -7,5 +7,7 @@
 // Dense small-matrix code reads clearer with explicit indices.
 #![allow(clippy::needless_range_loop)]
 
+pub mod app;
 pub mod cli;
 pub mod core;
+pub mod render;

@@ -4,8 +4,10 @@
 //! Exit codes: 0 success; 1 the computation's own failure (a design that cannot be
 //! stabilised, a numerical failure); 2 bad input (flags, configuration, files).
 
+mod compare;
 mod design;
 mod evaluate;
+mod gui;
 mod montecarlo;
 mod output;
 mod regions;
@@ -17,8 +19,7 @@ use crate::core::tracking::{Realization, convert_gains};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::process::ExitCode;
 
-/// The paper's final gains in the printed realization (Section 5).
-pub const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
+pub use crate::core::tracking::PAPER_GAINS;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -40,8 +41,14 @@ pub enum Command {
     Evaluate(evaluate::EvaluateArgs),
     /// Monte Carlo validation over the uncertainty box.
     Montecarlo(montecarlo::MonteCarloArgs),
+    /// The comparison study of Section 6 (Tables 2-4): proposed, PI, MPC, H-infinity, LMI.
+    Compare(compare::CompareArgs),
     /// Algorithm 1's stability intervals and the measured robustly stable fraction of the box.
     Regions(regions::RegionsArgs),
+    /// Open the interactive window (the default with no subcommand).
+    Gui(gui::GuiArgs),
+    /// Render the window's views off-screen to PNG (no display needed).
+    Render(gui::RenderArgs),
 }
 
 /// Options every command takes.
@@ -77,6 +84,8 @@ impl From<SamplingArg> for Sampling {
 pub enum CliError {
     #[error(transparent)]
     Core(#[from] HipsoError),
+    #[error(transparent)]
+    App(#[from] crate::app::headless::AppError),
     #[error("cannot write {path}: {source}")]
     Write {
         path: String,
@@ -90,7 +99,9 @@ impl CliError {
         match self {
             CliError::Core(e) if e.is_bad_input() => 2,
             CliError::Write { .. } => 2,
-            CliError::Core(_) => 1,
+            CliError::App(crate::app::headless::AppError::Core(e)) if e.is_bad_input() => 2,
+            CliError::App(crate::app::headless::AppError::Render(crate::render::RenderError::Write { .. })) => 2,
+            CliError::Core(_) | CliError::App(_) => 1,
         }
     }
 }
@@ -115,10 +126,13 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        None => design::run(&design::DesignArgs::default()),
+        None => gui::run_gui(&gui::GuiArgs::default()),
+        Some(Command::Gui(a)) => gui::run_gui(&a),
+        Some(Command::Render(a)) => gui::run_render(&a),
         Some(Command::Design(a)) => design::run(&a),
         Some(Command::Evaluate(a)) => evaluate::run(&a),
         Some(Command::Montecarlo(a)) => montecarlo::run(&a),
+        Some(Command::Compare(a)) => compare::run(&a),
         Some(Command::Regions(a)) => regions::run(&a),
     };
     match result {

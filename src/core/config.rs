@@ -22,6 +22,9 @@ pub struct Config {
     pub pso: PsoSection,
     pub design: DesignSection,
     pub montecarlo: MonteCarloSection,
+    /// The comparison study of Section 6 (`hipso compare`); every key has a default.
+    #[serde(default)]
+    pub compare: crate::core::compare::CompareSettings,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -450,6 +453,7 @@ impl Config {
             ));
         }
         finite("montecarlo.initial_angle_deg", mc.initial_angle_deg)?;
+        self.compare.validate()?;
         Ok(())
     }
 

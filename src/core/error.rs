@@ -21,6 +21,9 @@ pub enum HipsoError {
     Cancelled,
     #[error("numerical failure in {stage}: {reason}")]
     Numerical { stage: String, reason: String },
+    /// A convex program (e.g. an LMI) with no solution: reported as such, never as a result.
+    #[error("infeasible {stage}: {reason}")]
+    Infeasible { stage: String, reason: String },
 }
 
 impl HipsoError {

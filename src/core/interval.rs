@@ -23,6 +23,9 @@
 //! - Division by an interval that contains 0 returns [`Interval::ENTIRE`]; callers treat an
 //!   unbounded result as "undecided", never as a proof.
 //! - In products, 0 × ±∞ is taken as 0: the infinite endpoint is a bound, not a member.
+//!
+//! [`Affine`] builds first-order affine arithmetic on top, so that quantities that depend on
+//! the same parameter keep that dependency to first order.
 
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
@@ -285,6 +288,270 @@ impl MulAssign for Interval {
 impl From<f64> for Interval {
     fn from(x: f64) -> Self {
         Interval::point(x)
+    }
+}
+
+/// Most noise symbols (uncertain parameters) an [`Affine`] form carries.
+pub const MAX_SYMBOLS: usize = 16;
+
+/// An affine form `c + Σ_i x_i ε_i`, ε_i ∈ [−1, 1] one noise symbol per uncertain parameter,
+/// with interval coefficients: first-order affine arithmetic (Stolfi and de Figueiredo) made
+/// rigorous by computing every coefficient in [`Interval`] arithmetic.
+///
+/// Why: plain intervals forget that two quantities depend on the same parameter, and the
+/// hydraulic model is full of such pairs (a1 a6 − a3 a4 vanishes identically, since friction
+/// and piston force share the mass-matrix inverse; a7, a8 and b1 all scale with β). An affine
+/// form keeps the linear part of each dependency, so such terms cancel to first order.
+///
+/// Meaning: for every point of the parameter box there is an ε ∈ [−1, 1]^n at which the exact
+/// value lies in the interval `c + Σ x_i ε_i`, the same ε for every form of one computation.
+/// Nonlinear remainders (the product of two first-order parts, the curvature of 1/y) are bounded
+/// and added to `c`. Each step is an inclusion by subdistributivity of interval arithmetic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Affine {
+    c: Interval,
+    x: [Interval; MAX_SYMBOLS],
+    /// Symbols 0..n may be non-zero.
+    n: usize,
+}
+
+impl Default for Affine {
+    fn default() -> Self {
+        Affine::constant(0.0)
+    }
+}
+
+impl Affine {
+    /// A float, exactly.
+    pub fn constant(v: f64) -> Self {
+        Affine::from_interval(Interval::point(v))
+    }
+
+    /// An interval with no known dependency on any symbol.
+    pub fn from_interval(c: Interval) -> Self {
+        Affine {
+            c,
+            x: [Interval::ZERO; MAX_SYMBOLS],
+            n: 0,
+        }
+    }
+
+    /// The parameter `[lo, hi]` as symbol `k`: mid + rad·ε_k. `None` if k ≥ [`MAX_SYMBOLS`].
+    pub fn symbol(k: usize, lo: f64, hi: f64) -> Option<Self> {
+        if k >= MAX_SYMBOLS {
+            return None;
+        }
+        let (l, h) = (Interval::point(lo), Interval::point(hi));
+        let half = Interval::point(0.5);
+        let mut a = Affine::from_interval((l + h) * half);
+        a.x[k] = (h - l) * half;
+        a.n = k + 1;
+        Some(a)
+    }
+
+    /// The interval part (constant and remainders).
+    pub fn center(&self) -> Interval {
+        self.c
+    }
+
+    /// Coefficient of ε_k.
+    pub fn coefficient(&self, k: usize) -> Interval {
+        if k < self.n {
+            self.x[k]
+        } else {
+            Interval::ZERO
+        }
+    }
+
+    /// An upper bound of Σ |x_i|: the largest excursion of the linear part.
+    pub fn radius(&self) -> f64 {
+        let mut acc = Interval::ZERO;
+        for x in &self.x[..self.n] {
+            acc += Interval::new(0.0, x.mag());
+        }
+        acc.hi()
+    }
+
+    /// Every value the form can take: c + Σ x_i [−1, 1].
+    pub fn range(&self) -> Interval {
+        let r = self.radius();
+        self.c + Interval::new(-r, r)
+    }
+
+    /// True when the form is the exact float 0.
+    pub fn is_zero(&self) -> bool {
+        self.c == Interval::ZERO && self.x[..self.n].iter().all(|x| *x == Interval::ZERO)
+    }
+
+    /// x² (the square of the linear part is known to be ≥ 0).
+    pub fn sqr(&self) -> Affine {
+        let r = self.radius();
+        let two_c = self.c * 2.0;
+        let mut out = Affine::from_interval(self.c.sqr() + Interval::new(0.0, r).sqr());
+        out.n = self.n;
+        for i in 0..self.n {
+            out.x[i] = two_c * self.x[i];
+        }
+        out
+    }
+
+    /// 1/y = 1/y0 − δ/y0² + δ²/(y0² y) about y0 = mid(c), with the last term bounded over the
+    /// range of y. A form whose range contains 0 gives the constant [`Interval::ENTIRE`].
+    pub fn recip(&self) -> Affine {
+        let v = self.range();
+        if v.contains_zero() || !v.is_bounded() {
+            return Affine::from_interval(Interval::ENTIRE);
+        }
+        let y0 = Interval::point(self.c.mid());
+        let i1 = Interval::ONE / y0;
+        let i2 = i1.sqr();
+        let r = self.radius();
+        let delta = (self.c - y0) + Interval::new(-r, r);
+        let rem = delta.sqr() * i2 / v;
+        let mut out = Affine::from_interval(i1 - i2 * (self.c - y0) + rem);
+        out.n = self.n;
+        for i in 0..self.n {
+            out.x[i] = -(i2 * self.x[i]);
+        }
+        out
+    }
+}
+
+impl Neg for Affine {
+    type Output = Affine;
+    fn neg(mut self) -> Affine {
+        self.c = -self.c;
+        for x in &mut self.x[..self.n] {
+            *x = -*x;
+        }
+        self
+    }
+}
+
+impl Add for Affine {
+    type Output = Affine;
+    fn add(self, o: Affine) -> Affine {
+        let n = self.n.max(o.n);
+        let mut out = Affine::from_interval(self.c + o.c);
+        out.n = n;
+        for i in 0..n {
+            out.x[i] = self.x[i] + o.x[i];
+        }
+        out
+    }
+}
+
+impl Sub for Affine {
+    type Output = Affine;
+    fn sub(self, o: Affine) -> Affine {
+        self + (-o)
+    }
+}
+
+impl Mul for Affine {
+    type Output = Affine;
+    /// (c + S)(d + T) ⊆ cd + cT + dS + ST with ST ⊆ [−rad S·rad T, rad S·rad T].
+    fn mul(self, o: Affine) -> Affine {
+        if self.n == 0 && o.n == 0 {
+            return Affine::from_interval(self.c * o.c);
+        }
+        let n = self.n.max(o.n);
+        let (rs, ro) = (self.radius(), o.radius());
+        let rr = (Interval::new(0.0, rs) * Interval::new(0.0, ro)).hi();
+        let mut out = Affine::from_interval(self.c * o.c + Interval::new(-rr, rr));
+        out.n = n;
+        for i in 0..n {
+            out.x[i] = self.c * o.x[i] + o.c * self.x[i];
+        }
+        out
+    }
+}
+
+impl Div for Affine {
+    type Output = Affine;
+    fn div(self, o: Affine) -> Affine {
+        self * o.recip()
+    }
+}
+
+impl Mul<f64> for Affine {
+    type Output = Affine;
+    fn mul(mut self, k: f64) -> Affine {
+        self.c = self.c * k;
+        for x in &mut self.x[..self.n] {
+            *x = *x * k;
+        }
+        self
+    }
+}
+
+impl Add<f64> for Affine {
+    type Output = Affine;
+    fn add(mut self, k: f64) -> Affine {
+        self.c = self.c + k;
+        self
+    }
+}
+
+impl AddAssign for Affine {
+    fn add_assign(&mut self, o: Affine) {
+        *self = *self + o;
+    }
+}
+
+impl SubAssign for Affine {
+    fn sub_assign(&mut self, o: Affine) {
+        *self = *self - o;
+    }
+}
+
+impl From<f64> for Affine {
+    fn from(v: f64) -> Self {
+        Affine::constant(v)
+    }
+}
+
+/// What the certificate's polynomial algorithms need of a number type that encloses a set of
+/// reals: ring operations, division, and the set's range. Implemented by [`Interval`] and
+/// [`Affine`].
+pub trait Enclosure:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + Mul<f64, Output = Self>
+{
+    /// The float `v` exactly.
+    fn constant(v: f64) -> Self;
+    /// Every value the quantity can take.
+    fn range(&self) -> Interval;
+    /// True when the quantity is exactly 0 (so a product with it can be skipped).
+    fn is_zero(&self) -> bool;
+}
+
+impl Enclosure for Interval {
+    fn constant(v: f64) -> Self {
+        Interval::point(v)
+    }
+    fn range(&self) -> Interval {
+        *self
+    }
+    fn is_zero(&self) -> bool {
+        *self == Interval::ZERO
+    }
+}
+
+impl Enclosure for Affine {
+    fn constant(v: f64) -> Self {
+        Affine::constant(v)
+    }
+    fn range(&self) -> Interval {
+        Affine::range(self)
+    }
+    fn is_zero(&self) -> bool {
+        Affine::is_zero(self)
     }
 }
 

@@ -1,11 +1,15 @@
 //! The numeric core. It never imports egui, wgpu or winit: everything here is plain data and
 //! functions, usable from the CLI, the GUI's worker pool and the tests alike.
 
+pub mod certify;
+pub mod compare;
 pub mod config;
 pub mod cost;
 pub mod design;
 pub mod error;
+pub mod explore;
 pub mod fixed;
+pub mod interval;
 pub mod linalg;
 pub mod metrics;
 pub mod montecarlo;
@@ -16,3 +20,4 @@ pub mod pso;
 pub mod regions;
 pub mod sim;
 pub mod tracking;
+pub mod worstcase;

@@ -156,6 +156,16 @@ pub struct MonteCarloReport {
 
 /// The uncertainty points of `settings`, drawn sequentially from the seeded stream.
 pub fn draw_points(problem: &Problem, settings: &MonteCarloSettings) -> Vec<Vec<f64>> {
+    draw_points_about(problem, settings, &problem.qbox.nominal_q())
+}
+
+/// As [`draw_points`], with `Percent` sampling centred on `center` (box coordinates) instead
+/// of the nominal point: the GUI's ± % control about the sliders.
+pub fn draw_points_about(
+    problem: &Problem,
+    settings: &MonteCarloSettings,
+    center: &[f64],
+) -> Vec<Vec<f64>> {
     let mut rng = problem::rng(settings.seed, stream::MONTE_CARLO, 0);
     let v = settings.variation / 100.0;
     let specs = problem.plant.parameters();
@@ -165,13 +175,13 @@ pub fn draw_points(problem: &Problem, settings: &MonteCarloSettings) -> Vec<Vec<
                 .qbox
                 .params
                 .iter()
-                .map(|u| {
+                .zip(center)
+                .map(|(u, &nom)| {
                     let r: f64 = rng.random();
                     match settings.sampling {
                         Sampling::Paper => u.lo + (u.hi - u.lo) * r * v,
                         Sampling::Uniform => u.lo + (u.hi - u.lo) * r,
                         Sampling::Percent => {
-                            let nom = problem.qbox.nominal[u.index];
                             let half = if nom != 0.0 {
                                 nom.abs() * v
                             } else {

@@ -2,7 +2,7 @@
 //! the design code: the design engine only ever asks for the linear model (A(q), b(q), c(q))
 //! at a full parameter vector, and the simulator for the nonlinear right-hand side.
 
-use crate::core::interval::Interval;
+use crate::core::interval::Affine;
 
 /// What a parameter may be: the configuration is checked against this.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,18 +36,19 @@ impl LinearModel {
     }
 }
 
-/// x' = A x + b u, y = c x with interval entries: an enclosure of the linear models over a
-/// box of parameters, for the robust-stability certificate ([`crate::core::certify`]).
+/// x' = A x + b u, y = c x with entries in affine arithmetic: an enclosure of the linear
+/// models over a box of parameters, for the robust-stability certificate
+/// ([`crate::core::certify`]).
 #[derive(Debug, Clone)]
-pub struct IntervalModel {
+pub struct AffineModel {
     pub n: usize,
-    pub a: Vec<Interval>,
-    pub b: Vec<Interval>,
-    pub c: Vec<Interval>,
+    pub a: Vec<Affine>,
+    pub b: Vec<Affine>,
+    pub c: Vec<Affine>,
 }
 
-impl IntervalModel {
-    pub fn a(&self, i: usize, j: usize) -> Interval {
+impl AffineModel {
+    pub fn a(&self, i: usize, j: usize) -> Affine {
         self.a[i * self.n + j]
     }
 }
@@ -77,10 +78,12 @@ pub trait Plant: Send + Sync {
     fn order(&self) -> usize;
     /// The linear model about the operating point at parameters `p`.
     fn linearize(&self, p: &[f64]) -> LinearModel;
-    /// An enclosure of [`Plant::linearize`] over a box of parameters: every entry contains the
-    /// exact real entry for every parameter vector in the box `p` (outward-rounded interval
-    /// arithmetic). `None` when the plant has no such evaluation; certification needs one.
-    fn linearize_interval(&self, p: &[Interval]) -> Option<IntervalModel> {
+    /// An enclosure of [`Plant::linearize`] over a box of parameters, each parameter given as an
+    /// affine form (a noise symbol for an uncertain one, a constant otherwise): every entry
+    /// encloses the exact entry at every parameter vector of the box, with the first-order
+    /// dependency on each parameter kept. `None` when the plant has no such evaluation;
+    /// certification needs one.
+    fn linearize_affine(&self, p: &[Affine]) -> Option<AffineModel> {
         let _ = p;
         None
     }
@@ -268,15 +271,14 @@ impl Plant for HydraulicPendulum {
             c: vec![0.0, 1.0, 0.0, 0.0],
         }
     }
-    /// Eq. 23 in interval arithmetic, term for term as [`Plant::linearize`].
-    fn linearize_interval(&self, p: &[Interval]) -> Option<IntervalModel> {
+    /// Eq. 23 in affine arithmetic, term for term as [`Plant::linearize`].
+    fn linearize_affine(&self, p: &[Affine]) -> Option<AffineModel> {
         use idx::*;
         if p.len() != HYDRAULIC_PARAMS.len() {
             return None;
         }
         let (m1, m2, i2, l, g, b) = (p[M1], p[M2], p[I2], p[L], p[G], p[B]);
         let (ap, vt, kq, cleak, kc, beta) = (p[AP], p[VT], p[KQ], p[CLEAK], p[KC], p[BETA]);
-        let four = Interval::point(4.0);
         let j = i2 + l.sqr() * m2;
         let d = m1 * j + i2 * m2;
         let a1 = -(b * j / d);
@@ -285,11 +287,11 @@ impl Plant for HydraulicPendulum {
         let a4 = -(b * l * m2 / d);
         let a5 = g * l * m2 * (m1 + m2) / d;
         let a6 = l * m2 * ap / d;
-        let a7 = -(four * ap * beta / vt);
-        let a8 = -(four * (cleak + kc) * beta / vt);
-        let b1 = four * kq * beta / vt;
-        let (z, one) = (Interval::ZERO, Interval::ONE);
-        Some(IntervalModel {
+        let a7 = -(ap * beta / vt * 4.0);
+        let a8 = -((cleak + kc) * beta / vt * 4.0);
+        let b1 = kq * beta / vt * 4.0;
+        let (z, one) = (Affine::constant(0.0), Affine::constant(1.0));
+        Some(AffineModel {
             n: 4,
             a: vec![
                 a1, a2, z, a3, //

@@ -20,6 +20,8 @@ pub mod stream {
     pub const BOX_SAMPLES: u64 = 3;
     pub const MONTE_CARLO: u64 = 4;
     pub const MODIFIED_BOUNDS: u64 = 5;
+    /// The worst-case search over Q (`worstcase`).
+    pub const WORST_CASE: u64 = 6;
 }
 
 /// A ChaCha generator for one (seed, stream, index) triple: reproducible whatever the thread

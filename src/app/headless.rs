@@ -1,0 +1,115 @@
+//! `hipso render`: the window's own UI and panels, rendered off-screen through wgpu to PNG.
+//! Deterministic: jobs run synchronously, the simulation time per frame is fixed, no MSAA.
+
+use super::ui::app_ui;
+use super::{Execution, HipsoApp, View};
+use crate::core::config::Config;
+use crate::render::bridge::{egui_renderer, render_offscreen};
+use crate::render::gpu::OFFSCREEN_FORMAT;
+use crate::render::{Gpu, RenderError};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Simulated seconds between animation frames.
+pub const FRAME_DT: f64 = 1.0 / 30.0;
+
+#[derive(Debug, thiserror::Error)]
+pub enum AppError {
+    #[error(transparent)]
+    Core(#[from] crate::core::error::HipsoError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+}
+
+/// A fixed look, so snapshots do not depend on the desktop's theme.
+pub fn setup_context(ctx: &egui::Context) {
+    ctx.set_theme(egui::Theme::Dark);
+    ctx.set_pixels_per_point(1.0);
+}
+
+/// The raw input of a frame of `size` at `time` with no events.
+pub fn raw_input(size: [u32; 2], time: f64) -> egui::RawInput {
+    egui::RawInput {
+        screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(size[0] as f32, size[1] as f32))),
+        time: Some(time),
+        predicted_dt: FRAME_DT as f32,
+        ..Default::default()
+    }
+}
+
+/// A headless app on the given configuration, with the design and the views computed.
+pub fn headless_app(config: Config, view: View) -> Result<HipsoApp, AppError> {
+    let mut app = HipsoApp::new(config, Execution::Blocking)?;
+    app.view = view;
+    app.animation.playing = false;
+    Ok(app)
+}
+
+/// Put the app at frame `k`: the animation time and the swarm iteration it shows.
+pub fn set_frame(app: &mut HipsoApp, k: usize) {
+    app.animation.time = k as f64 * FRAME_DT;
+    let n = app.swarm.history.len();
+    if n > 0 {
+        // Frame 0 shows the final iteration when rendering one frame, else step through.
+        app.swarm.iteration = k.min(n - 1);
+    }
+    app.request_heatmap();
+}
+
+pub struct Renderer {
+    pub gpu: Gpu,
+    egui: egui_wgpu::Renderer,
+    ctx: egui::Context,
+}
+
+impl Renderer {
+    pub fn new() -> Result<Self, AppError> {
+        let gpu = Gpu::headless()?;
+        let egui = egui_renderer(&gpu.device, OFFSCREEN_FORMAT);
+        let ctx = egui::Context::default();
+        setup_context(&ctx);
+        Ok(Renderer { gpu, egui, ctx })
+    }
+
+    /// One frame of the app's UI. The UI runs twice, so layouts that size themselves from the
+    /// previous pass settle; both passes' texture updates are applied.
+    pub fn frame(&mut self, app: &mut HipsoApp, size: [u32; 2], time: f64) -> Result<image::RgbaImage, AppError> {
+        app.adapter = self.gpu.describe();
+        let mut first = self.ctx.run_ui(raw_input(size, time), |ui| app_ui(app, ui));
+        let mut out = self.ctx.run_ui(raw_input(size, time), |ui| app_ui(app, ui));
+        let mut deltas = std::mem::take(&mut first.textures_delta);
+        deltas.append(std::mem::take(&mut out.textures_delta));
+        out.textures_delta = deltas;
+        Ok(render_offscreen(&self.gpu, &mut self.egui, &self.ctx, out, size)?)
+    }
+}
+
+pub struct RenderReport {
+    pub adapter: String,
+    pub files: Vec<PathBuf>,
+    pub ms_per_frame: f64,
+}
+
+/// Render `frames` frames of `view` into `out`.
+pub fn render_to_dir(config: Config, view: View, frames: usize, size: [u32; 2], out: &Path) -> Result<RenderReport, AppError> {
+    std::fs::create_dir_all(out).map_err(|e| RenderError::Write { path: out.display().to_string(), reason: e.to_string() })?;
+    let mut r = Renderer::new()?;
+    let mut app = headless_app(config, view)?;
+    let mut files = Vec::new();
+    let mut total = 0.0;
+    for k in 0..frames {
+        if frames == 1 {
+            set_frame(&mut app, usize::MAX);
+            app.animation.time = 2.0;
+        } else {
+            set_frame(&mut app, k);
+        }
+        let start = Instant::now();
+        let img = r.frame(&mut app, size, k as f64 * FRAME_DT)?;
+        total += start.elapsed().as_secs_f64();
+        let path = out.join(if frames == 1 { format!("{}.png", view.name()) } else { format!("{}-{k:04}.png", view.name()) });
+        img.save(&path).map_err(|e| RenderError::Write { path: path.display().to_string(), reason: e.to_string() })?;
+        files.push(path);
+    }
+    Ok(RenderReport { adapter: r.gpu.describe(), files, ms_per_frame: 1e3 * total / frames.max(1) as f64 })
+}

@@ -1,0 +1,165 @@
+//! `hipso compare`: the comparison study of Section 6 (Tables 2–4). Designs the five
+//! controllers at nominal ([`crate::core::compare::design_all`]), draws the Monte Carlo points
+//! once per variation and runs every controller on them.
+
+use super::output::{num, print_json};
+use super::{
+    CliResult, Common, Gains, SamplingArg, gains_or_paper, load_config, parse_gains,
+    parse_non_negative, progress_bar,
+};
+use crate::core::compare::{ControllerSummary, VariationTable, design_all, run_study};
+use crate::core::montecarlo::{MonteCarloOverrides, MonteCarloSettings};
+use crate::core::problem::Problem;
+use clap::Args;
+use serde_json::{Value, json};
+
+#[derive(Args, Debug, Clone)]
+pub struct CompareArgs {
+    #[command(flatten)]
+    pub common: Common,
+    /// Variations in percent, comma-separated (default: compare.variations, 5,20,100).
+    #[arg(long, value_delimiter = ',', value_parser = parse_non_negative, allow_hyphen_values = true)]
+    pub variation: Option<Vec<f64>>,
+    /// Draws per variation (the same draws for every controller).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub runs: Option<u64>,
+    #[arg(long, value_enum)]
+    pub sampling: Option<SamplingArg>,
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Settling band as a fraction of the peak (default montecarlo.settling_band).
+    #[arg(long)]
+    pub band: Option<f64>,
+    /// Simulated time, seconds (default montecarlo.horizon).
+    #[arg(long)]
+    pub horizon: Option<f64>,
+    /// Gains of the proposed controller in the configured realization (default: the paper's).
+    #[arg(long, value_parser = parse_gains, allow_hyphen_values = true)]
+    pub gains: Option<Gains>,
+}
+
+fn row_json(r: &ControllerSummary) -> Value {
+    let a = &r.average;
+    json!({
+        "controller": r.controller.id(),
+        "variation": r.variation,
+        "runs": r.runs,
+        "unstable_runs": r.unstable_runs,
+        "steady_state_error": num(a.steady_state_error),
+        "time_to_peak": num(a.time_to_peak),
+        "settling_time": num(a.settling_time),
+        "rise_time": num(a.rise_time),
+        "mean_ise": num(a.ise),
+    })
+}
+
+/// One table in the layout of Tables 2–4, plus the unstable count and the mean ISE.
+pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings) -> String {
+    let mut s = format!(
+        "Comparison study for {} % variation ({:?} sampling, {} runs, seed {}, horizon {} s, \
+         settling band {} % of the peak)\n",
+        t.variation,
+        mc.sampling,
+        t.runs,
+        mc.seed,
+        mc.horizon,
+        mc.settling_band * 100.0
+    );
+    s.push_str(&format!(
+        "  {:<38} {:>12} {:>10} {:>10} {:>10} {:>9} {:>11}\n",
+        "Methodology",
+        "SS err (rad)",
+        "Peak t (s)",
+        "Settle (s)",
+        "Rise (s)",
+        "Unstable",
+        "Mean ISE"
+    ));
+    for r in &t.rows {
+        let a = &r.average;
+        s.push_str(&format!(
+            "  {:<38} {:>12.3e} {:>10.4} {:>10.4} {:>10.4} {:>9} {:>11.4e}\n",
+            r.controller.title(),
+            a.steady_state_error,
+            a.time_to_peak,
+            a.settling_time,
+            a.rise_time,
+            format!("{}/{}", r.unstable_runs, r.runs),
+            a.ise
+        ));
+        if !r.robust() {
+            s.push_str(&format!(
+                "  {:<38} not robust ({} of {} unstable); metrics over the {} stable runs\n",
+                "",
+                r.unstable_runs,
+                r.runs,
+                r.runs - r.unstable_runs
+            ));
+        }
+    }
+    s
+}
+
+pub fn run(args: &CompareArgs) -> CliResult<()> {
+    let cfg = load_config(&args.common.config)?;
+    let problem = Problem::new(cfg)?;
+    let f = gains_or_paper(&problem, &args.gains)?;
+    let mut settings = problem.config.compare.clone();
+    if let Some(v) = &args.variation {
+        settings.variations = v.clone();
+    }
+    settings.validate()?;
+    let mc =
+        MonteCarloSettings::from_config(&problem.config).with_overrides(&MonteCarloOverrides {
+            runs: args.runs.map(|r| r as usize),
+            sampling: args.sampling.map(Into::into),
+            horizon: args.horizon,
+            settling_band: args.band,
+            seed: args.seed,
+            nonlinear: Some(false),
+            ..Default::default()
+        });
+    mc.validate()?;
+    let controllers = design_all(&problem, &settings, &f)?;
+    let total = (settings.variations.len() * controllers.len() * mc.runs) as u64;
+    let pb = progress_bar(total, "compare");
+    let offset = std::sync::atomic::AtomicUsize::new(0);
+    let progress = |done: usize| {
+        pb.set_position((offset.load(std::sync::atomic::Ordering::Relaxed) + done) as u64)
+    };
+    let mut tables = Vec::with_capacity(settings.variations.len());
+    for &v in &settings.variations {
+        let t = run_study(&problem, &controllers, &mc, &[v], Some(&progress));
+        offset.fetch_add(
+            controllers.len() * mc.runs,
+            std::sync::atomic::Ordering::Relaxed,
+        );
+        match t {
+            Ok(mut t) => tables.append(&mut t),
+            Err(e) => {
+                pb.finish_and_clear();
+                return Err(e.into());
+            }
+        }
+    }
+    pb.finish_and_clear();
+    if args.common.json {
+        let rows: Vec<Value> = tables
+            .iter()
+            .flat_map(|t| t.rows.iter().map(row_json))
+            .collect();
+        return print_json(&Value::Array(rows));
+    }
+    println!(
+        "hipso compare — every controller designed at nominal, tested unchanged on the same \
+         seeded draws (linear plant)"
+    );
+    for c in &controllers {
+        println!("  {}", c.summary());
+    }
+    for t in &tables {
+        println!();
+        print!("{}", format_table(t, &mc));
+    }
+    Ok(())
+}

@@ -1,0 +1,117 @@
+//! The one bridge between egui and our renderer: a paint callback that prepares and draws a
+//! panel through the [`PanelRenderer`] stored in egui-wgpu's callback resources, and the
+//! function that renders a whole egui frame into a texture view (window or off-screen).
+
+use super::gpu::{Gpu, Offscreen, RenderError};
+use super::panel::PanelRenderer;
+use super::scene::Scene;
+use std::sync::Arc;
+
+/// Draws `scene` as panel `id` inside an egui rect.
+pub struct PanelCallback {
+    pub id: u64,
+    pub scene: Arc<Scene>,
+    /// Size of the panel's rect in points.
+    pub size_points: [f32; 2],
+}
+
+impl egui_wgpu::CallbackTrait for PanelCallback {
+    fn prepare(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        screen: &egui_wgpu::ScreenDescriptor,
+        _encoder: &mut wgpu::CommandEncoder,
+        resources: &mut egui_wgpu::CallbackResources,
+    ) -> Vec<wgpu::CommandBuffer> {
+        if let Some(r) = resources.get_mut::<PanelRenderer>() {
+            let ppp = screen.pixels_per_point;
+            r.prepare(device, queue, self.id, &self.scene, [self.size_points[0] * ppp, self.size_points[1] * ppp]);
+        }
+        Vec::new()
+    }
+
+    fn paint(
+        &self,
+        _info: egui::PaintCallbackInfo,
+        pass: &mut wgpu::RenderPass<'static>,
+        resources: &egui_wgpu::CallbackResources,
+    ) {
+        // Missing resources means setup failed earlier and was reported there; draw nothing.
+        if let Some(r) = resources.get::<PanelRenderer>() {
+            r.paint(pass, self.id);
+        }
+    }
+}
+
+/// An egui paint callback shape for a panel.
+pub fn panel_shape(rect: egui::Rect, id: u64, scene: Arc<Scene>) -> egui::Shape {
+    egui::Shape::Callback(egui_wgpu::Callback::new_paint_callback(
+        rect,
+        PanelCallback { id, scene, size_points: [rect.width(), rect.height()] },
+    ))
+}
+
+/// An egui renderer for `format` with our panel renderer registered in its resources.
+pub fn egui_renderer(device: &wgpu::Device, format: wgpu::TextureFormat) -> egui_wgpu::Renderer {
+    let mut r = egui_wgpu::Renderer::new(device, format, egui_wgpu::RendererOptions::PREDICTABLE);
+    r.callback_resources.insert(PanelRenderer::new(device, format));
+    r
+}
+
+/// Upload egui's texture changes (always drained, or a debug build panics), tessellate and
+/// draw a frame into `view`.
+pub fn paint_frame(
+    gpu: &Gpu,
+    renderer: &mut egui_wgpu::Renderer,
+    ctx: &egui::Context,
+    output: egui::FullOutput,
+    size_px: [u32; 2],
+    view: &wgpu::TextureView,
+) {
+    let egui::FullOutput { mut textures_delta, shapes, pixels_per_point, .. } = output;
+    for (id, deltas) in textures_delta.set.drain() {
+        for delta in &deltas {
+            renderer.update_texture(&gpu.device, &gpu.queue, id, delta);
+        }
+    }
+    let jobs = ctx.tessellate(shapes, pixels_per_point);
+    let screen = egui_wgpu::ScreenDescriptor { size_in_pixels: size_px, pixels_per_point };
+    let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("egui frame") });
+    let extra = renderer.update_buffers(&gpu.device, &gpu.queue, &mut enc, &jobs, &screen);
+    {
+        let mut pass = enc
+            .begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("egui frame"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.08, g: 0.08, b: 0.09, a: 1.0 }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                    depth_slice: None,
+                })],
+                ..Default::default()
+            })
+            .forget_lifetime();
+        renderer.render(&mut pass, &jobs, &screen);
+    }
+    gpu.queue.submit(extra.into_iter().chain(std::iter::once(enc.finish())));
+    for id in textures_delta.free.drain() {
+        renderer.free_texture(&id);
+    }
+}
+
+/// A whole egui frame rendered off-screen and read back.
+pub fn render_offscreen(
+    gpu: &Gpu,
+    renderer: &mut egui_wgpu::Renderer,
+    ctx: &egui::Context,
+    output: egui::FullOutput,
+    size_px: [u32; 2],
+) -> Result<image::RgbaImage, RenderError> {
+    let target = Offscreen::new(gpu, size_px[0], size_px[1]);
+    paint_frame(gpu, renderer, ctx, output, size_px, &target.view);
+    target.read(gpu)
+}

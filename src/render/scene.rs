@@ -1,0 +1,77 @@
+//! What a panel draws, as plain data: a data-space view rectangle, a list of instanced
+//! primitives and an optional heat map. Built by the app, consumed by [`super::panel`]; nothing
+//! here touches the GPU, so scenes can be built (and tested) anywhere.
+
+use bytemuck::{Pod, Zeroable};
+use std::sync::Arc;
+
+/// One instance of `shaders/prims.wgsl`. Layout matches the shader's `Instance`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct Prim {
+    pub a: [f32; 2],
+    pub b: [f32; 2],
+    pub color: [f32; 4],
+    /// kind (0 rect, 1 segment, 2 disc, 3 ring), width px, radius px, unused.
+    pub params: [f32; 4],
+}
+
+pub type Rgba = [f32; 4];
+
+impl Prim {
+    pub fn rect(a: [f32; 2], b: [f32; 2], color: Rgba) -> Self {
+        Prim { a, b, color, params: [0.0, 0.0, 0.0, 0.0] }
+    }
+    pub fn segment(a: [f32; 2], b: [f32; 2], width_px: f32, color: Rgba) -> Self {
+        Prim { a, b, color, params: [1.0, width_px, 0.0, 0.0] }
+    }
+    pub fn disc(c: [f32; 2], radius_px: f32, color: Rgba) -> Self {
+        Prim { a: c, b: c, color, params: [2.0, 0.0, radius_px, 0.0] }
+    }
+    pub fn ring(c: [f32; 2], radius_px: f32, color: Rgba) -> Self {
+        Prim { a: c, b: c, color, params: [3.0, 0.0, radius_px, 0.0] }
+    }
+}
+
+/// A cost surface: `values` row-major from the bottom row (y0) up, each in [0, 1], or
+/// negative for an unstable loop.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Heatmap {
+    pub width: u32,
+    pub height: u32,
+    pub values: Vec<f32>,
+    /// Data rectangle covered: x0, x1, y0, y1.
+    pub extent: [f32; 4],
+    /// Bumped whenever `values` change, so the GPU copy is refreshed only then.
+    pub version: u64,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct Scene {
+    /// Data rectangle mapped onto the panel: x0, x1, y0, y1.
+    pub view: [f32; 4],
+    pub heatmap: Option<Arc<Heatmap>>,
+    pub prims: Vec<Prim>,
+}
+
+impl Scene {
+    pub fn new(view: [f32; 4]) -> Self {
+        Scene { view, heatmap: None, prims: Vec::new() }
+    }
+    pub fn push(&mut self, p: Prim) {
+        self.prims.push(p);
+    }
+    /// A polyline as segments.
+    pub fn polyline(&mut self, pts: &[[f32; 2]], width_px: f32, color: Rgba) {
+        for w in pts.windows(2) {
+            if w[0].iter().chain(w[1].iter()).all(|v| v.is_finite()) {
+                self.prims.push(Prim::segment(w[0], w[1], width_px, color));
+            }
+        }
+    }
+    /// A rectangle outline as four segments.
+    pub fn outline(&mut self, a: [f32; 2], b: [f32; 2], width_px: f32, color: Rgba) {
+        let c = [[a[0], a[1]], [b[0], a[1]], [b[0], b[1]], [a[0], b[1]], [a[0], a[1]]];
+        self.polyline(&c, width_px, color);
+    }
+}

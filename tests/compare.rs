@@ -1,0 +1,447 @@
+//! The comparison study (Section 6, Tables 2–4): the Riccati, LMI and QP designs, their
+//! equations and inequalities, infeasibility, nominal stability, and the study's draws.
+
+use hipso::core::compare::hinf::HinfController;
+use hipso::core::compare::lmi::{LmiController, LmiVertices, vertex_models};
+use hipso::core::compare::mpc::{Mpc, discretize};
+use hipso::core::compare::pi::{PiController, exact_ise};
+use hipso::core::compare::proposed::{PAPER_GAINS_PRINTED, Proposed};
+use hipso::core::compare::riccati::{care_general, care_residual, dare, dare_residual, lqr};
+use hipso::core::compare::{
+    CompareSettings, Controller, ControllerKind, Law, SampledLaw, augment_integrator, design_all,
+    nominal_model, run_points, run_variation, simulate,
+};
+use hipso::core::config::{Config, Sampling};
+use hipso::core::error::HipsoError;
+use hipso::core::montecarlo::{MonteCarloSettings, draw_points};
+use hipso::core::problem::Problem;
+use hipso::core::sim::{SimSettings, simulate_linear};
+use nalgebra::DMatrix;
+
+fn problem() -> Problem {
+    Problem::new(Config::paper()).unwrap()
+}
+
+fn short_mc(pb: &Problem, runs: usize, variation: f64) -> MonteCarloSettings {
+    let mut s = MonteCarloSettings::from_config(&pb.config);
+    s.runs = runs;
+    s.variation = variation;
+    s.sampling = Sampling::Paper;
+    s.horizon = 6.0;
+    s.dt = 0.01;
+    s.seed = 11;
+    s
+}
+
+#[test]
+fn care_matches_closed_form_and_independent_solver() {
+    // Double integrator, Q = I, R = 1: X = [[√3, 1], [1, √3]] (textbook closed form).
+    let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]);
+    let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+    let (x, k) = lqr(&a, &b, &DMatrix::identity(2, 2), &DMatrix::identity(1, 1)).unwrap();
+    let s3 = 3f64.sqrt();
+    let exact = DMatrix::from_row_slice(2, 2, &[s3, 1.0, 1.0, s3]);
+    assert!((&x - &exact).norm() < 1e-12, "{x}");
+    assert!((k[(0, 0)] + 1.0).abs() < 1e-12 && (k[(0, 1)] + s3).abs() < 1e-12);
+    // An unstable third-order system against SciPy's solve_continuous_are (Schur method).
+    let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -2.0, -3.0, 1.5]);
+    let b = DMatrix::from_row_slice(3, 1, &[0.0, 0.5, 1.0]);
+    let q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![2.0, 1.0, 0.5]));
+    let r = DMatrix::from_element(1, 1, 0.25);
+    let (x, _) = lqr(&a, &b, &q, &r).unwrap();
+    let scipy = DMatrix::from_row_slice(
+        3,
+        3,
+        &[
+            4.251347751204679,
+            4.049552736971693,
+            -0.8590103679666127,
+            4.049552736971693,
+            7.885567633115924,
+            -1.7344984866205704,
+            -0.8590103679666127,
+            -1.7344984866205704,
+            1.0213133042409956,
+        ],
+    );
+    assert!((&x - &scipy).norm() < 1e-10 * scipy.norm(), "{x}");
+    let g = &b * b.transpose() / 0.25;
+    assert!(care_residual(&a, &g, &q, &x) < 1e-14);
+}
+
+#[test]
+fn dare_matches_independent_solver() {
+    let a = DMatrix::from_row_slice(3, 3, &[1.1, 0.2, 0.0, 0.0, 0.9, 0.3, 0.1, 0.0, 1.05]);
+    let b = DMatrix::from_row_slice(3, 1, &[0.0, 0.1, 0.5]);
+    let q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![2.0, 1.0, 0.5]));
+    let r = DMatrix::from_element(1, 1, 0.25);
+    let x = dare(&a, &b, &q, &r).unwrap();
+    let scipy = DMatrix::from_row_slice(
+        3,
+        3,
+        &[
+            30.241917518261275,
+            12.897655584372696,
+            2.4185837397735446,
+            12.897655584372696,
+            9.218660799798021,
+            1.8308549675207677,
+            2.4185837397735446,
+            1.8308549675207677,
+            1.5348777445792745,
+        ],
+    );
+    assert!((&x - &scipy).norm() < 1e-10 * scipy.norm(), "{x}");
+    assert!(dare_residual(&a, &b, &q, &r, &x) < 1e-13);
+}
+
+#[test]
+fn care_without_stabilising_solution_is_an_error() {
+    // An unstable mode that B cannot reach: no stabilising solution exists.
+    let a = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]);
+    let g = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 1.0]);
+    let q = DMatrix::identity(2, 2);
+    assert!(care_general(&a, &g, &q).is_err());
+}
+
+#[test]
+fn hinf_gamma_is_the_bisected_optimum_and_is_achieved() {
+    let pb = problem();
+    let h = HinfController::design(&pb, &CompareSettings::default()).unwrap();
+    eprintln!("{}", h.summary());
+    let hp = &h.problem;
+    // The Riccati equation at the design γ holds to tolerance, with X ⪰ 0.
+    let res = care_residual(&hp.a, &hp.quadratic_term(h.gamma), &hp.q, &h.x);
+    assert!(res < 1e-10, "residual {res:.3e}");
+    assert!(h.x.clone().symmetric_eigen().eigenvalues.min() > -1e-9 * h.x.norm());
+    // Just below γ_min there is no stabilising solution, just above there is.
+    assert!(hp.riccati(h.gamma_min * (1.0 - 1e-4)).is_none());
+    assert!(hp.riccati(h.gamma_min * (1.0 + 1e-4)).is_some());
+    // The loop's measured ‖T_zw‖∞ lies between the optimum and the design level.
+    assert!(
+        h.achieved <= h.gamma * (1.0 + 1e-9),
+        "{} > {}",
+        h.achieved,
+        h.gamma
+    );
+    assert!(
+        h.achieved >= h.gamma_min * (1.0 - 1e-3),
+        "{} < {}",
+        h.achieved,
+        h.gamma_min
+    );
+}
+
+fn check_lmi_region(c: &LmiController) {
+    let min_eig = c.min_block_eigenvalue();
+    assert!(min_eig > -1e-7, "an LMI block has eigenvalue {min_eig:.3e}");
+    let k = &c.solution.k;
+    for (a, b) in &c.problem.vertices {
+        for z in (a + b * k).complex_eigenvalues().iter() {
+            assert!(z.re <= -c.problem.alpha + 1e-6, "pole {z} right of -alpha");
+            let dist = (z.re + c.problem.c).hypot(z.im);
+            assert!(dist <= c.problem.rho + 1e-6, "pole {z} outside the disk");
+        }
+    }
+}
+
+#[test]
+fn lmi_solution_satisfies_its_inequalities() {
+    let pb = problem();
+    let c = LmiController::design(&pb, &CompareSettings::default()).unwrap();
+    eprintln!("{}", c.summary());
+    assert_eq!(c.problem.vertices.len(), 1);
+    check_lmi_region(&c);
+}
+
+#[test]
+fn lmi_over_the_box_vertices_holds_at_every_corner() {
+    let pb = problem();
+    let mut s = CompareSettings::default();
+    s.lmi.vertices = LmiVertices::Box;
+    let c = LmiController::design(&pb, &s).unwrap();
+    assert_eq!(c.problem.vertices.len(), 16);
+    check_lmi_region(&c);
+}
+
+#[test]
+fn exact_integrator_lmi_is_reported_infeasible() {
+    // λ = 0: the integrator of ε is uncontrollable (the plant's zero at s = 0), so no
+    // feedback gives it a decay rate.
+    let pb = problem();
+    let s = CompareSettings {
+        leak: 0.0,
+        ..Default::default()
+    };
+    match LmiController::design(&pb, &s) {
+        Err(HipsoError::Infeasible { stage, .. }) => assert_eq!(stage, "LMI"),
+        Err(e) => panic!("expected infeasible, got {e}"),
+        Ok(c) => panic!("an infeasible LMI returned a controller: {}", c.summary()),
+    }
+    // The structural reason: the augmented pair is rank-deficient at s = 0 (PBH test).
+    let (aa, ba) = augment_integrator(&nominal_model(&pb), 0.0);
+    let mut pbh = DMatrix::zeros(5, 6);
+    pbh.view_mut((0, 0), (5, 5)).copy_from(&(-&aa));
+    pbh.view_mut((0, 5), (5, 1)).copy_from(&ba);
+    let sv = pbh.svd(false, false).singular_values;
+    assert!(sv.min() < 1e-9 * sv.max(), "{sv}");
+}
+
+#[test]
+fn disjoint_pole_region_is_reported_infeasible() {
+    let pb = problem();
+    let mut s = CompareSettings::default();
+    s.lmi.decay_rate = 10.0;
+    s.lmi.disk_center = 0.0;
+    s.lmi.disk_radius = 5.0;
+    assert!(matches!(
+        LmiController::design(&pb, &s),
+        Err(HipsoError::Infeasible { .. })
+    ));
+}
+
+#[test]
+fn every_design_is_stable_at_nominal() {
+    let pb = problem();
+    let ctrls = design_all(&pb, &CompareSettings::default(), &PAPER_GAINS_PRINTED).unwrap();
+    let kinds: Vec<ControllerKind> = ctrls.iter().map(|c| c.kind()).collect();
+    assert_eq!(kinds, ControllerKind::ALL);
+    let sim = SimSettings {
+        horizon: 30.0,
+        dt: 0.01,
+        initial_angle_rad: 0.0,
+        nonlinear: false,
+    };
+    let p = pb.qbox.nominal.clone();
+    for c in &ctrls {
+        let run = simulate(&pb, &p, c.as_ref(), &sim).unwrap();
+        eprintln!("{:?}: max growth {:.4}", c.kind(), run.max_growth);
+        assert!(
+            run.stable && run.max_growth < 0.0,
+            "{:?} unstable at nominal",
+            c.kind()
+        );
+        assert_eq!(run.trajectory.len(), 3001);
+        // It tracks: the output moves and comes back.
+        let y = run.trajectory.output();
+        let peak = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(peak > 0.01, "{:?} does not respond", c.kind());
+        assert!(
+            y.last().unwrap().abs() < 0.1 * peak,
+            "{:?} did not settle",
+            c.kind()
+        );
+    }
+}
+
+#[test]
+fn mpc_unconstrained_law_is_schur_stable_at_nominal() {
+    let pb = problem();
+    let s = CompareSettings::default();
+    let m = Mpc::design(&pb, &s).unwrap();
+    let (kx, _) = m.unconstrained_gain();
+    let (ad, bd) = discretize(&nominal_model(&pb), m.period()).unwrap();
+    let acl = &ad + &bd * DMatrix::from_row_slice(1, kx.len(), &kx);
+    let rho = acl
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| z.norm())
+        .fold(0.0, f64::max);
+    assert!(rho < 1.0, "spectral radius {rho}");
+}
+
+#[test]
+fn proposed_controller_reproduces_the_engine_simulation() {
+    let pb = problem();
+    let prop = Proposed::new(&pb, &PAPER_GAINS_PRINTED).unwrap();
+    let p = pb.qbox.nominal.clone();
+    let sim = SimSettings {
+        horizon: 5.0,
+        dt: 0.01,
+        initial_angle_rad: 0.0,
+        nonlinear: false,
+    };
+    let ours = simulate(&pb, &p, &prop, &sim).unwrap().trajectory;
+    let x0 = vec![0.0; 4];
+    let engine = simulate_linear(&pb, &p, &PAPER_GAINS_PRINTED, &x0, 5.0, 0.01).unwrap();
+    assert_eq!(ours.len(), engine.len());
+    let scale = engine.error.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for (a, b) in ours.error.iter().zip(&engine.error) {
+        assert!((a - b).abs() < 1e-9 * scale, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn exact_ise_agrees_with_the_sampled_one() {
+    let pb = problem();
+    let model = nominal_model(&pb);
+    let pi = PiController::design(&pb, &CompareSettings::default()).unwrap();
+    let exact = exact_ise(&pb, &model, &pi.ss).unwrap();
+    assert!((exact - pi.ise).abs() <= 1e-12 * exact);
+    let sim = SimSettings {
+        horizon: 60.0,
+        dt: 1e-3,
+        initial_angle_rad: 0.0,
+        nonlinear: false,
+    };
+    let traj = simulate(&pb, &pb.qbox.nominal, &pi, &sim)
+        .unwrap()
+        .trajectory;
+    let m = hipso::core::metrics::StepMetrics::from_trajectory(&traj, 0.02).unwrap();
+    assert!((m.ise - exact).abs() < 1e-4 * exact, "{} vs {exact}", m.ise);
+    let Law::Continuous(_) = pi.law() else {
+        panic!("the PI is continuous")
+    };
+}
+
+#[test]
+fn every_controller_sees_the_same_draws() {
+    let pb = problem();
+    let ctrls = design_all(&pb, &CompareSettings::default(), &PAPER_GAINS_PRINTED).unwrap();
+    let mc = short_mc(&pb, 3, 100.0);
+    let qs = draw_points(&pb, &mc);
+    let out = run_points(&pb, &ctrls, &qs, &mc, None).unwrap();
+    assert_eq!(out.len(), 5);
+    for runs in &out {
+        let got: Vec<&Vec<f64>> = runs.iter().map(|r| &r.q).collect();
+        let want: Vec<&Vec<f64>> = qs.iter().collect();
+        assert_eq!(got, want);
+    }
+}
+
+#[test]
+fn study_is_identical_with_one_or_two_threads() {
+    let pb = problem();
+    let ctrls = design_all(&pb, &CompareSettings::default(), &PAPER_GAINS_PRINTED).unwrap();
+    let mc = short_mc(&pb, 3, 20.0);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| run_variation(&pb, &ctrls, &mc, None).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.rows.len(), 5);
+    for (ra, rb) in a.rows.iter().zip(&b.rows) {
+        assert_eq!(ra.unstable_runs, rb.unstable_runs);
+        let (x, y) = (&ra.average, &rb.average);
+        for (u, v) in [
+            (x.steady_state_error, y.steady_state_error),
+            (x.time_to_peak, y.time_to_peak),
+            (x.settling_time, y.settling_time),
+            (x.rise_time, y.rise_time),
+            (x.ise, y.ise),
+        ] {
+            assert_eq!(u.to_bits(), v.to_bits());
+        }
+    }
+}
+
+#[test]
+fn unstable_runs_are_counted_not_averaged() {
+    // An input limit far below what the unstable pendulum needs: the MPC loop saturates and
+    // diverges. Such runs must be counted as unstable, and kept out of the averages.
+    let pb = problem();
+    let mut s = CompareSettings::default();
+    s.mpc.input_limit = 1e-5;
+    let ctrls: Vec<Box<dyn Controller>> = vec![
+        Box::new(Proposed::new(&pb, &PAPER_GAINS_PRINTED).unwrap()),
+        Box::new(Mpc::design(&pb, &s).unwrap()),
+    ];
+    let mut mc = short_mc(&pb, 2, 5.0);
+    mc.horizon = 15.0;
+    mc.initial_angle_deg = 2.0;
+    let t = run_variation(&pb, &ctrls, &mc, None).unwrap();
+    assert_eq!(t.rows[0].unstable_runs, 0);
+    assert_eq!(t.rows[1].unstable_runs, 2, "{:?}", t.rows[1]);
+    assert!(!t.rows[1].robust());
+    assert!(t.rows[1].average.time_to_peak.is_nan());
+}
+
+#[test]
+fn vertex_models_are_the_corners_of_q() {
+    let pb = problem();
+    let v = vertex_models(&pb, LmiVertices::Box);
+    assert_eq!(v.len(), 16);
+    let b1: Vec<f64> = v.iter().map(|m| m.b[3]).collect();
+    let lo = b1.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = b1.iter().cloned().fold(0.0, f64::max);
+    // b1 = 4 Kq β / Vt over Kq ∈ [1.02, 1.76], β ∈ [550e6, 895e6].
+    assert!((lo - 4.0 * 1.02 * 550e6 / 0.468).abs() < 1e-6 * lo);
+    assert!((hi - 4.0 * 1.76 * 895e6 / 0.468).abs() < 1e-6 * hi);
+}
+
+#[test]
+fn embedded_compare_section_matches_the_defaults() {
+    assert_eq!(Config::paper().compare, CompareSettings::default());
+    let bad = Config::from_toml_str("[compare.mpc]\nhorizon = 0\n", "t");
+    assert!(matches!(bad, Err(e) if e.is_bad_input()));
+    let bad = Config::from_toml_str("[compare]\nbogus = 1\n", "t");
+    assert!(bad.is_err());
+}
+
+#[test]
+fn cli_compare_json_has_one_row_per_controller_and_variation() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_hipso"))
+        .args([
+            "compare",
+            "--runs",
+            "2",
+            "--variation",
+            "5,100",
+            "--horizon",
+            "4",
+            "--seed",
+            "3",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = v.as_array().unwrap();
+    assert_eq!(rows.len(), 10);
+    let ids: Vec<&str> = rows[..5]
+        .iter()
+        .map(|r| r["controller"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, ["proposed", "pi", "mpc", "hinf", "lmi"]);
+    for r in rows {
+        for key in [
+            "variation",
+            "unstable_runs",
+            "steady_state_error",
+            "time_to_peak",
+            "settling_time",
+            "rise_time",
+            "mean_ise",
+        ] {
+            assert!(r.get(key).is_some(), "missing {key} in {r}");
+        }
+    }
+    assert_eq!(rows[0]["variation"], 5.0);
+    assert_eq!(rows[9]["variation"], 100.0);
+}
+
+#[test]
+fn cli_compare_rejects_bad_input_with_exit_code_2() {
+    for args in [
+        vec!["compare", "--variation", "abc"],
+        vec!["compare", "--runs", "0"],
+        vec!["compare", "--sampling", "bogus"],
+        vec!["compare", "--band", "2"],
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_hipso"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+}

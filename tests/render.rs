@@ -1,0 +1,120 @@
+//! Screenshot regression tests and shader validation. These need a GPU adapter (lavapipe in
+//! CI); without one they fail with the fix in the message, they are not skipped.
+
+mod common;
+
+use hipso::app::headless::{Renderer, headless_app, set_frame};
+use hipso::app::ui::app_ui;
+use hipso::app::View;
+use hipso::core::config::Config;
+
+const SIZE: [u32; 2] = [960, 600];
+
+fn renderer() -> Renderer {
+    match Renderer::new() {
+        Ok(r) => r,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+#[test]
+fn every_shader_validates() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&dir).expect("shaders/ exists") {
+        let path = entry.expect("dir entry").path();
+        if path.extension().and_then(|e| e.to_str()) != Some("wgsl") {
+            continue;
+        }
+        let src = std::fs::read_to_string(&path).expect("read shader");
+        let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&src)));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+        count += 1;
+    }
+    assert!(count >= 2, "expected the prims and heatmap shaders, found {count}");
+}
+
+#[test]
+fn a_broken_shader_is_caught() {
+    // The validation above must be able to fail.
+    let bad = "@fragment fn fs_main() -> @location(0) vec4<f32> { return vec3<f32>(1.0); }";
+    let module = naga::front::wgsl::parse_str(bad);
+    let invalid = match module {
+        Err(_) => true,
+        Ok(m) => naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all()).validate(&m).is_err(),
+    };
+    assert!(invalid);
+}
+
+#[test]
+fn headless_views_match_their_snapshots() {
+    let mut r = renderer();
+    for view in [View::Animation, View::Swarm, View::Robustness, View::Convergence, View::All] {
+        let mut app = headless_app(Config::paper(), view).expect("app");
+        set_frame(&mut app, usize::MAX);
+        app.animation.time = 2.0;
+        let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
+        assert_eq!(img.dimensions(), (SIZE[0], SIZE[1]));
+        common::check_snapshot(&format!("view-{}", view.name()), &img);
+    }
+}
+
+#[test]
+fn headless_frames_are_deterministic_and_animate() {
+    let mut r = renderer();
+    let mut app = headless_app(Config::paper(), View::Animation).expect("app");
+    set_frame(&mut app, 15);
+    let a = r.frame(&mut app, [480, 320], 0.5).expect("frame");
+    let b = r.frame(&mut app, [480, 320], 0.5).expect("frame");
+    assert_eq!(a.as_raw(), b.as_raw(), "the same frame twice must be byte-identical");
+    set_frame(&mut app, 45);
+    let c = r.frame(&mut app, [480, 320], 1.5).expect("frame");
+    let (differing, _) = common::compare(&a, &c);
+    assert!(differing > 50, "the animation did not move ({differing} pixels changed)");
+}
+
+#[test]
+fn swarm_view_marks_unstable_regions() {
+    // The heat map's unstable hatching is dark red; the paper's box plane (ε2, ε3) has an
+    // unstable strip at small ε2 (see the snapshot). Check it is there, strictly.
+    let mut r = renderer();
+    let mut app = headless_app(Config::paper(), View::Swarm).expect("app");
+    set_frame(&mut app, usize::MAX);
+    let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
+    let hatch = img.pixels().filter(|p| p.0 == [115, 31, 31, 255] || p.0 == [56, 15, 15, 255]).count();
+    assert!(hatch > 1000, "expected hatched unstable cells, found {hatch} pixels");
+}
+
+#[test]
+fn full_window_snapshot_through_kittest() {
+    let r = renderer();
+    let gpu = &r.gpu;
+    let format = hipso::render::gpu::OFFSCREEN_FORMAT;
+    let egui_renderer = hipso::render::bridge::egui_renderer(&gpu.device, format);
+    let state = egui_wgpu::RenderState {
+        adapter: gpu.adapter.clone(),
+        available_adapters: vec![gpu.adapter.clone()],
+        instance: gpu.instance.clone(),
+        device: gpu.device.clone(),
+        queue: gpu.queue.clone(),
+        target_format: format,
+        renderer: std::sync::Arc::new(egui::mutex::RwLock::new(egui_renderer)),
+    };
+    let mut app = headless_app(Config::paper(), View::All).expect("app");
+    set_frame(&mut app, usize::MAX);
+    app.animation.time = 2.0;
+    app.adapter = gpu.describe();
+    let mut harness = egui_kittest::Harness::builder()
+        .with_size(egui::vec2(1024.0, 640.0))
+        .with_theme(egui::Theme::Dark)
+        .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(state))
+        .build_ui_state(|ui, app: &mut hipso::app::HipsoApp| app_ui(app, ui), app);
+    harness.run_steps(2);
+    let options = egui_kittest::SnapshotOptions::new()
+        .threshold(common::KITTEST_THRESHOLD)
+        .max_failed_pixels(common::KITTEST_MAX_FAILED_PIXELS)
+        .output_path(common::snapshot_dir());
+    harness.snapshot_options("window-kittest", &options);
+}
