@@ -27,13 +27,17 @@ fn compute(c: &mut Criterion) {
     };
     let mut g = c.benchmark_group("app_compute");
     g.sample_size(20);
-    g.bench_function("cost_surface_256x256_one_q", |b| b.iter(|| cost_surface(&p, &ctx, black_box(&q), &plane)));
+    g.bench_function("cost_surface_256x256_one_q", |b| {
+        b.iter(|| cost_surface(&p, &ctx, black_box(&q), &plane))
+    });
     let mut s = MonteCarloSettings::from_config(&p.config);
     s.runs = 100;
     s.variation = 20.0;
     s.horizon = 20.0;
     s.dt = 0.02;
-    g.bench_function("robustness_100_draws", |b| b.iter(|| robustness_about(&p, &PAPER_GAINS, black_box(&q), &s).expect("draws")));
+    g.bench_function("robustness_100_draws", |b| {
+        b.iter(|| robustness_about(&p, &PAPER_GAINS, black_box(&q), &s).expect("draws"))
+    });
     g.finish();
 }
 
@@ -44,10 +48,12 @@ fn frames(c: &mut Criterion) {
     };
     let mut g = c.benchmark_group("headless_frame_1280x800");
     g.sample_size(10);
-    for view in [View::Animation, View::Swarm, View::Robustness, View::Convergence, View::All] {
+    for view in View::ALL {
         let mut app = headless_app(Config::paper(), view).expect("app");
         set_frame(&mut app, usize::MAX);
-        g.bench_function(view.name(), |b| b.iter(|| r.frame(&mut app, [1280, 800], 0.0).expect("frame")));
+        g.bench_function(view.name(), |b| {
+            b.iter(|| r.frame(&mut app, [1280, 800], 0.0).expect("frame"))
+        });
     }
     g.finish();
 }

@@ -8,7 +8,10 @@ use std::time::{Duration, Instant};
 fn wait_for(app: &mut HipsoApp, done: impl Fn(&HipsoApp) -> bool) {
     let start = Instant::now();
     while !done(app) {
-        assert!(start.elapsed() < Duration::from_secs(120), "background job did not arrive");
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "background job did not arrive"
+        );
         std::thread::sleep(Duration::from_millis(10));
         app.poll();
     }
@@ -17,7 +20,9 @@ fn wait_for(app: &mut HipsoApp, done: impl Fn(&HipsoApp) -> bool) {
 #[test]
 fn background_jobs_stream_back_to_the_ui() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
-    wait_for(&mut app, |a| a.paper.is_some() && a.robustness.snapshot.is_some() && a.animation.trajectory.is_some());
+    wait_for(&mut app, |a| {
+        a.paper.is_some() && a.robustness.snapshot.is_some() && a.animation.trajectory.is_some()
+    });
     // Every PSO iteration was streamed (initial swarm + 50 iterations).
     assert_eq!(app.swarm.history.len(), 51);
     let snap = app.robustness.snapshot.clone().expect("snapshot");
@@ -27,7 +32,13 @@ fn background_jobs_stream_back_to_the_ui() {
     let before = app.robustness.version;
     app.q[0] = 1.7;
     app.q_changed();
-    wait_for(&mut app, |a| a.robustness.version > before && a.robustness.snapshot.as_ref().is_some_and(|s| s.report.runs[0].q[0] != snap.report.runs[0].q[0]));
+    wait_for(&mut app, |a| {
+        a.robustness.version > before
+            && a.robustness
+                .snapshot
+                .as_ref()
+                .is_some_and(|s| s.report.runs[0].q[0] != snap.report.runs[0].q[0])
+    });
     wait_for(&mut app, |a| a.swarm.heatmap.is_some());
 }
 
@@ -50,7 +61,9 @@ fn design_and_config_files_round_trip() {
     assert_eq!(other.config.pso.particles, 7);
     assert!(other.load_file("/nonexistent/x.toml").is_err());
     std::fs::write(dir.join("bad.toml"), "[pso]\nparticles = 0\n").unwrap();
-    let err = other.load_file(&dir.join("bad.toml").to_string_lossy()).unwrap_err();
+    let err = other
+        .load_file(&dir.join("bad.toml").to_string_lossy())
+        .unwrap_err();
     assert!(err.contains("pso.particles"), "{err}");
     let csv = dir.join("t.csv").to_string_lossy().into_owned();
     app.export_traces(&csv).unwrap();
@@ -66,5 +79,10 @@ fn another_parameter_can_be_made_uncertain() {
     cfg.uncertainty.insert("m2".into(), vec![0.16, 0.24]);
     app.set_config(cfg).unwrap();
     assert_eq!(app.q.len(), 5);
-    assert!(app.robustness.snapshot.as_ref().is_some_and(|s| s.report.runs[0].q.len() == 5));
+    assert!(
+        app.robustness
+            .snapshot
+            .as_ref()
+            .is_some_and(|s| s.report.runs[0].q.len() == 5)
+    );
 }

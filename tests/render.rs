@@ -3,9 +3,9 @@
 
 mod common;
 
+use hipso::app::View;
 use hipso::app::headless::{Renderer, headless_app, set_frame};
 use hipso::app::ui::app_ui;
-use hipso::app::View;
 use hipso::core::config::Config;
 
 const SIZE: [u32; 2] = [960, 600];
@@ -27,13 +27,20 @@ fn every_shader_validates() {
             continue;
         }
         let src = std::fs::read_to_string(&path).expect("read shader");
-        let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&src)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+        let module = naga::front::wgsl::parse_str(&src)
+            .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&src)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
         count += 1;
     }
-    assert!(count >= 2, "expected the prims and heatmap shaders, found {count}");
+    assert!(
+        count >= 2,
+        "expected the prims and heatmap shaders, found {count}"
+    );
 }
 
 #[test]
@@ -43,7 +50,12 @@ fn a_broken_shader_is_caught() {
     let module = naga::front::wgsl::parse_str(bad);
     let invalid = match module {
         Err(_) => true,
-        Ok(m) => naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all()).validate(&m).is_err(),
+        Ok(m) => naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&m)
+        .is_err(),
     };
     assert!(invalid);
 }
@@ -51,7 +63,7 @@ fn a_broken_shader_is_caught() {
 #[test]
 fn headless_views_match_their_snapshots() {
     let mut r = renderer();
-    for view in [View::Animation, View::Swarm, View::Robustness, View::Convergence, View::All] {
+    for view in View::ALL {
         let mut app = headless_app(Config::paper(), view).expect("app");
         set_frame(&mut app, usize::MAX);
         app.animation.time = 2.0;
@@ -68,11 +80,18 @@ fn headless_frames_are_deterministic_and_animate() {
     set_frame(&mut app, 15);
     let a = r.frame(&mut app, [480, 320], 0.5).expect("frame");
     let b = r.frame(&mut app, [480, 320], 0.5).expect("frame");
-    assert_eq!(a.as_raw(), b.as_raw(), "the same frame twice must be byte-identical");
+    assert_eq!(
+        a.as_raw(),
+        b.as_raw(),
+        "the same frame twice must be byte-identical"
+    );
     set_frame(&mut app, 45);
     let c = r.frame(&mut app, [480, 320], 1.5).expect("frame");
     let (differing, _) = common::compare(&a, &c);
-    assert!(differing > 50, "the animation did not move ({differing} pixels changed)");
+    assert!(
+        differing > 50,
+        "the animation did not move ({differing} pixels changed)"
+    );
 }
 
 #[test]
@@ -83,8 +102,14 @@ fn swarm_view_marks_unstable_regions() {
     let mut app = headless_app(Config::paper(), View::Swarm).expect("app");
     set_frame(&mut app, usize::MAX);
     let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
-    let hatch = img.pixels().filter(|p| p.0 == [115, 31, 31, 255] || p.0 == [56, 15, 15, 255]).count();
-    assert!(hatch > 1000, "expected hatched unstable cells, found {hatch} pixels");
+    let hatch = img
+        .pixels()
+        .filter(|p| p.0 == [115, 31, 31, 255] || p.0 == [56, 15, 15, 255])
+        .count();
+    assert!(
+        hatch > 1000,
+        "expected hatched unstable cells, found {hatch} pixels"
+    );
 }
 
 #[test]
@@ -109,7 +134,9 @@ fn full_window_snapshot_through_kittest() {
     let mut harness = egui_kittest::Harness::builder()
         .with_size(egui::vec2(1024.0, 640.0))
         .with_theme(egui::Theme::Dark)
-        .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(state))
+        .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(
+            state,
+        ))
         .build_ui_state(|ui, app: &mut hipso::app::HipsoApp| app_ui(app, ui), app);
     harness.run_steps(2);
     let options = egui_kittest::SnapshotOptions::new()

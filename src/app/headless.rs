@@ -30,7 +30,10 @@ pub fn setup_context(ctx: &egui::Context) {
 /// The raw input of a frame of `size` at `time` with no events.
 pub fn raw_input(size: [u32; 2], time: f64) -> egui::RawInput {
     egui::RawInput {
-        screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(size[0] as f32, size[1] as f32))),
+        screen_rect: Some(egui::Rect::from_min_size(
+            egui::Pos2::ZERO,
+            egui::vec2(size[0] as f32, size[1] as f32),
+        )),
         time: Some(time),
         predicted_dt: FRAME_DT as f32,
         ..Default::default()
@@ -42,6 +45,9 @@ pub fn headless_app(config: Config, view: View) -> Result<HipsoApp, AppError> {
     let mut app = HipsoApp::new(config, Execution::Blocking)?;
     app.view = view;
     app.animation.playing = false;
+    if view == View::Comparison {
+        app.request_comparison();
+    }
     Ok(app)
 }
 
@@ -73,14 +79,25 @@ impl Renderer {
 
     /// One frame of the app's UI. The UI runs twice, so layouts that size themselves from the
     /// previous pass settle; both passes' texture updates are applied.
-    pub fn frame(&mut self, app: &mut HipsoApp, size: [u32; 2], time: f64) -> Result<image::RgbaImage, AppError> {
+    pub fn frame(
+        &mut self,
+        app: &mut HipsoApp,
+        size: [u32; 2],
+        time: f64,
+    ) -> Result<image::RgbaImage, AppError> {
         app.adapter = self.gpu.describe();
         let mut first = self.ctx.run_ui(raw_input(size, time), |ui| app_ui(app, ui));
         let mut out = self.ctx.run_ui(raw_input(size, time), |ui| app_ui(app, ui));
         let mut deltas = std::mem::take(&mut first.textures_delta);
         deltas.append(std::mem::take(&mut out.textures_delta));
         out.textures_delta = deltas;
-        Ok(render_offscreen(&self.gpu, &mut self.egui, &self.ctx, out, size)?)
+        Ok(render_offscreen(
+            &self.gpu,
+            &mut self.egui,
+            &self.ctx,
+            out,
+            size,
+        )?)
     }
 }
 
@@ -91,8 +108,17 @@ pub struct RenderReport {
 }
 
 /// Render `frames` frames of `view` into `out`.
-pub fn render_to_dir(config: Config, view: View, frames: usize, size: [u32; 2], out: &Path) -> Result<RenderReport, AppError> {
-    std::fs::create_dir_all(out).map_err(|e| RenderError::Write { path: out.display().to_string(), reason: e.to_string() })?;
+pub fn render_to_dir(
+    config: Config,
+    view: View,
+    frames: usize,
+    size: [u32; 2],
+    out: &Path,
+) -> Result<RenderReport, AppError> {
+    std::fs::create_dir_all(out).map_err(|e| RenderError::Write {
+        path: out.display().to_string(),
+        reason: e.to_string(),
+    })?;
     let mut r = Renderer::new()?;
     let mut app = headless_app(config, view)?;
     let mut files = Vec::new();
@@ -107,9 +133,20 @@ pub fn render_to_dir(config: Config, view: View, frames: usize, size: [u32; 2], 
         let start = Instant::now();
         let img = r.frame(&mut app, size, k as f64 * FRAME_DT)?;
         total += start.elapsed().as_secs_f64();
-        let path = out.join(if frames == 1 { format!("{}.png", view.name()) } else { format!("{}-{k:04}.png", view.name()) });
-        img.save(&path).map_err(|e| RenderError::Write { path: path.display().to_string(), reason: e.to_string() })?;
+        let path = out.join(if frames == 1 {
+            format!("{}.png", view.name())
+        } else {
+            format!("{}-{k:04}.png", view.name())
+        });
+        img.save(&path).map_err(|e| RenderError::Write {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
         files.push(path);
     }
-    Ok(RenderReport { adapter: r.gpu.describe(), files, ms_per_frame: 1e3 * total / frames.max(1) as f64 })
+    Ok(RenderReport {
+        adapter: r.gpu.describe(),
+        files,
+        ms_per_frame: 1e3 * total / frames.max(1) as f64,
+    })
 }

@@ -38,17 +38,26 @@ pub enum View {
     Swarm,
     Robustness,
     Convergence,
+    Comparison,
     All,
 }
 
 impl View {
-    pub const ALL: [View; 5] = [View::Animation, View::Swarm, View::Robustness, View::Convergence, View::All];
+    pub const ALL: [View; 6] = [
+        View::Animation,
+        View::Swarm,
+        View::Robustness,
+        View::Convergence,
+        View::Comparison,
+        View::All,
+    ];
     pub fn name(&self) -> &'static str {
         match self {
             View::Animation => "animation",
             View::Swarm => "swarm",
             View::Robustness => "robustness",
             View::Convergence => "convergence",
+            View::Comparison => "comparison",
             View::All => "all",
         }
     }
@@ -98,6 +107,15 @@ pub struct RobustnessState {
     pub compute_ms: f64,
 }
 
+pub struct ComparisonState {
+    pub runs: Option<Arc<Vec<(crate::core::compare::ControllerKind, crate::core::compare::ControllerRun)>>>,
+    pub table: Option<Arc<crate::core::compare::VariationTable>>,
+    pub variation: f64,
+    pub version: u64,
+    pub key: Option<(u64, usize)>,
+    pub table_running: bool,
+}
+
 pub struct HipsoApp {
     pub config: Config,
     pub problem: Arc<Problem>,
@@ -115,6 +133,7 @@ pub struct HipsoApp {
     pub animation: AnimationState,
     pub swarm: SwarmState,
     pub robustness: RobustnessState,
+    pub comparison: ComparisonState,
     pub messages: Vec<String>,
     pub frame_ms: f64,
     pub adapter: String,
@@ -142,8 +161,13 @@ struct InFlight {
 impl HipsoApp {
     pub fn new(config: Config, execution: Execution) -> crate::core::error::Result<Self> {
         let problem = Arc::new(Problem::new(config.clone())?);
-        let gains = convert_gains(&PAPER_GAINS, Realization::Printed, problem.realization, &problem.reference)
-            .unwrap_or_else(|_| PAPER_GAINS.to_vec());
+        let gains = convert_gains(
+            &PAPER_GAINS,
+            Realization::Printed,
+            problem.realization,
+            &problem.reference,
+        )
+        .unwrap_or_else(|_| PAPER_GAINS.to_vec());
         let q = problem.qbox.nominal_q();
         let mc = &config.montecarlo;
         let mut app = HipsoApp {
@@ -186,6 +210,7 @@ impl HipsoApp {
                 version: 0,
                 compute_ms: 0.0,
             },
+            comparison: ComparisonState { runs: None, table: None, variation: 20.0, version: 0, key: None, table_running: false },
             messages: Vec::new(),
             frame_ms: 0.0,
             adapter: String::new(),
@@ -229,14 +254,18 @@ impl HipsoApp {
     }
 
     pub fn start_design(&mut self) {
-        self.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.cancel
+            .store(true, std::sync::atomic::Ordering::Relaxed);
         self.cancel = Arc::new(AtomicBool::new(false));
         self.swarm.history.clear();
         self.swarm.iteration = 0;
         self.swarm.heat_key = None;
         self.robust = None;
         self.paper = None;
-        let job = Job::Design { problem: self.problem.clone(), cancel: self.cancel.clone() };
+        let job = Job::Design {
+            problem: self.problem.clone(),
+            cancel: self.cancel.clone(),
+        };
         self.submit(job);
     }
 
@@ -292,10 +321,45 @@ impl HipsoApp {
         self.submit(job);
     }
 
+    /// The five controllers' responses at the sliders' q, if not already computed for it.
+    pub fn request_comparison(&mut self) {
+        let key = (self.q_version, self.gains.len() + self.animation.version as usize);
+        if self.comparison.key == Some(key) {
+            return;
+        }
+        self.comparison.key = Some(key);
+        self.comparison.version += 1;
+        let settings = SimSettings { horizon: 20.0, dt: 0.01, initial_angle_rad: 0.0, nonlinear: false };
+        let job = Job::Compare {
+            problem: self.problem.clone(),
+            gains: self.gains.clone(),
+            q: self.q.clone(),
+            settings,
+            version: self.comparison.version,
+        };
+        self.submit(job);
+    }
+
+    /// The comparison table for the chosen variation (100 draws, the paper's sampling).
+    pub fn request_comparison_table(&mut self) {
+        if self.comparison.table_running {
+            return;
+        }
+        self.comparison.table_running = self.execution == Execution::Background;
+        let mut settings = MonteCarloSettings::from_config(&self.config);
+        settings.variation = self.comparison.variation;
+        let job = Job::CompareTable { problem: self.problem.clone(), gains: self.gains.clone(), settings };
+        self.submit(job);
+    }
+
     /// Recompute the cost surface if the plane, the iteration or q changed.
     pub fn request_heatmap(&mut self) {
-        let Some(ctx) = self.regions.clone() else { return };
-        let Some(rec) = self.swarm.history.get(self.swarm.iteration) else { return };
+        let Some(ctx) = self.regions.clone() else {
+            return;
+        };
+        let Some(rec) = self.swarm.history.get(self.swarm.iteration) else {
+            return;
+        };
         let key = (self.swarm.axes, self.swarm.iteration, self.q_version);
         if self.swarm.heat_key == Some(key) {
             return;
@@ -343,11 +407,18 @@ impl HipsoApp {
             Reply::PaperDesign(d) => {
                 self.paper = Some(Arc::from(d));
             }
-            Reply::Heatmap { version, plane, values, elapsed_s } => {
+            Reply::Heatmap {
+                version,
+                plane,
+                values,
+                elapsed_s,
+            } => {
                 self.in_flight.heatmap = false;
                 if version == self.swarm.heat_version {
                     self.swarm.heat_ms = elapsed_s * 1e3;
-                    self.swarm.heatmap = Some(Arc::new(panels::heatmap_from_costs(&plane, &values, version)));
+                    self.swarm.heatmap = Some(Arc::new(panels::heatmap_from_costs(
+                        &plane, &values, version,
+                    )));
                 }
                 if std::mem::take(&mut self.in_flight.heatmap_dirty) {
                     self.request_heatmap();
@@ -363,7 +434,10 @@ impl HipsoApp {
                     self.request_robustness();
                 }
             }
-            Reply::Animation { version, trajectory } => {
+            Reply::Animation {
+                version,
+                trajectory,
+            } => {
                 self.in_flight.animation = false;
                 if version == self.animation.version {
                     self.animation.trajectory = Some(Arc::from(trajectory));
@@ -371,6 +445,15 @@ impl HipsoApp {
                 if std::mem::take(&mut self.in_flight.animation_dirty) {
                     self.request_animation();
                 }
+            }
+            Reply::Compare { version, runs } => {
+                if version == self.comparison.version {
+                    self.comparison.runs = Some(Arc::new(runs));
+                }
+            }
+            Reply::CompareTable(t) => {
+                self.comparison.table_running = false;
+                self.comparison.table = Some(Arc::from(t));
             }
             Reply::Failed { what, message } => {
                 self.in_flight = InFlight::default();
@@ -407,7 +490,11 @@ impl HipsoApp {
 
     /// Use the designed gains (robust mode, else paper mode) in the views.
     pub fn use_design(&mut self, which: &str) {
-        let d = if which == "robust" { self.robust.clone() } else { self.paper.clone() };
+        let d = if which == "robust" {
+            self.robust.clone()
+        } else {
+            self.paper.clone()
+        };
         if let Some(d) = d {
             self.gains = d.gains.clone();
             self.gains_source = format!("the {which}-mode design");
@@ -419,7 +506,12 @@ impl HipsoApp {
     /// Advance the animation and the swarm playback by `dt` seconds of wall time.
     pub fn advance(&mut self, dt: f64) {
         if self.animation.playing {
-            let end = self.animation.trajectory.as_ref().and_then(|t| t.t.last().copied()).unwrap_or(0.0);
+            let end = self
+                .animation
+                .trajectory
+                .as_ref()
+                .and_then(|t| t.t.last().copied())
+                .unwrap_or(0.0);
             self.animation.time += dt * self.animation.speed;
             if self.animation.time > end {
                 self.animation.time = 0.0;
@@ -458,10 +550,19 @@ impl HipsoApp {
     pub fn load_file(&mut self, path: &str) -> Result<String, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {path}: {e}"))?;
         if let Ok(d) = toml::from_str::<DesignFile>(&text) {
-            let f = convert_gains(&d.gains, d.realization, self.problem.realization, &self.problem.reference)
-                .map_err(|e| e.to_string())?;
+            let f = convert_gains(
+                &d.gains,
+                d.realization,
+                self.problem.realization,
+                &self.problem.reference,
+            )
+            .map_err(|e| e.to_string())?;
             if f.len() != self.problem.gains_dim() {
-                return Err(format!("{path}: {} gains, this configuration needs {}", f.len(), self.problem.gains_dim()));
+                return Err(format!(
+                    "{path}: {} gains, this configuration needs {}",
+                    f.len(),
+                    self.problem.gains_dim()
+                ));
             }
             self.gains = f;
             self.gains_source = format!("{path} ({})", d.source);
@@ -475,7 +576,9 @@ impl HipsoApp {
     }
 
     pub fn export_traces(&self, path: &str) -> Result<(), String> {
-        let Some(s) = &self.robustness.snapshot else { return Err("no traces yet".into()) };
+        let Some(s) = &self.robustness.snapshot else {
+            return Err("no traces yet".into());
+        };
         let mut out = String::from("run,t");
         let names = self.problem.plant.signals();
         for n in names {
@@ -490,7 +593,10 @@ impl HipsoApp {
                     for sig in &t.signals {
                         out.push_str(&format!(",{}", sig.get(i).copied().unwrap_or(f64::NAN)));
                     }
-                    out.push_str(&format!(",{}\n", t.y_ref.get(i).copied().unwrap_or(f64::NAN)));
+                    out.push_str(&format!(
+                        ",{}\n",
+                        t.y_ref.get(i).copied().unwrap_or(f64::NAN)
+                    ));
                 }
             }
         }

@@ -15,7 +15,16 @@ pub const BAD: Rgba = [0.95, 0.25, 0.25, 0.9];
 
 /// The cost surface as texture values: log10 of the ISE mapped to [0, 1]; −1 where unstable.
 pub fn heatmap_from_costs(plane: &Plane, costs: &[f64], version: u64) -> Heatmap {
-    let logs: Vec<f64> = costs.iter().map(|c| if c.is_finite() && *c > 0.0 { c.log10() } else { f64::NAN }).collect();
+    let logs: Vec<f64> = costs
+        .iter()
+        .map(|c| {
+            if c.is_finite() && *c > 0.0 {
+                c.log10()
+            } else {
+                f64::NAN
+            }
+        })
+        .collect();
     // Scale from the minimum to the 90th percentile: costs blow up near the stability
     // boundary, and a full-range scale would flatten the interesting basin.
     let mut finite: Vec<f64> = logs.iter().copied().filter(|v| v.is_finite()).collect();
@@ -23,7 +32,16 @@ pub fn heatmap_from_costs(plane: &Plane, costs: &[f64], version: u64) -> Heatmap
     let lo = finite.first().copied().unwrap_or(0.0);
     let hi = finite.get(finite.len() * 9 / 10).copied().unwrap_or(lo);
     let span = if hi > lo { hi - lo } else { 1.0 };
-    let values = logs.iter().map(|&v| if v.is_finite() { ((v - lo) / span).min(1.0) as f32 } else { -1.0 }).collect();
+    let values = logs
+        .iter()
+        .map(|&v| {
+            if v.is_finite() {
+                ((v - lo) / span).min(1.0) as f32
+            } else {
+                -1.0
+            }
+        })
+        .collect();
     Heatmap {
         width: plane.resolution.0 as u32,
         height: plane.resolution.1 as u32,
@@ -42,13 +60,20 @@ fn sample(t: &[f64], v: &[f64], time: f64) -> f64 {
     if t.is_empty() || v.is_empty() {
         return 0.0;
     }
-    let i = t.partition_point(|&x| x <= time).saturating_sub(1).min(v.len() - 1);
+    let i = t
+        .partition_point(|&x| x <= time)
+        .saturating_sub(1)
+        .min(v.len() - 1);
     v[i]
 }
 
 fn pressure_color(p: f64, scale: f64) -> Rgba {
     let x = (p / scale).clamp(-1.0, 1.0) as f32;
-    if x >= 0.0 { [0.35 + 0.6 * x, 0.3 - 0.15 * x, 0.3 - 0.2 * x, 1.0] } else { [0.3 + 0.1 * x, 0.3 - 0.05 * x, 0.35 - 0.6 * x, 1.0] }
+    if x >= 0.0 {
+        [0.35 + 0.6 * x, 0.3 - 0.15 * x, 0.3 - 0.2 * x, 1.0]
+    } else {
+        [0.3 + 0.1 * x, 0.3 - 0.05 * x, 0.35 - 0.6 * x, 1.0]
+    }
 }
 
 /// The cart, pendulum and cylinder at the current animation time. `aspect` = height/width.
@@ -58,11 +83,22 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
     let (xc, phi, pl, pscale) = match &a.trajectory {
         Some(t) => {
             let time = a.time;
-            let x = t.signal("cart_position").map_or(0.0, |v| sample(&t.t, v, time));
+            let x = t
+                .signal("cart_position")
+                .map_or(0.0, |v| sample(&t.t, v, time));
             let phi = t.signal("phi").map_or(0.0, |v| sample(&t.t, v, time));
             let pl = t.signal("P_L").map_or(0.0, |v| sample(&t.t, v, time));
-            let pmax = t.signal("P_L").map_or(1.0, |v| v.iter().fold(0.0f64, |m, x| m.max(x.abs())));
-            readout = AnimationReadout { time, phi, pl, x, pmax, diverged: t.diverged };
+            let pmax = t
+                .signal("P_L")
+                .map_or(1.0, |v| v.iter().fold(0.0f64, |m, x| m.max(x.abs())));
+            readout = AnimationReadout {
+                time,
+                phi,
+                pl,
+                x,
+                pmax,
+                diverged: t.diverged,
+            };
             (x, phi, pl, pmax.max(1.0))
         }
         None => (0.0, 0.0, 0.0, 1.0),
@@ -70,11 +106,20 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
     let width = 2.6f32;
     let height = width * aspect.max(0.1);
     let cx = xc as f32;
-    let view = [cx - 0.5 * width, cx + 0.5 * width, -0.25 * height, 0.75 * height];
+    let view = [
+        cx - 0.5 * width,
+        cx + 0.5 * width,
+        -0.25 * height,
+        0.75 * height,
+    ];
     let mut s = Scene::new(view);
     s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
     // Ground and rail ticks every 0.25 m, so the motion reads against them.
-    s.push(Prim::rect([view[0], view[2]], [view[1], -0.02], [0.16, 0.16, 0.18, 1.0]));
+    s.push(Prim::rect(
+        [view[0], view[2]],
+        [view[1], -0.02],
+        [0.16, 0.16, 0.18, 1.0],
+    ));
     s.push(Prim::segment([view[0], -0.02], [view[1], -0.02], 2.0, GRID));
     let first = (view[0] / 0.25).floor() as i64;
     for k in first..first + 14 {
@@ -102,18 +147,43 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
     let piston = 0.5 * (c0 + c1);
     let pa = 0.5 * pl;
     let pb = -0.5 * pl;
-    s.push(Prim::rect([c0, y0], [piston - 0.01, y1], pressure_color(pa, 0.5 * pscale)));
-    s.push(Prim::rect([piston + 0.01, y0], [c1, y1], pressure_color(pb, 0.5 * pscale)));
+    s.push(Prim::rect(
+        [c0, y0],
+        [piston - 0.01, y1],
+        pressure_color(pa, 0.5 * pscale),
+    ));
+    s.push(Prim::rect(
+        [piston + 0.01, y0],
+        [c1, y1],
+        pressure_color(pb, 0.5 * pscale),
+    ));
     for (lo, hi, p) in [(c0, piston - 0.01, pa), (piston + 0.01, c1, pb)] {
         let level = (p.abs() / (0.5 * pscale)).clamp(0.0, 1.0) as f32;
-        s.push(Prim::rect([lo + 0.01, y0], [lo + 0.025, y0 + level * (y1 - y0)], FG));
+        s.push(Prim::rect(
+            [lo + 0.01, y0],
+            [lo + 0.025, y0 + level * (y1 - y0)],
+            FG,
+        ));
         let _ = hi;
     }
     s.outline([c0, y0], [c1, y1], 2.0, FG);
-    s.push(Prim::rect([piston - 0.01, y0 - 0.005], [piston + 0.01, y1 + 0.005], [0.7, 0.7, 0.72, 1.0]));
-    s.push(Prim::segment([piston, 0.07], [cx - 0.15, 0.07], 4.0, [0.7, 0.7, 0.72, 1.0]));
+    s.push(Prim::rect(
+        [piston - 0.01, y0 - 0.005],
+        [piston + 0.01, y1 + 0.005],
+        [0.7, 0.7, 0.72, 1.0],
+    ));
+    s.push(Prim::segment(
+        [piston, 0.07],
+        [cx - 0.15, 0.07],
+        4.0,
+        [0.7, 0.7, 0.72, 1.0],
+    ));
     // Cart with wheels.
-    s.push(Prim::rect([cx - 0.15, 0.02], [cx + 0.15, 0.12], [0.3, 0.45, 0.6, 1.0]));
+    s.push(Prim::rect(
+        [cx - 0.15, 0.02],
+        [cx + 0.15, 0.12],
+        [0.3, 0.45, 0.6, 1.0],
+    ));
     s.push(Prim::disc([cx - 0.09, 0.015], 5.0, FG));
     s.push(Prim::disc([cx + 0.09, 0.015], 5.0, FG));
     // Pendulum: φ > 0 leans to −x (the cart accelerating right tips it back).
@@ -129,10 +199,19 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
         let f0 = k as f32 / 20.0;
         let f1 = (k + 1) as f32 / 20.0;
         let pv = (2.0 * (f0 as f64 + 0.025) - 1.0) * pscale;
-        s.push(Prim::rect([gx - 0.02, g0 + f0 * (g1 - g0)], [gx + 0.02, g0 + f1 * (g1 - g0)], pressure_color(pv, pscale)));
+        s.push(Prim::rect(
+            [gx - 0.02, g0 + f0 * (g1 - g0)],
+            [gx + 0.02, g0 + f1 * (g1 - g0)],
+            pressure_color(pv, pscale),
+        ));
     }
     let level = g0 + (0.5 + 0.5 * (pl / pscale).clamp(-1.0, 1.0) as f32) * (g1 - g0);
-    s.push(Prim::segment([gx - 0.035, level], [gx + 0.035, level], 3.0, FG));
+    s.push(Prim::segment(
+        [gx - 0.035, level],
+        [gx + 0.035, level],
+        3.0,
+        FG,
+    ));
     (s, readout)
 }
 
@@ -153,11 +232,21 @@ pub fn swarm_scene(app: &HipsoApp) -> Option<Scene> {
     let by = *app.bounds.get(ay)?;
     let mx = 0.05 * (bx[1] - bx[0]).max(1e-30);
     let my = 0.05 * (by[1] - by[0]).max(1e-30);
-    let view = [(bx[0] - mx) as f32, (bx[1] + mx) as f32, (by[0] - my) as f32, (by[1] + my) as f32];
+    let view = [
+        (bx[0] - mx) as f32,
+        (bx[1] + mx) as f32,
+        (by[0] - my) as f32,
+        (by[1] + my) as f32,
+    ];
     // No background rectangle here: primitives draw over the heat map.
     let mut s = Scene::new(view);
     s.heatmap = app.swarm.heatmap.clone();
-    s.outline([bx[0] as f32, by[0] as f32], [bx[1] as f32, by[1] as f32], 2.0, FG);
+    s.outline(
+        [bx[0] as f32, by[0] as f32],
+        [bx[1] as f32, by[1] as f32],
+        2.0,
+        FG,
+    );
     if let Some(rec) = app.swarm.history.get(app.swarm.iteration) {
         for (x, v) in rec.positions.iter().zip(&rec.velocities) {
             let p = [x[ax] as f32, x[ay] as f32];
@@ -165,10 +254,18 @@ pub fn swarm_scene(app: &HipsoApp) -> Option<Scene> {
             s.push(Prim::segment(p, q, 1.5, [1.0, 0.9, 0.3, 0.9]));
         }
         for b in &rec.best_positions {
-            s.push(Prim::ring([b[ax] as f32, b[ay] as f32], 4.0, [0.8, 0.8, 0.8, 0.9]));
+            s.push(Prim::ring(
+                [b[ax] as f32, b[ay] as f32],
+                4.0,
+                [0.8, 0.8, 0.8, 0.9],
+            ));
         }
         for (x, c) in rec.positions.iter().zip(&rec.costs) {
-            let color = if c.is_finite() { [1.0, 1.0, 1.0, 1.0] } else { BAD };
+            let color = if c.is_finite() {
+                [1.0, 1.0, 1.0, 1.0]
+            } else {
+                BAD
+            };
             s.push(Prim::disc([x[ax] as f32, x[ay] as f32], 4.0, color));
         }
         let g = [rec.global_best[ax] as f32, rec.global_best[ay] as f32];
@@ -182,7 +279,13 @@ pub fn swarm_scene(app: &HipsoApp) -> Option<Scene> {
 pub fn traces_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2], String)> {
     let snap = app.robustness.snapshot.as_ref()?;
     let sig = app.robustness.signal;
-    let name = app.problem.plant.signals().get(sig).map_or("?", |s| s.name).to_string();
+    let name = app
+        .problem
+        .plant
+        .signals()
+        .get(sig)
+        .map_or("?", |s| s.name)
+        .to_string();
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     let mut tmax: f64 = 1.0;
@@ -215,11 +318,22 @@ pub fn traces_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2], String)> {
     let mut reference = None;
     for run in &snap.report.runs {
         let Some(t) = &run.trajectory else { continue };
-        let Some(v) = t.signals.get(sig) else { continue };
-        let pts: Vec<[f32; 2]> = t.t.iter().zip(v).map(|(a, b)| [*a as f32, *b as f32]).collect();
+        let Some(v) = t.signals.get(sig) else {
+            continue;
+        };
+        let pts: Vec<[f32; 2]> =
+            t.t.iter()
+                .zip(v)
+                .map(|(a, b)| [*a as f32, *b as f32])
+                .collect();
         s.polyline(&pts, 1.0, if run.stable { TRACE } else { BAD });
         if reference.is_none() && sig == 0 {
-            reference = Some(t.t.iter().zip(&t.y_ref).map(|(a, b)| [*a as f32, *b as f32]).collect::<Vec<_>>());
+            reference = Some(
+                t.t.iter()
+                    .zip(&t.y_ref)
+                    .map(|(a, b)| [*a as f32, *b as f32])
+                    .collect::<Vec<_>>(),
+            );
         }
     }
     if let Some(r) = reference {
@@ -240,13 +354,72 @@ pub fn poles_scene(app: &HipsoApp, aspect: f32) -> Option<Scene> {
     s.push(Prim::segment([0.0, view[2]], [0.0, view[3]], 1.5, FG));
     let worst = snap.max_real_part as f32;
     if worst.is_finite() && worst > view[0] {
-        s.push(Prim::segment([worst, view[2]], [worst, view[3]], 1.0, ACCENT));
+        s.push(Prim::segment(
+            [worst, view[2]],
+            [worst, view[3]],
+            1.0,
+            ACCENT,
+        ));
     }
     for (poles, run) in snap.poles.iter().zip(&snap.report.runs) {
         for &(re, im) in poles {
-            let color = if run.stable { [0.5, 0.8, 1.0, 0.6] } else { BAD };
+            let color = if run.stable {
+                [0.5, 0.8, 1.0, 0.6]
+            } else {
+                BAD
+            };
             s.push(Prim::disc([re as f32, im as f32], 2.5, color));
         }
     }
     Some(s)
+}
+
+/// One colour per controller of the comparison, in `ControllerKind::ALL` order.
+pub const COMPARE_COLORS: [Rgba; 5] = [
+    [1.0, 1.0, 1.0, 1.0],
+    [0.4, 0.8, 0.4, 1.0],
+    [0.9, 0.4, 0.9, 1.0],
+    [0.3, 0.7, 1.0, 1.0],
+    [1.0, 0.85, 0.3, 1.0],
+];
+
+/// The five controllers' φ responses at the sliders' q, with the reference.
+pub fn comparison_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2])> {
+    let runs = app.comparison.runs.as_ref()?;
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    let mut tmax: f64 = 1.0;
+    for (_, r) in runs.iter() {
+        let t = &r.trajectory;
+        if let Some(v) = t.signals.first() {
+            for &x in v.iter().chain(t.y_ref.iter()).filter(|x| x.is_finite()) {
+                lo = lo.min(x);
+                hi = hi.max(x);
+            }
+        }
+        tmax = tmax.max(t.t.last().copied().unwrap_or(1.0));
+    }
+    if !lo.is_finite() {
+        return None;
+    }
+    let pad = 0.05 * (hi - lo).max(1e-12);
+    let (lo, hi) = (lo - pad, hi + pad);
+    let view = [0.0, tmax as f32, lo as f32, hi as f32];
+    let mut s = Scene::new(view);
+    s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
+    s.push(Prim::segment([0.0, 0.0], [tmax as f32, 0.0], 1.0, GRID));
+    if let Some((_, r)) = runs.first() {
+        let t = &r.trajectory;
+        let pts: Vec<[f32; 2]> = t.t.iter().zip(&t.y_ref).map(|(a, b)| [*a as f32, *b as f32]).collect();
+        s.polyline(&pts, 2.5, ACCENT);
+    }
+    for (kind, r) in runs.iter() {
+        let k = crate::core::compare::ControllerKind::ALL.iter().position(|c| c == kind).unwrap_or(0);
+        let t = &r.trajectory;
+        if let Some(v) = t.signals.first() {
+            let pts: Vec<[f32; 2]> = t.t.iter().zip(v).map(|(a, b)| [*a as f32, *b as f32]).collect();
+            s.polyline(&pts, 1.5, COMPARE_COLORS[k % COMPARE_COLORS.len()]);
+        }
+    }
+    Some((s, [lo, hi]))
 }

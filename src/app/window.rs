@@ -31,12 +31,21 @@ struct Shell {
 }
 
 fn start(event_loop: &ActiveEventLoop, app: &HipsoApp) -> Result<Running, AppError> {
-    let attrs = Window::default_attributes().with_title("hipso").with_inner_size(winit::dpi::LogicalSize::new(1280.0, 800.0));
-    let window = Arc::new(event_loop.create_window(attrs).map_err(|e| RenderError::Surface(e.to_string()))?);
+    let attrs = Window::default_attributes()
+        .with_title("hipso")
+        .with_inner_size(winit::dpi::LogicalSize::new(1280.0, 800.0));
+    let window = Arc::new(
+        event_loop
+            .create_window(attrs)
+            .map_err(|e| RenderError::Surface(e.to_string()))?,
+    );
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-    desc.backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY | wgpu::Backends::GL);
+    desc.backends =
+        wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY | wgpu::Backends::GL);
     let instance = wgpu::Instance::new(desc);
-    let surface = instance.create_surface(window.clone()).map_err(|e| RenderError::Surface(e.to_string()))?;
+    let surface = instance
+        .create_surface(window.clone())
+        .map_err(|e| RenderError::Surface(e.to_string()))?;
     let gpu = Gpu::with_instance(instance, Some(&surface))?;
     let caps = surface.get_capabilities(&gpu.adapter);
     let format = caps
@@ -57,10 +66,24 @@ fn start(event_loop: &ActiveEventLoop, app: &HipsoApp) -> Result<Running, AppErr
     let ctx = egui::Context::default();
     setup_context(&ctx);
     ctx.set_pixels_per_point(window.scale_factor() as f32);
-    let state = egui_winit::State::new(ctx.clone(), egui::ViewportId::ROOT, &window, Some(window.scale_factor() as f32), None, None);
+    let state = egui_winit::State::new(
+        ctx.clone(),
+        egui::ViewportId::ROOT,
+        &window,
+        Some(window.scale_factor() as f32),
+        None,
+        None,
+    );
     let w = window.clone();
     app.set_waker(Arc::new(move || w.request_redraw()));
-    Ok(Running { window, surface, config, gpu, egui, state })
+    Ok(Running {
+        window,
+        surface,
+        config,
+        gpu,
+        egui,
+        state,
+    })
 }
 
 impl ApplicationHandler for Shell {
@@ -103,7 +126,8 @@ impl ApplicationHandler for Shell {
                 let raw = r.state.take_egui_input(&r.window);
                 let ctx = r.state.egui_ctx().clone();
                 let out = ctx.run_ui(raw, |ui| app_ui(&mut self.app, ui));
-                r.state.handle_platform_output(&r.window, out.platform_output.clone());
+                r.state
+                    .handle_platform_output(&r.window, out.platform_output.clone());
                 let size = [r.config.width, r.config.height];
                 if let Some(path) = self.app.screenshot_requested.take() {
                     let msg = match render_offscreen(&r.gpu, &mut r.egui, &ctx, out.clone(), size)
@@ -116,8 +140,11 @@ impl ApplicationHandler for Shell {
                     self.app.messages.push(msg);
                 }
                 match r.surface.get_current_texture() {
-                    wgpu::CurrentSurfaceTexture::Success(frame) | wgpu::CurrentSurfaceTexture::Suboptimal(frame) => {
-                        let view = frame.texture.create_view(&wgpu::TextureViewDescriptor::default());
+                    wgpu::CurrentSurfaceTexture::Success(frame)
+                    | wgpu::CurrentSurfaceTexture::Suboptimal(frame) => {
+                        let view = frame
+                            .texture
+                            .create_view(&wgpu::TextureViewDescriptor::default());
                         paint_frame(&r.gpu, &mut r.egui, &ctx, out, size, &view);
                         r.gpu.queue.present(frame);
                     }
@@ -142,8 +169,15 @@ impl ApplicationHandler for Shell {
 pub fn run(config: Config) -> Result<(), AppError> {
     let app = HipsoApp::new(config, Execution::Background)?;
     let event_loop = EventLoop::new().map_err(|e| RenderError::Surface(e.to_string()))?;
-    let mut shell = Shell { app, running: None, error: None, last: Instant::now() };
-    event_loop.run_app(&mut shell).map_err(|e| RenderError::Surface(e.to_string()))?;
+    let mut shell = Shell {
+        app,
+        running: None,
+        error: None,
+        last: Instant::now(),
+    };
+    event_loop
+        .run_app(&mut shell)
+        .map_err(|e| RenderError::Surface(e.to_string()))?;
     match shell.error {
         Some(e) => Err(e),
         None => Ok(()),

@@ -2,6 +2,7 @@
 //! then wake the UI. The UI thread never computes and never blocks; headless rendering runs
 //! the very same jobs synchronously, so its frames are deterministic.
 
+use crate::core::compare::{ControllerKind, ControllerRun, VariationTable, design_all, responses_at, run_variation};
 use crate::core::design::{Design, Hooks, Mode, design};
 use crate::core::explore::{Plane, RobustnessSnapshot, cost_surface, robustness_about};
 use crate::core::montecarlo::MonteCarloSettings;
@@ -16,22 +17,66 @@ use std::time::Instant;
 
 pub enum Job {
     /// The robust-mode PSO (streamed iteration by iteration) then the paper pipeline.
-    Design { problem: Arc<Problem>, cancel: Arc<AtomicBool> },
-    Heatmap { problem: Arc<Problem>, ctx: Arc<RegionContext>, q: Vec<f64>, plane: Plane, version: u64 },
-    Robustness { problem: Arc<Problem>, gains: Vec<f64>, center: Vec<f64>, settings: MonteCarloSettings, version: u64 },
-    Animation { problem: Arc<Problem>, gains: Vec<f64>, q: Vec<f64>, settings: SimSettings, version: u64 },
+    Design {
+        problem: Arc<Problem>,
+        cancel: Arc<AtomicBool>,
+    },
+    Heatmap {
+        problem: Arc<Problem>,
+        ctx: Arc<RegionContext>,
+        q: Vec<f64>,
+        plane: Plane,
+        version: u64,
+    },
+    Robustness {
+        problem: Arc<Problem>,
+        gains: Vec<f64>,
+        center: Vec<f64>,
+        settings: MonteCarloSettings,
+        version: u64,
+    },
+    Animation {
+        problem: Arc<Problem>,
+        gains: Vec<f64>,
+        q: Vec<f64>,
+        settings: SimSettings,
+        version: u64,
+    },
+    /// The five controllers of the comparison study, designed at nominal, simulated at q.
+    Compare { problem: Arc<Problem>, gains: Vec<f64>, q: Vec<f64>, settings: SimSettings, version: u64 },
+    /// The comparison table (Tables 2–4 layout) for one variation.
+    CompareTable { problem: Arc<Problem>, gains: Vec<f64>, settings: MonteCarloSettings },
 }
 
 pub enum Reply {
     /// Stability regions and bounds, ready before the PSO starts.
-    Regions { ctx: Arc<RegionContext>, bounds: Vec<[f64; 2]> },
+    Regions {
+        ctx: Arc<RegionContext>,
+        bounds: Vec<[f64; 2]>,
+    },
     Iteration(Box<IterationRecord>),
     RobustDesign(Box<Design>),
     PaperDesign(Box<Design>),
-    Heatmap { version: u64, plane: Plane, values: Vec<f64>, elapsed_s: f64 },
-    Robustness { version: u64, snapshot: Box<RobustnessSnapshot> },
-    Animation { version: u64, trajectory: Box<Trajectory> },
-    Failed { what: &'static str, message: String },
+    Heatmap {
+        version: u64,
+        plane: Plane,
+        values: Vec<f64>,
+        elapsed_s: f64,
+    },
+    Robustness {
+        version: u64,
+        snapshot: Box<RobustnessSnapshot>,
+    },
+    Animation {
+        version: u64,
+        trajectory: Box<Trajectory>,
+    },
+    Compare { version: u64, runs: Vec<(ControllerKind, ControllerRun)> },
+    CompareTable(Box<VariationTable>),
+    Failed {
+        what: &'static str,
+        message: String,
+    },
 }
 
 /// Run one job, handing each result to `send` as it is ready.
@@ -41,11 +86,24 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
             let checks = problem.check_set();
             let ctx = match RegionContext::new(&problem, &checks) {
                 Ok(c) => Arc::new(c),
-                Err(e) => return send(Reply::Failed { what: "design", message: e.to_string() }),
+                Err(e) => {
+                    return send(Reply::Failed {
+                        what: "design",
+                        message: e.to_string(),
+                    });
+                }
             };
             match design_bounds(&problem, &ctx) {
-                Ok((bounds, _)) => send(Reply::Regions { ctx: ctx.clone(), bounds }),
-                Err(e) => return send(Reply::Failed { what: "design", message: e.to_string() }),
+                Ok((bounds, _)) => send(Reply::Regions {
+                    ctx: ctx.clone(),
+                    bounds,
+                }),
+                Err(e) => {
+                    return send(Reply::Failed {
+                        what: "design",
+                        message: e.to_string(),
+                    });
+                }
             }
             // Stream the swarm through a bounded channel drained here, so no record is lost
             // and the solver never blocks on the UI.
@@ -57,37 +115,95 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
                     }
                 });
                 let mut obs = ChannelObserver(tx);
-                let hooks = Hooks { cancel: Some(&cancel), observer: Some(&mut obs), ..Hooks::default() };
+                let hooks = Hooks {
+                    cancel: Some(&cancel),
+                    observer: Some(&mut obs),
+                    ..Hooks::default()
+                };
                 design(&problem, Mode::Robust, hooks)
                 // `obs` (the sender) drops here, which ends the forwarding loop.
             });
             match robust {
                 Ok(d) => send(Reply::RobustDesign(Box::new(d))),
-                Err(e) => send(Reply::Failed { what: "robust design", message: e.to_string() }),
+                Err(e) => send(Reply::Failed {
+                    what: "robust design",
+                    message: e.to_string(),
+                }),
             }
-            let hooks = Hooks { cancel: Some(&cancel), ..Hooks::default() };
+            let hooks = Hooks {
+                cancel: Some(&cancel),
+                ..Hooks::default()
+            };
             match design(&problem, Mode::Paper, hooks) {
                 Ok(d) => send(Reply::PaperDesign(Box::new(d))),
-                Err(e) => send(Reply::Failed { what: "paper design", message: e.to_string() }),
+                Err(e) => send(Reply::Failed {
+                    what: "paper design",
+                    message: e.to_string(),
+                }),
             }
         }
-        Job::Heatmap { problem, ctx, q, plane, version } => {
+        Job::Heatmap {
+            problem,
+            ctx,
+            q,
+            plane,
+            version,
+        } => {
             let start = Instant::now();
             let values = cost_surface(&problem, &ctx, &q, &plane);
-            send(Reply::Heatmap { version, plane, values, elapsed_s: start.elapsed().as_secs_f64() });
+            send(Reply::Heatmap {
+                version,
+                plane,
+                values,
+                elapsed_s: start.elapsed().as_secs_f64(),
+            });
         }
-        Job::Robustness { problem, gains, center, settings, version } => {
-            match robustness_about(&problem, &gains, &center, &settings) {
-                Ok(s) => send(Reply::Robustness { version, snapshot: Box::new(s) }),
-                Err(e) => send(Reply::Failed { what: "robustness", message: e.to_string() }),
+        Job::Robustness {
+            problem,
+            gains,
+            center,
+            settings,
+            version,
+        } => match robustness_about(&problem, &gains, &center, &settings) {
+            Ok(s) => send(Reply::Robustness {
+                version,
+                snapshot: Box::new(s),
+            }),
+            Err(e) => send(Reply::Failed {
+                what: "robustness",
+                message: e.to_string(),
+            }),
+        },
+        Job::Compare { problem, gains, q, settings, version } => {
+            let runs = design_all(&problem, &problem.config.compare, &gains).and_then(|c| responses_at(&problem, &c, &q, &settings));
+            match runs {
+                Ok(runs) => send(Reply::Compare { version, runs }),
+                Err(e) => send(Reply::Failed { what: "comparison", message: e.to_string() }),
             }
         }
-        Job::Animation { problem, gains, q, settings, version } => {
-            match simulate(&problem, &problem.qbox.point(&q), &gains, &settings) {
-                Ok(t) => send(Reply::Animation { version, trajectory: Box::new(t) }),
-                Err(e) => send(Reply::Failed { what: "animation", message: e.to_string() }),
+        Job::CompareTable { problem, gains, settings } => {
+            let table = design_all(&problem, &problem.config.compare, &gains).and_then(|c| run_variation(&problem, &c, &settings, None));
+            match table {
+                Ok(t) => send(Reply::CompareTable(Box::new(t))),
+                Err(e) => send(Reply::Failed { what: "comparison table", message: e.to_string() }),
             }
         }
+        Job::Animation {
+            problem,
+            gains,
+            q,
+            settings,
+            version,
+        } => match simulate(&problem, &problem.qbox.point(&q), &gains, &settings) {
+            Ok(t) => send(Reply::Animation {
+                version,
+                trajectory: Box::new(t),
+            }),
+            Err(e) => send(Reply::Failed {
+                what: "animation",
+                message: e.to_string(),
+            }),
+        },
     }
 }
 
@@ -103,7 +219,11 @@ pub struct Worker {
 impl Default for Worker {
     fn default() -> Self {
         let (tx, rx) = channel();
-        Worker { tx, rx, waker: Arc::new(Mutex::new(None)) }
+        Worker {
+            tx,
+            rx,
+            waker: Arc::new(Mutex::new(None)),
+        }
     }
 }
 

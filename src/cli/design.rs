@@ -1,7 +1,9 @@
 //! `hipso design`.
 
 use super::output::{fmt_gains, named, num, nums, print_json};
+use super::certify::certificate_json;
 use super::{CliResult, Common, load_config, progress_bar};
+use crate::core::certify::{CertifySettings, DEFAULT_MAX_BOXES, Verdict};
 use crate::core::config::BoundsSpec;
 use crate::core::design::{Hooks, Mode, design};
 use crate::core::problem::Problem;
@@ -35,6 +37,13 @@ pub struct DesignArgs {
     /// PSO bounds: paper-modified, paper, algorithm1 or modified.
     #[arg(long)]
     pub bounds: Option<String>,
+    /// Certify the design over the whole of Q before reporting it; a candidate that fails is
+    /// passed over for the next best, and the report says so.
+    #[arg(long)]
+    pub certify: bool,
+    /// With --certify: the box budget of each candidate's certificate.
+    #[arg(long, requires = "certify", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_boxes: Option<u64>,
 }
 
 impl Default for DesignArgs {
@@ -49,6 +58,8 @@ impl Default for DesignArgs {
             particles: None,
             iterations: None,
             bounds: None,
+            certify: false,
+            max_boxes: None,
         }
     }
 }
@@ -81,6 +92,11 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         } else {
             None
         },
+        certify: args.certify.then(|| CertifySettings {
+            max_boxes: args
+                .max_boxes
+                .map_or(DEFAULT_MAX_BOXES, |m| usize::try_from(m).unwrap_or(usize::MAX)),
+        }),
         ..Hooks::default()
     };
     let result = design(&problem, mode, hooks);
@@ -109,6 +125,15 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             "max_real_part": num(d.verification.max_real_part),
             "worst_q": named(&names, &d.verification.worst_q),
             "checked_points": d.verification.checked_points,
+            "certificate": d.certificate.as_ref().map(|c| certificate_json(&names, c)),
+            "skipped_candidates": d.skipped.iter().map(|s| json!({
+                "case": s.case,
+                "rank": s.rank,
+                "mean_ise": num(s.mean_ise),
+                "verdict": s.verdict.as_str(),
+                "certified_fraction": num(s.certified_fraction),
+                "counterexample_q": s.counterexample_q.as_ref().map(|q| named(&names, q)),
+            })).collect::<Vec<_>>(),
             "chosen_case": d.chosen_case,
             "case_best_costs": nums(&d.case_best_costs),
             "candidate_mean_costs": nums(&d.candidate_mean_costs),
@@ -173,6 +198,39 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         d.verification.max_real_part,
         fmt_q(&names, &d.verification.worst_q)
     );
+    for s in &d.skipped {
+        let which = match s.case {
+            Some(c) => format!("the candidate of grid case {c}"),
+            None => format!("candidate {} (by cost)", s.rank),
+        };
+        let why = match (s.verdict, &s.counterexample_q) {
+            (Verdict::Unstable, Some(q)) => format!("unstable at {}", fmt_q(&names, q)),
+            _ => format!(
+                "{} ({:.4} of Q certified)",
+                s.verdict.as_str(),
+                s.certified_fraction
+            ),
+        };
+        println!(
+            "  skipped {which}, mean ISE {:.6e}: certificate {why}",
+            s.mean_ise
+        );
+    }
+    if let Some(c) = &d.certificate {
+        println!(
+            "  certified: Hurwitz for every q in Q ({} sub-boxes, {:.3} s){}",
+            c.boxes,
+            c.elapsed_s,
+            if d.skipped.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    "; {} better candidate(s) were passed over",
+                    d.skipped.len()
+                )
+            }
+        );
+    }
     println!(
         "  {} cost evaluations in {:.3} s",
         d.evaluations, d.elapsed_s

@@ -17,11 +17,15 @@ pub fn run_gui(args: &GuiArgs) -> CliResult<()> {
 }
 
 fn parse_view(s: &str) -> Result<View, String> {
-    View::parse(s).ok_or_else(|| format!("'{s}' is not one of animation, swarm, robustness, convergence, all"))
+    View::parse(s).ok_or_else(|| {
+        format!("'{s}' is not one of animation, swarm, robustness, convergence, comparison, all")
+    })
 }
 
 fn parse_size(s: &str) -> Result<[u32; 2], String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("'{s}' is not WxH"))?;
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("'{s}' is not WxH"))?;
     let w: u32 = w.parse().map_err(|_| format!("bad width in '{s}'"))?;
     let h: u32 = h.parse().map_err(|_| format!("bad height in '{s}'"))?;
     if !(64..=8192).contains(&w) || !(64..=8192).contains(&h) {
@@ -34,7 +38,7 @@ fn parse_size(s: &str) -> Result<[u32; 2], String> {
 pub struct RenderArgs {
     #[arg(long, value_name = "FILE")]
     pub config: Option<String>,
-    /// animation, swarm, robustness, convergence or all.
+    /// animation, swarm, robustness, convergence, comparison or all.
     #[arg(long, value_parser = parse_view)]
     pub view: View,
     /// Frames to render (animation time steps, or PSO iterations for swarm).
@@ -55,8 +59,14 @@ pub fn run_render(args: &RenderArgs) -> CliResult<()> {
     if let Some(s) = args.seed {
         cfg.pso.seed = s;
     }
-    let report = crate::app::headless::render_to_dir(cfg, args.view, args.frames as usize, args.size, std::path::Path::new(&args.out))
-        .map_err(CliError::App)?;
+    let report = crate::app::headless::render_to_dir(
+        cfg,
+        args.view,
+        args.frames as usize,
+        args.size,
+        std::path::Path::new(&args.out),
+    )
+    .map_err(CliError::App)?;
     println!("adapter: {}", report.adapter);
     println!(
         "rendered {} frame(s) of {}x{} in {:.1} ms per frame",

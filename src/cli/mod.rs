@@ -5,12 +5,14 @@
 //! stabilised, a numerical failure); 2 bad input (flags, configuration, files).
 
 mod compare;
+mod certify;
 mod design;
 mod evaluate;
 mod gui;
 mod montecarlo;
 mod output;
 mod regions;
+mod worstcase;
 
 use crate::core::config::{Config, Sampling};
 use crate::core::error::HipsoError;
@@ -45,6 +47,10 @@ pub enum Command {
     Compare(compare::CompareArgs),
     /// Algorithm 1's stability intervals and the measured robustly stable fraction of the box.
     Regions(regions::RegionsArgs),
+    /// Prove robust stability over the whole box Q, or find a point of Q where it fails.
+    Certify(certify::CertifyArgs),
+    /// Search Q for the worst case (largest pole real part, or ISE) of given gains.
+    Worstcase(worstcase::WorstcaseArgs),
     /// Open the interactive window (the default with no subcommand).
     Gui(gui::GuiArgs),
     /// Render the window's views off-screen to PNG (no display needed).
@@ -100,7 +106,9 @@ impl CliError {
             CliError::Core(e) if e.is_bad_input() => 2,
             CliError::Write { .. } => 2,
             CliError::App(crate::app::headless::AppError::Core(e)) if e.is_bad_input() => 2,
-            CliError::App(crate::app::headless::AppError::Render(crate::render::RenderError::Write { .. })) => 2,
+            CliError::App(crate::app::headless::AppError::Render(
+                crate::render::RenderError::Write { .. },
+            )) => 2,
             CliError::Core(_) | CliError::App(_) => 1,
         }
     }
@@ -134,6 +142,8 @@ pub fn main() -> ExitCode {
         Some(Command::Montecarlo(a)) => montecarlo::run(&a),
         Some(Command::Compare(a)) => compare::run(&a),
         Some(Command::Regions(a)) => regions::run(&a),
+        Some(Command::Certify(a)) => certify::run(&a),
+        Some(Command::Worstcase(a)) => worstcase::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

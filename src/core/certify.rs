@@ -18,7 +18,7 @@
 //!    configured realization, with the gains exactly as given; the reference modes are not part
 //!    of the loop): A(s) = D a − Σ_j b_j [D det(X ← f_x at row j) + N_c det(X ← c at row j)],
 //!    X = sI − A(q), the form of eq. 12 (W*(q) [1; f]). The determinants are Laplace expansions
-//!    along the most uncertain row first ([`poly_det`]); they use additions and
+//!    along the most uncertain row first ([`char_poly`]); they use additions and
 //!    multiplications only, so no division by a quantity that might contain 0 appears.
 //! 3. **Stability of the enclosure.** Its coefficient ranges form an interval polynomial whose
 //!    leading coefficient is 1. By Kharitonov's theorem every member is Hurwitz iff the four
@@ -51,7 +51,7 @@
 
 use crate::core::error::{HipsoError, Result};
 use crate::core::interval::{Affine, Enclosure, Interval, MAX_SYMBOLS};
-use crate::core::plant::AffineModel;
+use crate::core::plant::DescriptorModel;
 use crate::core::problem::Problem;
 use crate::core::tracking::{Realization, ReferenceGenerator};
 use rayon::prelude::*;
@@ -244,7 +244,7 @@ fn padd<T: Enclosure>(a: &mut EPoly<T>, b: &[T], negate: bool) {
         a.resize(b.len(), T::constant(0.0));
     }
     for (x, y) in a.iter_mut().zip(b) {
-        *x = if negate { *x - *y } else { *x + *y };
+        x.accumulate(y, negate);
     }
 }
 
@@ -259,158 +259,210 @@ fn pmul<T: Enclosure>(a: &[T], b: &[T]) -> EPoly<T> {
         }
         for (j, y) in b.iter().enumerate() {
             if !y.is_zero() {
-                out[i + j] = out[i + j] + *x * *y;
+                out[i + j].accumulate_product(x, y, false);
             }
         }
     }
     out
 }
 
-/// How uncertain a row of polynomial entries is: the sum of its coefficients' relative widths.
-fn row_uncertainty<T: Enclosure>(row: &[EPoly<T>]) -> f64 {
-    row.iter()
-        .flatten()
-        .map(|c| {
-            let r = c.range();
-            let w = r.width();
-            if w == 0.0 {
-                0.0
-            } else {
-                w / r.mag().max(f64::MIN_POSITIVE)
-            }
-        })
-        .sum()
+fn pscale<T: Enclosure>(a: &[T], k: T) -> EPoly<T> {
+    a.iter().map(|x| *x * k).collect()
 }
 
-/// det of an n×n matrix of polynomials (row-major, entries lowest power first) in enclosure
-/// arithmetic, lowest power first.
+/// Minors of the polynomial matrix X(s) = s·E − F (n×n, row-major; E = I when not given) by
+/// Laplace expansion.
 ///
-/// Laplace expansion, memoized on the set of free columns (2ⁿ sub-determinants), along the
-/// most uncertain row first. Every term is a product of one entry per row, and the entries of
-/// the first row expanded appear exactly once in the sum, so a determinant whose uncertainty
-/// sits in one row is enclosed with no overestimation from that row. Algorithms that reach the
-/// determinant through powers of the matrix (Berkowitz, Faddeev–LeVerrier) produce
-/// intermediate terms that cancel, and an enclosure cannot cancel. A diagonal similarity
-/// multiplies every Laplace term by the same factor 1, so balancing would change nothing here.
-pub fn poly_det<T: Enclosure>(m: &[EPoly<T>], n: usize) -> EPoly<T> {
-    assert_eq!(m.len(), n * n, "poly_det: matrix is not n×n");
-    if n == 0 {
-        return vec![T::constant(1.0)];
-    }
-    let unc: Vec<f64> = (0..n)
-        .map(|i| row_uncertainty(&m[i * n..(i + 1) * n]))
-        .collect();
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| unc[b].total_cmp(&unc[a]).then(a.cmp(&b)));
-    // Sign of the row permutation, from its cycle lengths.
-    let mut negative = false;
-    let mut seen = vec![false; n];
-    for i in 0..n {
-        let mut len = 0;
-        let mut j = i;
-        while !seen[j] {
-            seen[j] = true;
-            j = order[j];
-            len += 1;
-        }
-        if len > 0 && len % 2 == 0 {
-            negative = !negative;
-        }
-    }
-    let mut memo: Vec<Option<EPoly<T>>> = vec![None; 1 << n];
-    let det = laplace(m, n, &order, 0, (1usize << n) - 1, &mut memo);
-    if negative {
-        det.into_iter().map(|c| -c).collect()
-    } else {
-        det
-    }
-}
-
-/// det of the rows order[k..] × the columns in `mask` (ascending), along row order[k].
-fn laplace<T: Enclosure>(
-    m: &[EPoly<T>],
+/// Why Laplace: every term is a product of one entry per row, and the entries of the first row
+/// expanded appear exactly once in the sum, so a determinant whose uncertainty sits in one row
+/// is enclosed with no overestimation from that row at all; rows are expanded most uncertain
+/// first. Algorithms that reach the determinant through powers of the matrix (Berkowitz,
+/// Faddeev–LeVerrier) produce intermediate terms that cancel, and an enclosure cannot cancel.
+/// A diagonal similarity multiplies every Laplace term by the same factor 1, so balancing
+/// would change nothing here. Sub-determinants are memoized on the set of free columns
+/// (2ⁿ of them), so the cost is O(2ⁿ n²) polynomial operations, not n!.
+struct Minors<'a, T> {
+    e: Option<&'a [T]>,
+    f: &'a [T],
     n: usize,
-    order: &[usize],
-    k: usize,
-    mask: usize,
-    memo: &mut Vec<Option<EPoly<T>>>,
-) -> EPoly<T> {
-    if mask == 0 {
-        return vec![T::constant(1.0)];
+    /// Rows in the order they are expanded.
+    rows: Vec<usize>,
+    memo: Vec<Option<EPoly<T>>>,
+}
+
+impl<'a, T: Enclosure> Minors<'a, T> {
+    /// Expansion over all rows except `skip`, most uncertain first.
+    fn new(e: Option<&'a [T]>, f: &'a [T], n: usize, skip: Option<usize>) -> Self {
+        let unc: Vec<f64> = (0..n)
+            .map(|i| {
+                let row = |m: &'a [T]| m[i * n..(i + 1) * n].iter();
+                row(f)
+                    .chain(e.into_iter().flat_map(row))
+                    .map(|c| {
+                        let r = c.range();
+                        let w = r.width();
+                        if w == 0.0 { 0.0 } else { w / r.mag().max(f64::MIN_POSITIVE) }
+                    })
+                    .sum::<f64>()
+            })
+            .collect();
+        let mut rows: Vec<usize> = (0..n).filter(|&i| Some(i) != skip).collect();
+        rows.sort_by(|&x, &y| unc[y].total_cmp(&unc[x]).then(x.cmp(&y)));
+        Minors {
+            e,
+            f,
+            n,
+            rows,
+            memo: vec![None; 1 << n],
+        }
     }
-    if let Some(p) = &memo[mask] {
-        return p.clone();
+
+    /// −1 if sorting `self.rows` ascending takes an odd permutation.
+    fn row_sign(&self) -> f64 {
+        let r = &self.rows;
+        let mut inv = 0;
+        for i in 0..r.len() {
+            for j in i + 1..r.len() {
+                if r[i] > r[j] {
+                    inv += 1;
+                }
+            }
+        }
+        if inv % 2 == 0 { 1.0 } else { -1.0 }
     }
-    let row = order[k];
+
+    /// det of rows `self.rows[k..]` (in that order) × the columns of `mask` (ascending),
+    /// k = rows − |mask|.
+    fn det(&mut self, mask: usize) -> EPoly<T> {
+        if mask == 0 {
+            return vec![T::constant(1.0)];
+        }
+        if let Some(p) = &self.memo[mask] {
+            return p.clone();
+        }
+        let k = self.rows.len() - mask.count_ones() as usize;
+        let row = self.rows[k];
+        let mut out: EPoly<T> = vec![T::constant(0.0)];
+        let mut pos = 0;
+        for c in 0..self.n {
+            if mask >> c & 1 == 0 {
+                continue;
+            }
+            // Entry (row, c) of sE − F: −f_{row,c} + s e_{row,c}.
+            let e0 = -self.f[row * self.n + c];
+            let e1 = match self.e {
+                Some(e) => e[row * self.n + c],
+                None => T::constant(if row == c { 1.0 } else { 0.0 }),
+            };
+            let unit = self.e.is_none() && row == c;
+            if !(e0.is_zero() && e1.is_zero()) {
+                let minor = self.det(mask & !(1 << c));
+                let neg = pos % 2 == 1;
+                if out.len() < minor.len() + 1 {
+                    out.resize(minor.len() + 1, T::constant(0.0));
+                }
+                for (t, m) in minor.iter().enumerate() {
+                    if !e0.is_zero() {
+                        out[t].accumulate_product(&e0, m, neg);
+                    }
+                    if unit {
+                        out[t + 1].accumulate(m, neg);
+                    } else if !e1.is_zero() {
+                        out[t + 1].accumulate_product(&e1, m, neg);
+                    }
+                }
+            }
+            pos += 1;
+        }
+        self.memo[mask] = Some(out.clone());
+        out
+    }
+
+    /// det(sE − F) (requires no skipped row).
+    fn full(&mut self) -> EPoly<T> {
+        let s = self.row_sign();
+        let d = self.det((1 << self.n) - 1);
+        if s < 0.0 { d.into_iter().map(|c| -c).collect() } else { d }
+    }
+
+    /// The cofactors C_{j,i}, i = 0..n, of the skipped row j: (−1)^{i+j} times the minor
+    /// without row j and column i. Then Σ_i v_i C_{j,i} = det(X with row j replaced by v).
+    fn cofactors(&mut self, j: usize) -> Vec<EPoly<T>> {
+        let s = self.row_sign();
+        let full = (1usize << self.n) - 1;
+        (0..self.n)
+            .map(|i| {
+                let m = self.det(full & !(1 << i));
+                let neg = (s < 0.0) != ((i + j) % 2 == 1);
+                if neg { m.into_iter().map(|c| -c).collect() } else { m }
+            })
+            .collect()
+    }
+}
+
+/// det(sI − A) of an n×n matrix of enclosures (row-major), highest power first (n + 1
+/// coefficients), by the Laplace expansion of [`Minors`]: additions and multiplications only.
+pub fn char_poly<T: Enclosure>(a: &[T], n: usize) -> Vec<T> {
+    assert_eq!(a.len(), n * n, "char_poly: matrix is not n×n");
+    let mut p = Minors::new(None, a, n, None).full();
+    p.resize(n + 1, T::constant(0.0));
+    p.reverse();
+    p
+}
+
+/// Σ_i v_i C_{j,i}(s) for the cofactors of row j of sE − F.
+fn combine<T: Enclosure>(cof: &[EPoly<T>], v: &[T]) -> EPoly<T> {
     let mut out: EPoly<T> = vec![T::constant(0.0)];
-    let mut pos = 0;
-    for c in 0..n {
-        if mask >> c & 1 == 0 {
-            continue;
+    for (c, x) in cof.iter().zip(v) {
+        if !x.is_zero() {
+            padd(&mut out, &pscale(c, *x), false);
         }
-        let e = &m[row * n + c];
-        if !e.iter().all(|x| x.is_zero()) {
-            let minor = laplace(m, n, order, k + 1, mask & !(1 << c), memo);
-            padd(&mut out, &pmul(e, &minor), pos % 2 == 1);
-        }
-        pos += 1;
     }
-    memo[mask] = Some(out.clone());
     out
 }
 
-/// sI − A as polynomial entries, with row `replace` (if any) set to the constants `v`.
-fn resolvent<T: Enclosure>(a: &[T], n: usize, replace: Option<(usize, &[T])>) -> Vec<EPoly<T>> {
-    let mut m = Vec::with_capacity(n * n);
-    for i in 0..n {
-        for j in 0..n {
-            m.push(match replace {
-                Some((row, v)) if row == i => vec![v[j]],
-                _ if i == j => vec![-a[i * n + j], T::constant(1.0)],
-                _ => vec![-a[i * n + j]],
-            });
-        }
-    }
-    m
-}
-
-/// The closed-loop characteristic polynomial of plant and controller, highest power first
-/// (n + r + 1 coefficients), enclosed over the box the model was evaluated on:
+/// The closed-loop characteristic polynomial of plant and controller times det E, highest
+/// power first (n + r + 1 coefficients; the leading one is det E, not 1), enclosed over the box
+/// the model was evaluated on:
 ///
-/// A(s) = D(s) a(s) − Σ_j b_j [D(s) det(X ← f_x at row j) + N_c(s) det(X ← c at row j)],
+/// P(s) = D(s) det X − Σ_j g_j [D(s) Σ_i f_{x,i} C_{j,i} + N_c(s) Σ_i c_i C_{j,i}],
 ///
-/// X = sI − A, a = det X, D = det(sI − A_c), N_c = c_c adj(sI − A_c) b_c. This is
-/// A = D a − D f_x·adj(X) b − N_c c·adj(X) b (the determinant lemma on the Schur complement, as
-/// in `LoopPolys`) with f_x·adj(X)_{:,j} = det(X with row j replaced by f_x). Each b_j appears
-/// once, and the determinant with row j replaced does not involve row j of A.
-fn loop_poly(model: &AffineModel, k: &ControllerSs) -> Option<Vec<Affine>> {
+/// X = sE − F, C_{j,i} its cofactors, D = det(sI − A_c), N_c = c_c adj(sI − A_c) b_c. This is
+/// the determinant lemma on the Schur complement of the loop matrix (as in `LoopPolys`:
+/// D a − D f_x·adj(sI − A) b − N_c c·adj(sI − A) b, the polynomial W*(q) [1; f] of eq. 12),
+/// written for the descriptor form, where det(sE − F − g k) = det X − k·adj(X) g and
+/// k·adj(X)_{:,j} = Σ_i k_i C_{j,i}. Each g_j appears once, and the cofactors of row j do not
+/// involve row j: for the hydraulic plant (g = 4βKq e_4, the uncertainty of the paper's Q all
+/// in the P_L row) only the dependency through β is left, which affine arithmetic keeps to
+/// first order. Multiplying by det E changes no root; its sign is checked through the leading
+/// coefficient.
+fn loop_poly(model: &DescriptorModel, k: &ControllerSs) -> Option<Vec<Affine>> {
     let n = model.n;
     let r = k.r;
     let konst = |v: &[f64]| -> Vec<Affine> { v.iter().map(|&x| Affine::constant(x)).collect() };
-    let apoly = poly_det(&resolvent(&model.a, n, None), n);
+    let e = Some(&model.e[..]);
+    let xdet = Minors::new(e, &model.f, n, None).full();
     let ac = konst(&k.ac);
-    let dpoly = poly_det(&resolvent(&ac, r, None), r);
+    let dpoly = Minors::new(None, &ac, r, None).full();
     let cc = konst(&k.cc);
-    let mut ncpoly: Vec<Affine> = Vec::new();
+    let bc = konst(&k.bc);
+    let mut ncpoly: EPoly<Affine> = vec![Affine::constant(0.0)];
     for j in 0..r {
-        if k.bc[j] != 0.0 {
-            let p = poly_det(&resolvent(&ac, r, Some((j, &cc))), r);
-            let p: Vec<Affine> = p.iter().map(|c| *c * k.bc[j]).collect();
-            padd(&mut ncpoly, &p, false);
+        if !bc[j].is_zero() {
+            let cof = Minors::new(None, &ac, r, Some(j)).cofactors(j);
+            padd(&mut ncpoly, &pscale(&combine(&cof, &cc), bc[j]), false);
         }
     }
     let fx = konst(&k.fx);
-    let mut out = pmul(&dpoly, &apoly);
+    let mut out = pmul(&dpoly, &xdet);
     for j in 0..n {
-        if model.b[j].is_zero() {
+        if model.g[j].is_zero() {
             continue;
         }
-        let fj = poly_det(&resolvent(&model.a, n, Some((j, &fx))), n);
-        let yj = poly_det(&resolvent(&model.a, n, Some((j, &model.c))), n);
-        let mut inner = pmul(&dpoly, &fj);
-        padd(&mut inner, &pmul(&ncpoly, &yj), false);
-        let term: Vec<Affine> = inner.iter().map(|c| *c * model.b[j]).collect();
-        padd(&mut out, &term, true);
+        let cof = Minors::new(e, &model.f, n, Some(j)).cofactors(j);
+        let mut inner = pmul(&dpoly, &combine(&cof, &fx));
+        padd(&mut inner, &pmul(&ncpoly, &combine(&cof, &model.c)), false);
+        padd(&mut out, &pscale(&inner, model.g[j]), true);
     }
     out.resize(n + r + 1, Affine::constant(0.0));
     out.reverse();
@@ -559,7 +611,7 @@ impl<'a> Certifier<'a> {
         let (lo, hi) = c.q_bounds();
         let ok = c
             .affine_params(&lo, &hi)
-            .and_then(|p| problem.plant.linearize_affine(&p))
+            .and_then(|p| problem.plant.descriptor_affine(&p))
             .is_some();
         if !ok {
             return Err(HipsoError::invalid(
@@ -627,7 +679,7 @@ impl<'a> Certifier<'a> {
     /// them) over the sub-box [lo, hi] of Q, as affine forms in the box's noise symbols.
     pub fn coefficients(&self, g: &PreparedGains, lo: &[f64], hi: &[f64]) -> Option<Vec<Affine>> {
         let p = self.affine_params(lo, hi)?;
-        let model = self.problem.plant.linearize_affine(&p)?;
+        let model = self.problem.plant.descriptor_affine(&p)?;
         loop_poly(&model, &g.ctrl)
     }
 
@@ -702,9 +754,16 @@ impl<'a> Certifier<'a> {
         Ok(if m.is_nan() { f64::INFINITY } else { m })
     }
 
-    /// A counterexample at q, if the loop is unstable there: the interval Routh test must not
-    /// prove stability, and the eigenvalues must show a pole with Re ≥ 0.
+    /// A counterexample at q, if the loop is unstable there: the f64 Routh test must fail, the
+    /// interval Routh test must not prove stability, and the eigenvalues must show a pole with
+    /// Re ≥ 0.
     pub fn check_point(&self, g: &PreparedGains, q: &[f64]) -> Option<Counterexample> {
+        // A cheap f64 screen first (the loop polynomial of eq. 12 and its Routh test): only a
+        // point that fails it is worth the rigorous test and the eigenvalues.
+        let screen = self.problem.polys_at(q).char_poly(&g.gains);
+        if crate::core::poly::is_hurwitz(&screen) {
+            return None;
+        }
         let routh = self.point_routh(g, q);
         if routh == RouthOutcome::Stable {
             return None;

@@ -9,10 +9,17 @@
 //!
 //! Either way the reported design is the best candidate that is Hurwitz at every grid point
 //! and every random sample of Q; if there is none, the design fails with `NotStabilisable`.
+//!
+//! With `Hooks::certify` set, sampling is not enough: the candidates (paper mode: the inner
+//! runs' bests in order of average cost; robust mode: the swarm's personal bests in order of
+//! cost) are certified over the whole continuous Q ([`crate::core::certify`]) in that order,
+//! and the first with a `certified` verdict is reported. Every candidate passed over is listed
+//! in `Design::skipped`, with its verdict, so the report says what the certificate changed.
 
+use crate::core::certify::{Certificate, Certifier, CertifySettings, Verdict};
 use crate::core::error::{HipsoError, Result};
 use crate::core::problem::{CaseSet, Problem, rng, stream};
-use crate::core::pso::{Observer, PsoSettings, minimize};
+use crate::core::pso::{IterationRecord, Observer, PsoSettings, minimize};
 use crate::core::regions::{RegionContext, Regions, design_bounds};
 use crate::core::tracking::Realization;
 use rayon::prelude::*;
@@ -27,13 +34,78 @@ pub enum Mode {
     Robust,
 }
 
-/// Optional hooks: progress (done, total), cancellation, and an observer of the PSO
-/// iterations (robust mode: the one swarm; paper mode: the inner swarm of grid case 0).
+/// Optional hooks: progress (done, total), cancellation, an observer of the PSO
+/// iterations (robust mode: the one swarm; paper mode: the inner swarm of grid case 0), and
+/// certification of the candidates over the whole of Q (`None`: sampled checks only).
 #[derive(Default)]
 pub struct Hooks<'a> {
     pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
     pub cancel: Option<&'a AtomicBool>,
     pub observer: Option<&'a mut (dyn Observer + Send)>,
+    pub certify: Option<CertifySettings>,
+}
+
+/// A candidate that passed the sampled checks but not the certificate.
+#[derive(Debug, Clone, Serialize)]
+pub struct SkippedCandidate {
+    /// Paper mode: the grid case whose inner run produced it.
+    pub case: Option<usize>,
+    /// Its place in the order of cost (0: the best).
+    pub rank: usize,
+    /// Its mean ISE over the grid.
+    pub mean_ise: f64,
+    pub verdict: Verdict,
+    pub certified_fraction: f64,
+    /// Where it is unstable, when the verdict is `unstable`.
+    pub counterexample_q: Option<Vec<f64>>,
+}
+
+/// Forwards to an optional observer and keeps the last record (the final swarm).
+struct KeepLast<'a> {
+    inner: Option<&'a mut (dyn Observer + Send)>,
+    last: Option<IterationRecord>,
+}
+
+impl Observer for KeepLast<'_> {
+    fn observe(&mut self, record: &IterationRecord) {
+        if let Some(o) = self.inner.as_deref_mut() {
+            o.observe(record);
+        }
+        self.last = Some(record.clone());
+    }
+}
+
+/// Certify candidates `(grid case, mean ISE, gains)` in the given order (best first); the
+/// first certified one wins. Returns its index, its certificate, and the candidates passed
+/// over; `NotStabilisable` when none is certified.
+pub fn certify_candidates(
+    problem: &Problem,
+    settings: &CertifySettings,
+    cancel: Option<&AtomicBool>,
+    candidates: &[(Option<usize>, f64, Vec<f64>)],
+) -> Result<(usize, Certificate, Vec<SkippedCandidate>)> {
+    let certifier = Certifier::new(problem)?;
+    let mut skipped = Vec::new();
+    for (rank, (case, mean_ise, f)) in candidates.iter().enumerate() {
+        let c = certifier.certify(f, settings, cancel)?;
+        if c.verdict == Verdict::Certified {
+            return Ok((rank, c, skipped));
+        }
+        skipped.push(SkippedCandidate {
+            case: *case,
+            rank,
+            mean_ise: *mean_ise,
+            verdict: c.verdict,
+            certified_fraction: c.certified_fraction,
+            counterexample_q: c.counterexample.map(|x| x.q),
+        });
+    }
+    Err(HipsoError::NotStabilisable(format!(
+        "none of the {} candidates that pass the sampled checks could be certified over Q ({} unstable, {} undecided)",
+        candidates.len(),
+        skipped.iter().filter(|s| s.verdict == Verdict::Unstable).count(),
+        skipped.iter().filter(|s| s.verdict == Verdict::Undecided).count(),
+    )))
 }
 
 /// Robust stability of one gain vector over a set of uncertainty points.
@@ -96,6 +168,10 @@ pub struct Design {
     pub evaluations: usize,
     pub elapsed_s: f64,
     pub verification: Verification,
+    /// The certificate over the whole of Q, when certification was asked for.
+    pub certificate: Option<Certificate>,
+    /// Candidates better than the reported one that the certificate rejected.
+    pub skipped: Vec<SkippedCandidate>,
     /// Paper mode: the inner PSO's best cost for each grid case (Figs. 3 and 6).
     pub case_best_costs: Vec<f64>,
     /// Paper mode: each candidate's average cost over all cases (Figs. 4 and 7).
@@ -125,7 +201,10 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
         progress,
         cancel,
         mut observer,
+        certify,
     } = hooks;
+    let mut certificate = None;
+    let mut skipped = Vec::new();
 
     let mut out = match mode {
         Mode::Paper => {
@@ -176,14 +255,31 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                     .total_cmp(&candidate_mean_costs[b])
                     .then(a.cmp(&b))
             });
-            let chosen = order
+            let passing: Vec<usize> = order
                 .into_iter()
-                .find(|&i| gains_of(&inner[i].best).is_some_and(|f| checks.all_stable(&f)))
-                .ok_or_else(|| {
-                    HipsoError::NotStabilisable(
-                        "no candidate of the 81 inner runs is stable on the grid and the random samples".into(),
-                    )
-                })?;
+                .filter(|&i| gains_of(&inner[i].best).is_some_and(|f| checks.all_stable(&f)))
+                .collect();
+            if passing.is_empty() {
+                return Err(HipsoError::NotStabilisable(
+                    "no candidate of the 81 inner runs is stable on the grid and the random samples".into(),
+                ));
+            }
+            let chosen = match &certify {
+                None => passing[0],
+                Some(settings) => {
+                    let candidates: Vec<(Option<usize>, f64, Vec<f64>)> = passing
+                        .iter()
+                        .map(|&i| {
+                            let f = gains_of(&inner[i].best).unwrap_or_default();
+                            (Some(i), candidate_mean_costs[i], f)
+                        })
+                        .collect();
+                    let (rank, c, s) = certify_candidates(problem, settings, cancel, &candidates)?;
+                    certificate = Some(c);
+                    skipped = s;
+                    passing[rank]
+                }
+            };
             let eps = inner[chosen].best.clone();
             Partial {
                 gains: gains_of(&eps).unwrap_or_default(),
@@ -206,12 +302,16 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                 Some(f) if samples.all_stable(&f) => grid.mean_ise(&f),
                 _ => f64::INFINITY,
             };
+            let mut keep = KeepLast {
+                inner: observer,
+                last: None,
+            };
             let r = minimize(
                 &cost,
                 &bounds,
                 &settings,
                 rng(seed, stream::PSO, 0),
-                observer.map(|o| o as &mut dyn Observer),
+                Some(&mut keep as &mut dyn Observer),
                 cancel,
                 true,
             )?;
@@ -220,10 +320,41 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                     "no particle was robustly stable on the grid and the random samples".into(),
                 ));
             }
+            let (eps, mean_ise) = match &certify {
+                None => (r.best.clone(), r.best_cost),
+                Some(cs) => {
+                    // The global best, then the other personal bests, in order of cost.
+                    let mut cands: Vec<(Vec<f64>, f64)> = vec![(r.best.clone(), r.best_cost)];
+                    if let Some(last) = &keep.last {
+                        let mut idx: Vec<usize> = (0..last.best_costs.len())
+                            .filter(|&i| last.best_costs[i].is_finite())
+                            .collect();
+                        idx.sort_by(|&a, &b| {
+                            last.best_costs[a]
+                                .total_cmp(&last.best_costs[b])
+                                .then(a.cmp(&b))
+                        });
+                        for i in idx {
+                            let p = &last.best_positions[i];
+                            if !cands.iter().any(|(q, _)| q == p) {
+                                cands.push((p.clone(), last.best_costs[i]));
+                            }
+                        }
+                    }
+                    let candidates: Vec<(Option<usize>, f64, Vec<f64>)> = cands
+                        .iter()
+                        .map(|(e, c)| (None, *c, gains_of(e).unwrap_or_default()))
+                        .collect();
+                    let (rank, c, s) = certify_candidates(problem, cs, cancel, &candidates)?;
+                    certificate = Some(c);
+                    skipped = s;
+                    cands.swap_remove(rank)
+                }
+            };
             Partial {
-                gains: gains_of(&r.best).unwrap_or_default(),
-                eps: r.best.clone(),
-                mean_ise: r.best_cost,
+                gains: gains_of(&eps).unwrap_or_default(),
+                eps,
+                mean_ise,
                 evaluations: r.evaluations * grid_len,
                 case_best_costs: Vec::new(),
                 candidate_mean_costs: Vec::new(),
@@ -255,6 +386,8 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
         evaluations: out.evaluations,
         elapsed_s: start.elapsed().as_secs_f64(),
         verification,
+        certificate,
+        skipped,
         case_best_costs: out.case_best_costs,
         candidate_mean_costs: out.candidate_mean_costs,
         chosen_case: out.chosen_case,

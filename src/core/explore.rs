@@ -3,7 +3,9 @@
 //! about a point of Q with their responses, poles and metrics).
 
 use crate::core::error::Result;
-use crate::core::montecarlo::{MonteCarloReport, MonteCarloSettings, draw_points_about, run_points};
+use crate::core::montecarlo::{
+    MonteCarloReport, MonteCarloSettings, draw_points_about, run_points,
+};
 use crate::core::problem::Problem;
 use crate::core::regions::RegionContext;
 use rayon::prelude::*;
@@ -42,7 +44,9 @@ pub fn cost_surface(problem: &Problem, ctx: &RegionContext, q: &[f64], plane: &P
             let cost = &cost;
             (0..nx).map(move |i| {
                 let e = plane.point(i, j);
-                ctx.aug.gains(&ctx.transform, &e).map_or(f64::INFINITY, |f| cost.ise(&f))
+                ctx.aug
+                    .gains(&ctx.transform, &e)
+                    .map_or(f64::INFINITY, |f| cost.ise(&f))
             })
         })
         .collect()
@@ -81,6 +85,15 @@ pub fn robustness_about(
         })
         .collect();
     let report = run_points(problem, f, qs, &s, None)?;
-    let max_real_part = report.runs.iter().map(|r| r.max_real_part).fold(f64::NEG_INFINITY, f64::max);
-    Ok(RobustnessSnapshot { report, poles, max_real_part, elapsed_s: start.elapsed().as_secs_f64() })
+    let max_real_part = report
+        .runs
+        .iter()
+        .map(|r| r.max_real_part)
+        .fold(f64::NEG_INFINITY, f64::max);
+    Ok(RobustnessSnapshot {
+        report,
+        poles,
+        max_real_part,
+        elapsed_s: start.elapsed().as_secs_f64(),
+    })
 }

@@ -452,8 +452,14 @@ impl Mul for Affine {
     type Output = Affine;
     /// (c + S)(d + T) ⊆ cd + cT + dS + ST with ST ⊆ [−rad S·rad T, rad S·rad T].
     fn mul(self, o: Affine) -> Affine {
-        if self.n == 0 && o.n == 0 {
-            return Affine::from_interval(self.c * o.c);
+        if self.n == 0 || o.n == 0 {
+            // One factor is an interval constant: no second-order remainder.
+            let (k, mut a) = if self.n == 0 { (self.c, o) } else { (o.c, self) };
+            a.c = a.c * k;
+            for x in &mut a.x[..a.n] {
+                *x = *x * k;
+            }
+            return a;
         }
         let n = self.n.max(o.n);
         let (rs, ro) = (self.radius(), o.radius());
@@ -493,15 +499,55 @@ impl Add<f64> for Affine {
     }
 }
 
+impl Affine {
+    /// self ± o, in place.
+    pub fn accumulate(&mut self, o: &Affine, negate: bool) {
+        let sign = |v: Interval| if negate { -v } else { v };
+        self.c = self.c + sign(o.c);
+        for i in 0..o.n {
+            self.x[i] = if i < self.n {
+                self.x[i] + sign(o.x[i])
+            } else {
+                sign(o.x[i])
+            };
+        }
+        self.n = self.n.max(o.n);
+    }
+
+    /// self ± a·b, in place, with the same enclosure as [`Mul`] (no temporary form).
+    pub fn accumulate_product(&mut self, a: &Affine, b: &Affine, negate: bool) {
+        let sign = |v: Interval| if negate { -v } else { v };
+        let old_n = self.n;
+        let n = a.n.max(b.n);
+        for i in old_n..n {
+            self.x[i] = Interval::ZERO;
+        }
+        self.n = old_n.max(n);
+        if a.n == 0 || b.n == 0 {
+            let (k, f) = if a.n == 0 { (a.c, b) } else { (b.c, a) };
+            self.c = self.c + sign(k * f.c);
+            for i in 0..f.n {
+                self.x[i] = self.x[i] + sign(k * f.x[i]);
+            }
+            return;
+        }
+        let rr = (Interval::new(0.0, a.radius()) * Interval::new(0.0, b.radius())).hi();
+        self.c = self.c + sign(a.c * b.c) + Interval::new(-rr, rr);
+        for i in 0..n {
+            self.x[i] = self.x[i] + sign(a.c * b.x[i] + b.c * a.x[i]);
+        }
+    }
+}
+
 impl AddAssign for Affine {
     fn add_assign(&mut self, o: Affine) {
-        *self = *self + o;
+        self.accumulate(&o, false);
     }
 }
 
 impl SubAssign for Affine {
     fn sub_assign(&mut self, o: Affine) {
-        *self = *self - o;
+        self.accumulate(&o, true);
     }
 }
 
@@ -529,6 +575,15 @@ pub trait Enclosure:
     fn range(&self) -> Interval;
     /// True when the quantity is exactly 0 (so a product with it can be skipped).
     fn is_zero(&self) -> bool;
+    /// self ± o in place.
+    fn accumulate(&mut self, o: &Self, negate: bool) {
+        *self = if negate { *self - *o } else { *self + *o };
+    }
+    /// self ± a·b in place.
+    fn accumulate_product(&mut self, a: &Self, b: &Self, negate: bool) {
+        let p = *a * *b;
+        self.accumulate(&p, negate);
+    }
 }
 
 impl Enclosure for Interval {
@@ -552,6 +607,12 @@ impl Enclosure for Affine {
     }
     fn is_zero(&self) -> bool {
         Affine::is_zero(self)
+    }
+    fn accumulate(&mut self, o: &Self, negate: bool) {
+        Affine::accumulate(self, o, negate)
+    }
+    fn accumulate_product(&mut self, a: &Self, b: &Self, negate: bool) {
+        Affine::accumulate_product(self, a, b, negate)
     }
 }
 

@@ -19,5 +19,6 @@ pub mod problem;
 pub mod pso;
 pub mod regions;
 pub mod sim;
+pub mod stability_map;
 pub mod tracking;
 pub mod worstcase;

@@ -36,21 +36,25 @@ impl LinearModel {
     }
 }
 
-/// x' = A x + b u, y = c x with entries in affine arithmetic: an enclosure of the linear
-/// models over a box of parameters, for the robust-stability certificate
-/// ([`crate::core::certify`]).
+/// The linear model in descriptor form E x' = F x + g u, y = c x, with entries in affine
+/// arithmetic: an enclosure over a box of parameters, for the robust-stability certificate
+/// ([`crate::core::certify`]). E is invertible on the box, and A = E⁻¹F, b = E⁻¹g is the model
+/// of [`Plant::linearize`].
+///
+/// Why a descriptor form: mechanical models are M(q) x'' = forces, so A = M⁻¹(…) carries the
+/// mass matrix's inverse in every entry, and products of entries then cancel exactly (for the
+/// pendulum, a1 a6 − a3 a4 ≡ 0) in a way no enclosure can reproduce. E and F hold the physical
+/// coefficients themselves, polynomial in the parameters, and det(sE − F) = det E · det(sI − A)
+/// differs from the characteristic polynomial only by the positive factor det E.
 #[derive(Debug, Clone)]
-pub struct AffineModel {
+pub struct DescriptorModel {
     pub n: usize,
-    pub a: Vec<Affine>,
-    pub b: Vec<Affine>,
+    /// n×n, row-major.
+    pub e: Vec<Affine>,
+    /// n×n, row-major.
+    pub f: Vec<Affine>,
+    pub g: Vec<Affine>,
     pub c: Vec<Affine>,
-}
-
-impl AffineModel {
-    pub fn a(&self, i: usize, j: usize) -> Affine {
-        self.a[i * self.n + j]
-    }
 }
 
 /// A signal the simulator records for plots and metrics.
@@ -78,12 +82,11 @@ pub trait Plant: Send + Sync {
     fn order(&self) -> usize;
     /// The linear model about the operating point at parameters `p`.
     fn linearize(&self, p: &[f64]) -> LinearModel;
-    /// An enclosure of [`Plant::linearize`] over a box of parameters, each parameter given as an
-    /// affine form (a noise symbol for an uncertain one, a constant otherwise): every entry
-    /// encloses the exact entry at every parameter vector of the box, with the first-order
-    /// dependency on each parameter kept. `None` when the plant has no such evaluation;
-    /// certification needs one.
-    fn linearize_affine(&self, p: &[Affine]) -> Option<AffineModel> {
+    /// The linear model of [`Plant::linearize`] in descriptor form, over a box of parameters
+    /// given as affine forms (a noise symbol for each uncertain parameter, constants otherwise):
+    /// every entry encloses the exact entry at every parameter vector of the box. `None` when
+    /// the plant has no such evaluation; certification needs one.
+    fn descriptor_affine(&self, p: &[Affine]) -> Option<DescriptorModel> {
         let _ = p;
         None
     }
@@ -271,35 +274,37 @@ impl Plant for HydraulicPendulum {
             c: vec![0.0, 1.0, 0.0, 0.0],
         }
     }
-    /// Eq. 23 in affine arithmetic, term for term as [`Plant::linearize`].
-    fn linearize_affine(&self, p: &[Affine]) -> Option<AffineModel> {
+    /// Eqs. 17–19 linearized about upright, before solving for the accelerations:
+    /// (m1 + m2) x1'' − m2 L φ'' = −b x1' + Ap P_L, J φ'' − m2 L x1'' = m2 L g φ
+    /// (J = I2 + m2 L²), φ' = ω, and Vt P_L' = 4β (−Ap x1' − (Cleak + Kc) P_L + Kq x_v).
+    /// Inverting E gives eq. 23 (checked by a test); det E = D · Vt > 0.
+    fn descriptor_affine(&self, p: &[Affine]) -> Option<DescriptorModel> {
         use idx::*;
         if p.len() != HYDRAULIC_PARAMS.len() {
             return None;
         }
         let (m1, m2, i2, l, g, b) = (p[M1], p[M2], p[I2], p[L], p[G], p[B]);
         let (ap, vt, kq, cleak, kc, beta) = (p[AP], p[VT], p[KQ], p[CLEAK], p[KC], p[BETA]);
-        let j = i2 + l.sqr() * m2;
-        let d = m1 * j + i2 * m2;
-        let a1 = -(b * j / d);
-        let a2 = g * l.sqr() * m2.sqr() / d;
-        let a3 = ap * j / d;
-        let a4 = -(b * l * m2 / d);
-        let a5 = g * l * m2 * (m1 + m2) / d;
-        let a6 = l * m2 * ap / d;
-        let a7 = -(ap * beta / vt * 4.0);
-        let a8 = -((cleak + kc) * beta / vt * 4.0);
-        let b1 = kq * beta / vt * 4.0;
-        let (z, one) = (Affine::constant(0.0), Affine::constant(1.0));
-        Some(AffineModel {
+        let z = Affine::constant(0.0);
+        let one = Affine::constant(1.0);
+        let m2l = m2 * l;
+        let j = i2 + m2 * l.sqr();
+        let four_beta = beta * 4.0;
+        Some(DescriptorModel {
             n: 4,
-            a: vec![
-                a1, a2, z, a3, //
-                z, z, one, z, //
-                a4, a5, z, a6, //
-                a7, z, z, a8,
+            e: vec![
+                m1 + m2, z, -m2l, z, //
+                z, one, z, z, //
+                -m2l, z, j, z, //
+                z, z, z, vt,
             ],
-            b: vec![z, z, z, b1],
+            f: vec![
+                -b, z, z, ap, //
+                z, z, one, z, //
+                z, m2l * g, z, z, //
+                -(four_beta * ap), z, z, -(four_beta * (cleak + kc)),
+            ],
+            g: vec![z, z, z, four_beta * kq],
             c: vec![z, one, z, z],
         })
     }
@@ -366,6 +371,35 @@ mod tests {
         vec![
             1.5, 0.2, 0.006, 0.3, 9.81, 65.0, 6.33e-4, 0.468, 1.02, 0.0, 1.65e-11, 689e6,
         ]
+    }
+
+    #[test]
+    fn descriptor_form_inverts_to_eq_23() {
+        // E⁻¹F and E⁻¹g at degenerate boxes equal A and b of `linearize`.
+        let plant = HydraulicPendulum;
+        let mut p = paper_p();
+        for (l, m2, kq) in [(0.3, 0.2, 1.02), (0.17, 0.45, 1.6), (0.55, 0.1, 1.3)] {
+            p[idx::L] = l;
+            p[idx::M2] = m2;
+            p[idx::KQ] = kq;
+            let pa: Vec<Affine> = p.iter().map(|&x| Affine::constant(x)).collect();
+            let d = plant.descriptor_affine(&pa).unwrap();
+            let mid = |v: &[Affine]| v.iter().map(|x| x.range().mid()).collect::<Vec<_>>();
+            let e = nalgebra::DMatrix::from_row_slice(4, 4, &mid(&d.e));
+            let f = nalgebra::DMatrix::from_row_slice(4, 4, &mid(&d.f));
+            let g = nalgebra::DVector::from_vec(mid(&d.g));
+            let einv = e.try_inverse().unwrap();
+            let a = &einv * f;
+            let b = &einv * g;
+            let lin = plant.linearize(&p);
+            for i in 0..4 {
+                for k in 0..4 {
+                    let x = lin.a(i, k);
+                    assert!((a[(i, k)] - x).abs() <= 1e-12 * (1.0 + x.abs()), "A[{i}{k}]");
+                }
+                assert!((b[i] - lin.b[i]).abs() <= 1e-12 * (1.0 + lin.b[i].abs()));
+            }
+        }
     }
 
     #[test]

@@ -26,7 +26,13 @@ impl egui_wgpu::CallbackTrait for PanelCallback {
     ) -> Vec<wgpu::CommandBuffer> {
         if let Some(r) = resources.get_mut::<PanelRenderer>() {
             let ppp = screen.pixels_per_point;
-            r.prepare(device, queue, self.id, &self.scene, [self.size_points[0] * ppp, self.size_points[1] * ppp]);
+            r.prepare(
+                device,
+                queue,
+                self.id,
+                &self.scene,
+                [self.size_points[0] * ppp, self.size_points[1] * ppp],
+            );
         }
         Vec::new()
     }
@@ -48,14 +54,19 @@ impl egui_wgpu::CallbackTrait for PanelCallback {
 pub fn panel_shape(rect: egui::Rect, id: u64, scene: Arc<Scene>) -> egui::Shape {
     egui::Shape::Callback(egui_wgpu::Callback::new_paint_callback(
         rect,
-        PanelCallback { id, scene, size_points: [rect.width(), rect.height()] },
+        PanelCallback {
+            id,
+            scene,
+            size_points: [rect.width(), rect.height()],
+        },
     ))
 }
 
 /// An egui renderer for `format` with our panel renderer registered in its resources.
 pub fn egui_renderer(device: &wgpu::Device, format: wgpu::TextureFormat) -> egui_wgpu::Renderer {
     let mut r = egui_wgpu::Renderer::new(device, format, egui_wgpu::RendererOptions::PREDICTABLE);
-    r.callback_resources.insert(PanelRenderer::new(device, format));
+    r.callback_resources
+        .insert(PanelRenderer::new(device, format));
     r
 }
 
@@ -69,15 +80,27 @@ pub fn paint_frame(
     size_px: [u32; 2],
     view: &wgpu::TextureView,
 ) {
-    let egui::FullOutput { mut textures_delta, shapes, pixels_per_point, .. } = output;
+    let egui::FullOutput {
+        mut textures_delta,
+        shapes,
+        pixels_per_point,
+        ..
+    } = output;
     for (id, deltas) in textures_delta.set.drain() {
         for delta in &deltas {
             renderer.update_texture(&gpu.device, &gpu.queue, id, delta);
         }
     }
     let jobs = ctx.tessellate(shapes, pixels_per_point);
-    let screen = egui_wgpu::ScreenDescriptor { size_in_pixels: size_px, pixels_per_point };
-    let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("egui frame") });
+    let screen = egui_wgpu::ScreenDescriptor {
+        size_in_pixels: size_px,
+        pixels_per_point,
+    };
+    let mut enc = gpu
+        .device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("egui frame"),
+        });
     let extra = renderer.update_buffers(&gpu.device, &gpu.queue, &mut enc, &jobs, &screen);
     {
         let mut pass = enc
@@ -87,7 +110,12 @@ pub fn paint_frame(
                     view,
                     resolve_target: None,
                     ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.08, g: 0.08, b: 0.09, a: 1.0 }),
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: 0.08,
+                            g: 0.08,
+                            b: 0.09,
+                            a: 1.0,
+                        }),
                         store: wgpu::StoreOp::Store,
                     },
                     depth_slice: None,
@@ -97,7 +125,8 @@ pub fn paint_frame(
             .forget_lifetime();
         renderer.render(&mut pass, &jobs, &screen);
     }
-    gpu.queue.submit(extra.into_iter().chain(std::iter::once(enc.finish())));
+    gpu.queue
+        .submit(extra.into_iter().chain(std::iter::once(enc.finish())));
     for id in textures_delta.free.drain() {
         renderer.free_texture(&id);
     }

@@ -45,7 +45,10 @@ impl Gpu {
         }
     }
 
-    pub fn with_instance(instance: wgpu::Instance, surface: Option<&wgpu::Surface<'_>>) -> Result<Self, RenderError> {
+    pub fn with_instance(
+        instance: wgpu::Instance,
+        surface: Option<&wgpu::Surface<'_>>,
+    ) -> Result<Self, RenderError> {
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
             force_fallback_adapter: false,
@@ -60,7 +63,12 @@ impl Gpu {
             ..Default::default()
         }))
         .map_err(|e| RenderError::Device(e.to_string()))?;
-        Ok(Gpu { instance, adapter, device, queue })
+        Ok(Gpu {
+            instance,
+            adapter,
+            device,
+            queue,
+        })
     }
 
     /// "name (backend, device type)" for reports.
@@ -82,7 +90,11 @@ impl Offscreen {
     pub fn new(gpu: &Gpu, width: u32, height: u32) -> Self {
         let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("hipso offscreen"),
-            size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
@@ -91,7 +103,12 @@ impl Offscreen {
             view_formats: &[],
         });
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        Offscreen { texture, view, width, height }
+        Offscreen {
+            texture,
+            view,
+            width,
+            height,
+        }
     }
 
     /// Copy the texture to an RGBA image (blocking).
@@ -105,7 +122,11 @@ impl Offscreen {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        let mut enc = gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("readback"),
+            });
         enc.copy_texture_to_buffer(
             self.texture.as_image_copy(),
             wgpu::TexelCopyBufferInfo {
@@ -116,7 +137,11 @@ impl Offscreen {
                     rows_per_image: None,
                 },
             },
-            wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
+            wgpu::Extent3d {
+                width: self.width,
+                height: self.height,
+                depth_or_array_layers: 1,
+            },
         );
         let idx = gpu.queue.submit(std::iter::once(enc.finish()));
         let slice = buffer.slice(..);
@@ -125,12 +150,17 @@ impl Offscreen {
             let _ = tx.send(r);
         });
         gpu.device
-            .poll(wgpu::PollType::Wait { submission_index: Some(idx), timeout: Some(Duration::from_secs(30)) })
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(idx),
+                timeout: Some(Duration::from_secs(30)),
+            })
             .map_err(|e| RenderError::Readback(e.to_string()))?;
         rx.recv()
             .map_err(|e| RenderError::Readback(e.to_string()))?
             .map_err(|e| RenderError::Readback(e.to_string()))?;
-        let data = slice.get_mapped_range().map_err(|e| RenderError::Readback(format!("{e:?}")))?;
+        let data = slice
+            .get_mapped_range()
+            .map_err(|e| RenderError::Readback(format!("{e:?}")))?;
         let mut out = Vec::with_capacity(unpadded * self.height as usize);
         for row in data.chunks_exact(padded) {
             out.extend_from_slice(&row[..unpadded]);

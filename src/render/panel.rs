@@ -132,13 +132,33 @@ impl PanelRenderer {
             step_mode: wgpu::VertexStepMode::Instance,
             attributes: &attrs,
         };
-        let prims_pipeline = pipeline(device, "prims", PRIMS_WGSL, &prims_layout, &[Some(instance_layout)], format);
+        let prims_pipeline = pipeline(
+            device,
+            "prims",
+            PRIMS_WGSL,
+            &prims_layout,
+            &[Some(instance_layout)],
+            format,
+        );
         let heat_pipeline = pipeline(device, "heatmap", HEATMAP_WGSL, &heat_layout, &[], format);
-        PanelRenderer { prims_pipeline, heat_pipeline, prims_layout, heat_layout, panels: HashMap::new() }
+        PanelRenderer {
+            prims_pipeline,
+            heat_pipeline,
+            prims_layout,
+            heat_layout,
+            panels: HashMap::new(),
+        }
     }
 
     /// Upload `scene` for panel `id`, drawn into a viewport of `size_px` pixels.
-    pub fn prepare(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, id: u64, scene: &Scene, size_px: [f32; 2]) {
+    pub fn prepare(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        id: u64,
+        scene: &Scene,
+        size_px: [f32; 2],
+    ) {
         let extent = scene.heatmap.as_ref().map_or([0.0; 4], |h| h.extent);
         let u = ViewUniform {
             rect: scene.view,
@@ -155,7 +175,10 @@ impl PanelRenderer {
             let prims_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("prims"),
                 layout: prims_layout,
-                entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }],
+                entries: &[wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: uniform.as_entire_binding(),
+                }],
             });
             let instances = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("prims instances"),
@@ -163,7 +186,15 @@ impl PanelRenderer {
                 usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
-            PanelGpu { uniform, prims_bind_group, instances, capacity: 64, count: 0, heat: None, show_heat: false }
+            PanelGpu {
+                uniform,
+                prims_bind_group,
+                instances,
+                capacity: 64,
+                count: 0,
+                heat: None,
+                show_heat: false,
+            }
         });
         queue.write_buffer(&panel.uniform, 0, bytemuck::bytes_of(&u));
         if scene.prims.len() > panel.capacity {
@@ -188,7 +219,9 @@ impl PanelRenderer {
 
     /// Draw panel `id` (prepared earlier this frame) into `pass`.
     pub fn paint(&self, pass: &mut wgpu::RenderPass<'_>, id: u64) {
-        let Some(panel) = self.panels.get(&id) else { return };
+        let Some(panel) = self.panels.get(&id) else {
+            return;
+        };
         if panel.show_heat
             && let Some(h) = &panel.heat
         {
@@ -223,7 +256,11 @@ fn upload_heat(
     if fresh {
         let texture = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("cost surface"),
-            size: wgpu::Extent3d { width: w, height: hgt, depth_or_array_layers: 1 },
+            size: wgpu::Extent3d {
+                width: w,
+                height: hgt,
+                depth_or_array_layers: 1,
+            },
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
@@ -236,11 +273,22 @@ fn upload_heat(
             label: Some("heatmap"),
             layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: panel.uniform.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&view) },
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: panel.uniform.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&view),
+                },
             ],
         });
-        panel.heat = Some(HeatGpu { texture, bind_group, version: u64::MAX, dims: (w, hgt) });
+        panel.heat = Some(HeatGpu {
+            texture,
+            bind_group,
+            version: u64::MAX,
+            dims: (w, hgt),
+        });
     }
     if let Some(g) = &mut panel.heat
         && g.version != h.version
@@ -248,8 +296,16 @@ fn upload_heat(
         queue.write_texture(
             g.texture.as_image_copy(),
             bytemuck::cast_slice(&h.values),
-            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: None },
-            wgpu::Extent3d { width: w, height: hgt, depth_or_array_layers: 1 },
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(4 * w),
+                rows_per_image: None,
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: hgt,
+                depth_or_array_layers: 1,
+            },
         );
         g.version = h.version;
     }

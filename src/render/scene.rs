@@ -20,16 +20,36 @@ pub type Rgba = [f32; 4];
 
 impl Prim {
     pub fn rect(a: [f32; 2], b: [f32; 2], color: Rgba) -> Self {
-        Prim { a, b, color, params: [0.0, 0.0, 0.0, 0.0] }
+        Prim {
+            a,
+            b,
+            color,
+            params: [0.0, 0.0, 0.0, 0.0],
+        }
     }
     pub fn segment(a: [f32; 2], b: [f32; 2], width_px: f32, color: Rgba) -> Self {
-        Prim { a, b, color, params: [1.0, width_px, 0.0, 0.0] }
+        Prim {
+            a,
+            b,
+            color,
+            params: [1.0, width_px, 0.0, 0.0],
+        }
     }
     pub fn disc(c: [f32; 2], radius_px: f32, color: Rgba) -> Self {
-        Prim { a: c, b: c, color, params: [2.0, 0.0, radius_px, 0.0] }
+        Prim {
+            a: c,
+            b: c,
+            color,
+            params: [2.0, 0.0, radius_px, 0.0],
+        }
     }
     pub fn ring(c: [f32; 2], radius_px: f32, color: Rgba) -> Self {
-        Prim { a: c, b: c, color, params: [3.0, 0.0, radius_px, 0.0] }
+        Prim {
+            a: c,
+            b: c,
+            color,
+            params: [3.0, 0.0, radius_px, 0.0],
+        }
     }
 }
 
@@ -56,7 +76,11 @@ pub struct Scene {
 
 impl Scene {
     pub fn new(view: [f32; 4]) -> Self {
-        Scene { view, heatmap: None, prims: Vec::new() }
+        Scene {
+            view,
+            heatmap: None,
+            prims: Vec::new(),
+        }
     }
     pub fn push(&mut self, p: Prim) {
         self.prims.push(p);
@@ -71,7 +95,13 @@ impl Scene {
     }
     /// A rectangle outline as four segments.
     pub fn outline(&mut self, a: [f32; 2], b: [f32; 2], width_px: f32, color: Rgba) {
-        let c = [[a[0], a[1]], [b[0], a[1]], [b[0], b[1]], [a[0], b[1]], [a[0], a[1]]];
+        let c = [
+            [a[0], a[1]],
+            [b[0], a[1]],
+            [b[0], b[1]],
+            [a[0], b[1]],
+            [a[0], a[1]],
+        ];
         self.polyline(&c, width_px, color);
     }
 }

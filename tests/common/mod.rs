@@ -20,7 +20,9 @@ pub const KITTEST_THRESHOLD: f32 = 0.6;
 pub const KITTEST_MAX_FAILED_PIXELS: usize = 0;
 
 pub fn snapshot_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests").join("snapshots")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests")
+        .join("snapshots")
 }
 
 fn update_requested() -> bool {
@@ -42,7 +44,11 @@ pub fn check_snapshot(name: &str, img: &RgbaImage) {
             return;
         }
         img.save(&new_path).expect("write new snapshot");
-        panic!("missing reference {}; the render is in {} (UPDATE_SNAPSHOTS=1 accepts it)", reference.display(), new_path.display());
+        panic!(
+            "missing reference {}; the render is in {} (UPDATE_SNAPSHOTS=1 accepts it)",
+            reference.display(),
+            new_path.display()
+        );
     };
     let (differing, diff) = compare(&old, img);
     if differing > MAX_DIFFERING_PIXELS {
@@ -65,13 +71,19 @@ pub fn check_snapshot(name: &str, img: &RgbaImage) {
 /// Number of differing pixels, and a diff image (red where they differ) when sizes match.
 pub fn compare(a: &RgbaImage, b: &RgbaImage) -> (usize, Option<RgbaImage>) {
     if a.dimensions() != b.dimensions() {
-        return ((a.width() * a.height()).max(b.width() * b.height()) as usize, None);
+        return (
+            (a.width() * a.height()).max(b.width() * b.height()) as usize,
+            None,
+        );
     }
     let mut diff = RgbaImage::new(a.width(), a.height());
     let mut n = 0;
     for (x, y, pa) in a.enumerate_pixels() {
         let pb = b.get_pixel(x, y);
-        let bad = pa.0.iter().zip(pb.0.iter()).any(|(u, v)| u.abs_diff(*v) > PIXEL_TOLERANCE);
+        let bad =
+            pa.0.iter()
+                .zip(pb.0.iter())
+                .any(|(u, v)| u.abs_diff(*v) > PIXEL_TOLERANCE);
         if bad {
             n += 1;
             diff.put_pixel(x, y, Rgba([255, 0, 0, 255]));

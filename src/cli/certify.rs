@@ -1,0 +1,132 @@
+//! `hipso certify`: robust stability over the whole continuous box Q, proven or refuted.
+
+use super::design::fmt_q;
+use super::output::{named, num, nums, print_json};
+use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains};
+use crate::core::certify::{Certificate, CertifySettings, DEFAULT_MAX_BOXES, Verdict, certify};
+use crate::core::problem::Problem;
+use clap::Args;
+use serde_json::{Value, json};
+
+/// Undecided boxes listed in the JSON (the largest first); `boxes_left` counts them all.
+const LISTED_BOXES: usize = 100;
+
+#[derive(Args, Debug, Clone)]
+pub struct CertifyArgs {
+    #[command(flatten)]
+    pub common: Common,
+    /// Gains f1,…,f(n+r) in the configured realization (default: the paper's).
+    #[arg(long, value_parser = parse_gains, allow_hyphen_values = true)]
+    pub gains: Option<Gains>,
+    /// Budget: the largest number of sub-boxes of Q to evaluate.
+    #[arg(long, default_value_t = DEFAULT_MAX_BOXES as u64,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_boxes: u64,
+}
+
+/// The certificate as the JSON object shared by `certify` and `design --certify`.
+pub fn certificate_json(names: &[&str], c: &Certificate) -> Value {
+    json!({
+        "verdict": c.verdict.as_str(),
+        "certified_fraction": num(c.certified_fraction),
+        "boxes": c.boxes,
+        "certified_boxes": c.certified_boxes,
+        "boxes_left": c.undecided.len(),
+        "counterexample_q": c.counterexample.as_ref().map(|x| named(names, &x.q)),
+        "counterexample_max_real_part": c.counterexample.as_ref().map(|x| num(x.max_real_part)),
+        "counterexample_proven": c.counterexample.as_ref().map(|x| x.proven),
+        "max_level": c.max_level,
+        "points_checked": c.points_checked,
+        "elapsed_s": c.elapsed_s,
+    })
+}
+
+pub fn run(args: &CertifyArgs) -> CliResult<()> {
+    let cfg = load_config(&args.common.config)?;
+    let problem = Problem::new(cfg)?;
+    let f = gains_or_paper(&problem, &args.gains)?;
+    let settings = CertifySettings {
+        max_boxes: usize::try_from(args.max_boxes).unwrap_or(usize::MAX),
+    };
+    let c = certify(&problem, &f, &settings, None)?;
+    let names = problem.qbox.names();
+    if args.common.json {
+        let mut v = certificate_json(&names, &c);
+        let mut left = c.undecided.clone();
+        left.sort_by_key(|b| b.level);
+        let listed: Vec<Value> = left
+            .iter()
+            .take(LISTED_BOXES)
+            .map(|b| {
+                let mut m = serde_json::Map::new();
+                for (k, n) in names.iter().enumerate() {
+                    m.insert((*n).to_string(), nums(&[b.lo[k], b.hi[k]]));
+                }
+                Value::Object(m)
+            })
+            .collect();
+        if let Value::Object(m) = &mut v {
+            m.insert("gains".into(), nums(&f));
+            m.insert("realization".into(), json!(problem.realization.as_str()));
+            m.insert("max_boxes".into(), json!(settings.max_boxes));
+            m.insert(
+                "q_box".into(),
+                Value::Object(
+                    problem
+                        .qbox
+                        .params
+                        .iter()
+                        .map(|u| (u.name.to_string(), nums(&[u.lo, u.hi])))
+                        .collect(),
+                ),
+            );
+            m.insert("undecided_boxes".into(), Value::Array(listed));
+        }
+        return print_json(&v);
+    }
+    println!(
+        "hipso certify — gains ({}): {:?}",
+        problem.realization.as_str(),
+        f
+    );
+    for u in &problem.qbox.params {
+        println!("  {} in [{:e}, {:e}]", u.name, u.lo, u.hi);
+    }
+    match c.verdict {
+        Verdict::Certified => println!(
+            "  verdict: CERTIFIED: the closed loop is Hurwitz for every q in Q \
+             ({} sub-boxes, {} proven, depth {})",
+            c.boxes, c.certified_boxes, c.max_level
+        ),
+        Verdict::Unstable => {
+            if let Some(x) = &c.counterexample {
+                println!(
+                    "  verdict: UNSTABLE at {}: a pole with Re = {:.6e} (eigenvalues; {})",
+                    fmt_q(&names, &x.q),
+                    x.max_real_part,
+                    if x.proven {
+                        "also proven by an interval Routh table"
+                    } else {
+                        "marginal within rounding"
+                    }
+                );
+            }
+            println!(
+                "  before that: {:.6} of Q's volume certified in {} sub-boxes",
+                c.certified_fraction, c.boxes
+            );
+        }
+        Verdict::Undecided => println!(
+            "  verdict: UNDECIDED: {:.6} of Q's volume certified; the budget of {} sub-boxes \
+             ran out with {} left (raise --max-boxes)",
+            c.certified_fraction,
+            settings.max_boxes,
+            c.undecided.len()
+        ),
+    }
+    println!(
+        "  {} points checked for a counterexample, {:.3} s",
+        c.points_checked, c.elapsed_s
+    );
+    Ok(())
+}
