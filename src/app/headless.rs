@@ -25,6 +25,12 @@ pub enum AppError {
 pub fn setup_context(ctx: &egui::Context) {
     ctx.set_theme(egui::Theme::Dark);
     ctx.set_pixels_per_point(1.0);
+    // Panels are not filled: the frame is cleared to the panel colour instead
+    // (render::bridge::CLEAR). On a software rasteriser each full-window fill layer costs
+    // tens of milliseconds.
+    let mut visuals = egui::Visuals::dark();
+    visuals.panel_fill = egui::Color32::TRANSPARENT;
+    ctx.set_visuals_of(egui::Theme::Dark, visuals);
 }
 
 /// The raw input of a frame of `size` at `time` with no events.
@@ -104,6 +110,9 @@ impl Renderer {
 pub struct RenderReport {
     pub adapter: String,
     pub files: Vec<PathBuf>,
+    /// The first frame, which also builds pipelines and uploads the font atlas.
+    pub first_frame_ms: f64,
+    /// Mean of the later frames (the first one's time when only one is rendered).
     pub ms_per_frame: f64,
 }
 
@@ -123,6 +132,7 @@ pub fn render_to_dir(
     let mut app = headless_app(config, view)?;
     let mut files = Vec::new();
     let mut total = 0.0;
+    let mut first_ms = 0.0;
     for k in 0..frames {
         if frames == 1 {
             set_frame(&mut app, usize::MAX);
@@ -132,7 +142,12 @@ pub fn render_to_dir(
         }
         let start = Instant::now();
         let img = r.frame(&mut app, size, k as f64 * FRAME_DT)?;
-        total += start.elapsed().as_secs_f64();
+        let took = start.elapsed().as_secs_f64();
+        if k == 0 {
+            first_ms = took * 1e3;
+        } else {
+            total += took;
+        }
         let path = out.join(if frames == 1 {
             format!("{}.png", view.name())
         } else {
@@ -144,9 +159,15 @@ pub fn render_to_dir(
         })?;
         files.push(path);
     }
+    let ms_per_frame = if frames > 1 {
+        1e3 * total / (frames - 1) as f64
+    } else {
+        first_ms
+    };
     Ok(RenderReport {
         adapter: r.gpu.describe(),
         files,
-        ms_per_frame: 1e3 * total / frames.max(1) as f64,
+        first_frame_ms: first_ms,
+        ms_per_frame,
     })
 }

@@ -108,7 +108,14 @@ pub struct RobustnessState {
 }
 
 pub struct ComparisonState {
-    pub runs: Option<Arc<Vec<(crate::core::compare::ControllerKind, crate::core::compare::ControllerRun)>>>,
+    pub runs: Option<
+        Arc<
+            Vec<(
+                crate::core::compare::ControllerKind,
+                crate::core::compare::ControllerRun,
+            )>,
+        >,
+    >,
     pub table: Option<Arc<crate::core::compare::VariationTable>>,
     pub variation: f64,
     pub version: u64,
@@ -210,7 +217,14 @@ impl HipsoApp {
                 version: 0,
                 compute_ms: 0.0,
             },
-            comparison: ComparisonState { runs: None, table: None, variation: 20.0, version: 0, key: None, table_running: false },
+            comparison: ComparisonState {
+                runs: None,
+                table: None,
+                variation: 20.0,
+                version: 0,
+                key: None,
+                table_running: false,
+            },
             messages: Vec::new(),
             frame_ms: 0.0,
             adapter: String::new(),
@@ -323,13 +337,21 @@ impl HipsoApp {
 
     /// The five controllers' responses at the sliders' q, if not already computed for it.
     pub fn request_comparison(&mut self) {
-        let key = (self.q_version, self.gains.len() + self.animation.version as usize);
+        let key = (
+            self.q_version,
+            self.gains.len() + self.animation.version as usize,
+        );
         if self.comparison.key == Some(key) {
             return;
         }
         self.comparison.key = Some(key);
         self.comparison.version += 1;
-        let settings = SimSettings { horizon: 20.0, dt: 0.01, initial_angle_rad: 0.0, nonlinear: false };
+        let settings = SimSettings {
+            horizon: 20.0,
+            dt: 0.01,
+            initial_angle_rad: 0.0,
+            nonlinear: false,
+        };
         let job = Job::Compare {
             problem: self.problem.clone(),
             gains: self.gains.clone(),
@@ -348,7 +370,11 @@ impl HipsoApp {
         self.comparison.table_running = self.execution == Execution::Background;
         let mut settings = MonteCarloSettings::from_config(&self.config);
         settings.variation = self.comparison.variation;
-        let job = Job::CompareTable { problem: self.problem.clone(), gains: self.gains.clone(), settings };
+        let job = Job::CompareTable {
+            problem: self.problem.clone(),
+            gains: self.gains.clone(),
+            settings,
+        };
         self.submit(job);
     }
 

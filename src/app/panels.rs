@@ -321,9 +321,12 @@ pub fn traces_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2], String)> {
         let Some(v) = t.signals.get(sig) else {
             continue;
         };
+        // At most ~500 vertices per trace: more than a panel has pixels across.
+        let step = (t.t.len() / 500).max(1);
         let pts: Vec<[f32; 2]> =
             t.t.iter()
                 .zip(v)
+                .step_by(step)
                 .map(|(a, b)| [*a as f32, *b as f32])
                 .collect();
         s.polyline(&pts, 1.0, if run.stable { TRACE } else { BAD });
@@ -410,16 +413,99 @@ pub fn comparison_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2])> {
     s.push(Prim::segment([0.0, 0.0], [tmax as f32, 0.0], 1.0, GRID));
     if let Some((_, r)) = runs.first() {
         let t = &r.trajectory;
-        let pts: Vec<[f32; 2]> = t.t.iter().zip(&t.y_ref).map(|(a, b)| [*a as f32, *b as f32]).collect();
+        let pts: Vec<[f32; 2]> =
+            t.t.iter()
+                .zip(&t.y_ref)
+                .map(|(a, b)| [*a as f32, *b as f32])
+                .collect();
         s.polyline(&pts, 2.5, ACCENT);
     }
     for (kind, r) in runs.iter() {
-        let k = crate::core::compare::ControllerKind::ALL.iter().position(|c| c == kind).unwrap_or(0);
+        let k = crate::core::compare::ControllerKind::ALL
+            .iter()
+            .position(|c| c == kind)
+            .unwrap_or(0);
         let t = &r.trajectory;
         if let Some(v) = t.signals.first() {
-            let pts: Vec<[f32; 2]> = t.t.iter().zip(v).map(|(a, b)| [*a as f32, *b as f32]).collect();
+            let pts: Vec<[f32; 2]> =
+                t.t.iter()
+                    .zip(v)
+                    .map(|(a, b)| [*a as f32, *b as f32])
+                    .collect();
             s.polyline(&pts, 1.5, COMPARE_COLORS[k % COMPARE_COLORS.len()]);
         }
     }
     Some((s, [lo, hi]))
+}
+
+/// Best and mean cost per PSO iteration. Returns the scene, its y range and the last iteration.
+pub fn history_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2], usize)> {
+    let h = &app.swarm.history;
+    if h.is_empty() {
+        return None;
+    }
+    let best: Vec<[f64; 2]> = h
+        .iter()
+        .map(|r| [r.iteration as f64, r.global_best_cost])
+        .filter(|p| p[1].is_finite())
+        .collect();
+    let mean: Vec<[f64; 2]> = h
+        .iter()
+        .map(|r| [r.iteration as f64, r.mean_cost()])
+        .filter(|p| p[1].is_finite())
+        .collect();
+    let ys = best.iter().chain(&mean).map(|p| p[1]);
+    let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
+        (a.min(y), b.max(y))
+    });
+    if !lo.is_finite() {
+        return None;
+    }
+    let pad = 0.05 * (hi - lo).max(1e-12);
+    let n = h.len() - 1;
+    let view = [
+        -0.5,
+        n.max(1) as f32 + 0.5,
+        (lo - pad) as f32,
+        (hi + pad) as f32,
+    ];
+    let mut s = Scene::new(view);
+    s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
+    let to32 = |v: &[[f64; 2]]| {
+        v.iter()
+            .map(|p| [p[0] as f32, p[1] as f32])
+            .collect::<Vec<_>>()
+    };
+    s.polyline(&to32(&mean), 1.5, [0.35, 0.65, 1.0, 1.0]);
+    s.polyline(&to32(&best), 2.0, ACCENT);
+    let it = app.swarm.iteration as f32;
+    s.push(Prim::segment([it, view[2]], [it, view[3]], 1.0, GRID));
+    Some((s, [lo - pad, hi + pad], n))
+}
+
+/// One bar per value (non-finite values drawn as short red stubs), `highlight` in orange.
+pub fn bars_scene(values: &[f64], highlight: Option<usize>) -> (Scene, [f64; 2]) {
+    let finite = values.iter().copied().filter(|v| v.is_finite());
+    let hi = finite.fold(0.0f64, f64::max).max(1e-300) * 1.05;
+    let view = [-0.5, values.len().max(1) as f32 - 0.5, 0.0, hi as f32];
+    let mut s = Scene::new(view);
+    s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
+    for (i, v) in values.iter().enumerate() {
+        let x = i as f32;
+        if v.is_finite() {
+            let color = if Some(i) == highlight {
+                ACCENT
+            } else {
+                [0.3, 0.5, 0.8, 1.0]
+            };
+            s.push(Prim::rect([x - 0.35, 0.0], [x + 0.35, *v as f32], color));
+        } else {
+            s.push(Prim::rect(
+                [x - 0.35, 0.0],
+                [x + 0.35, 0.05 * hi as f32],
+                BAD,
+            ));
+        }
+    }
+    (s, [0.0, hi])
 }

@@ -13,6 +13,9 @@ const PANEL_SWARM: u64 = 2;
 const PANEL_TRACES: u64 = 3;
 const PANEL_POLES: u64 = 4;
 const PANEL_COMPARE: u64 = 5;
+const PANEL_HISTORY: u64 = 6;
+const PANEL_CASES: u64 = 7;
+const PANEL_AVERAGES: u64 = 8;
 
 /// The whole window's contents.
 pub fn app_ui(app: &mut HipsoApp, ui: &mut Ui) {
@@ -563,7 +566,7 @@ fn robustness_view(app: &mut HipsoApp, ui: &mut Ui) {
                     size,
                     [
                         "0 s".into(),
-                        format!("{name}"),
+                        name.clone(),
                         format!("{:.3e}", yr[1]),
                         format!("min {:.3e}", yr[0]),
                     ],
@@ -628,77 +631,85 @@ fn robustness_view(app: &mut HipsoApp, ui: &mut Ui) {
 }
 
 fn convergence_view(app: &mut HipsoApp, ui: &mut Ui) {
-    use egui_plot::{Bar, BarChart, Legend, Line, Plot, PlotPoints};
     ui.label(RichText::new("convergence").strong());
     let avail = ui.available_size();
-    let h = (avail.y / 3.0 - 18.0).max(40.0);
-    let best: Vec<[f64; 2]> = app
-        .swarm
-        .history
-        .iter()
-        .map(|r| [r.iteration as f64, r.global_best_cost])
-        .filter(|p| p[1].is_finite())
-        .collect();
-    let mean: Vec<[f64; 2]> = app
-        .swarm
-        .history
-        .iter()
-        .map(|r| [r.iteration as f64, r.mean_cost()])
-        .filter(|p| p[1].is_finite())
-        .collect();
-    ui.label("robust PSO: best and mean cost per iteration");
-    Plot::new("conv")
-        .height(h)
-        .legend(Legend::default())
-        .show(ui, |p| {
-            p.line(Line::new("best", PlotPoints::from(best)));
-            p.line(Line::new("mean", PlotPoints::from(mean)));
-        });
-    let Some(d) = &app.paper else {
+    let h = (avail.y / 3.0 - 18.0).max(30.0);
+    let size = egui::vec2(avail.x.max(50.0), h);
+    ui.label("robust PSO: best (orange) and mean (blue) cost per iteration");
+    if let Some((scene, yr, n)) = panels::history_scene(app) {
+        panel(
+            ui,
+            PANEL_HISTORY,
+            scene,
+            size,
+            [
+                "0".into(),
+                format!("iteration {n}"),
+                format!("{:.4e}", yr[1]),
+                format!("{:.4e}", yr[0]),
+            ],
+        );
+    } else {
+        ui.allocate_ui(size, |ui| ui.label("PSO running…"));
+    }
+    let Some(d) = app.paper.clone() else {
         ui.label("paper-mode design running…");
         return;
     };
-    ui.label("paper mode: best cost of each of the grid cases (Figs. 3, 6)");
-    let bars: Vec<Bar> = d
-        .case_best_costs
-        .iter()
-        .enumerate()
-        .map(|(i, c)| Bar::new(i as f64, if c.is_finite() { *c } else { 0.0 }))
-        .collect();
-    Plot::new("cases")
-        .height(h)
-        .show(ui, |p| p.bar_chart(BarChart::new("case best", bars)));
-    ui.label("average over all cases of each case's best gains (Figs. 4, 7), chosen in red");
-    let chosen = d.chosen_case.unwrap_or(usize::MAX);
-    let bars: Vec<Bar> = d
-        .candidate_mean_costs
-        .iter()
-        .enumerate()
-        .map(|(i, c)| {
-            let b = Bar::new(i as f64, if c.is_finite() { *c } else { 0.0 });
-            if i == chosen {
-                b.fill(Color32::RED)
-            } else {
-                b.fill(Color32::from_rgb(70, 120, 200))
-            }
-        })
-        .collect();
-    Plot::new("avg")
-        .height(h)
-        .show(ui, |p| p.bar_chart(BarChart::new("candidate mean", bars)));
-    let _ = panels::BG;
+    ui.label("paper mode: best cost of each grid case (Figs. 3, 6)");
+    let (scene, yr) = panels::bars_scene(&d.case_best_costs, None);
+    panel(
+        ui,
+        PANEL_CASES,
+        scene,
+        size,
+        [
+            "case 0".into(),
+            format!("case {}", d.case_best_costs.len().saturating_sub(1)),
+            format!("{:.4e}", yr[1]),
+            format!("{:.4e}", yr[0]),
+        ],
+    );
+    ui.label(
+        "average over all cases of each case's best gains (Figs. 4, 7); the chosen one in orange",
+    );
+    let (scene, yr) = panels::bars_scene(&d.candidate_mean_costs, d.chosen_case);
+    panel(
+        ui,
+        PANEL_AVERAGES,
+        scene,
+        size,
+        [
+            "case 0".into(),
+            format!(
+                "chosen: case {}",
+                d.chosen_case.map_or("-".into(), |c| c.to_string())
+            ),
+            format!("{:.4e}", yr[1]),
+            format!("{:.4e}", yr[0]),
+        ],
+    );
 }
 
 fn comparison_view(app: &mut HipsoApp, ui: &mut Ui) {
     app.request_comparison();
-    ui.label(RichText::new("comparison: five controllers at the sliders' q (linear plant)").strong());
+    ui.label(
+        RichText::new("comparison: five controllers at the sliders' q (linear plant)").strong(),
+    );
     ui.horizontal_wrapped(|ui| {
         ui.label("table at variation:");
         for v in [5.0, 20.0, 100.0] {
             ui.selectable_value(&mut app.comparison.variation, v, format!("{v} %"));
         }
-        let label = if app.comparison.table_running { "computing…" } else { "compute table (100 draws)" };
-        if ui.add_enabled(!app.comparison.table_running, egui::Button::new(label)).clicked() {
+        let label = if app.comparison.table_running {
+            "computing…"
+        } else {
+            "compute table (100 draws)"
+        };
+        if ui
+            .add_enabled(!app.comparison.table_running, egui::Button::new(label))
+            .clicked()
+        {
             app.request_comparison_table();
         }
     });
@@ -706,7 +717,18 @@ fn comparison_view(app: &mut HipsoApp, ui: &mut Ui) {
     let size = egui::vec2(avail.x.max(100.0), (avail.y - 150.0).max(60.0));
     match panels::comparison_scene(app) {
         Some((scene, yr)) => {
-            panel(ui, PANEL_COMPARE, scene, size, ["0 s".into(), "phi against y_r (orange)".into(), format!("{:.3e}", yr[1]), format!("min {:.3e}", yr[0])]);
+            panel(
+                ui,
+                PANEL_COMPARE,
+                scene,
+                size,
+                [
+                    "0 s".into(),
+                    "phi against y_r (orange)".into(),
+                    format!("{:.3e}", yr[1]),
+                    format!("min {:.3e}", yr[0]),
+                ],
+            );
         }
         None => {
             ui.allocate_ui(size, |ui| ui.label("designing the five controllers…"));
@@ -714,29 +736,52 @@ fn comparison_view(app: &mut HipsoApp, ui: &mut Ui) {
     }
     ui.horizontal_wrapped(|ui| {
         for (k, c) in panels::COMPARE_COLORS.iter().enumerate() {
-            let name = crate::core::compare::ControllerKind::ALL.get(k).map_or("?", |c| c.id());
-            let col = Color32::from_rgb((c[0] * 255.0) as u8, (c[1] * 255.0) as u8, (c[2] * 255.0) as u8);
+            let name = crate::core::compare::ControllerKind::ALL
+                .get(k)
+                .map_or("?", |c| c.id());
+            let col = Color32::from_rgb(
+                (c[0] * 255.0) as u8,
+                (c[1] * 255.0) as u8,
+                (c[2] * 255.0) as u8,
+            );
             ui.label(RichText::new(format!("— {name}")).color(col));
         }
     });
     if let Some(t) = &app.comparison.table {
-        ui.label(format!("Tables 2–4 layout: {} % variation, {} draws", t.variation, t.runs));
-        egui::Grid::new("compare-table").striped(true).show(ui, |ui| {
-            for h in ["controller", "SS error", "time to peak", "settling", "rise", "unstable", "mean ISE"] {
-                ui.label(RichText::new(h).strong());
-            }
-            ui.end_row();
-            for r in &t.rows {
-                ui.label(r.controller.id());
-                let a = &r.average;
-                ui.label(format!("{:.2e}", a.steady_state_error));
-                ui.label(format!("{:.4}", a.time_to_peak));
-                ui.label(format!("{:.3}", a.settling_time));
-                ui.label(format!("{:.4}", a.rise_time));
-                ui.label(if r.robust() { "0".to_string() } else { format!("not robust ({} of {})", r.unstable_runs, r.runs) });
-                ui.label(format!("{:.4e}", a.ise));
+        ui.label(format!(
+            "Tables 2–4 layout: {} % variation, {} draws",
+            t.variation, t.runs
+        ));
+        egui::Grid::new("compare-table")
+            .striped(true)
+            .show(ui, |ui| {
+                for h in [
+                    "controller",
+                    "SS error",
+                    "time to peak",
+                    "settling",
+                    "rise",
+                    "unstable",
+                    "mean ISE",
+                ] {
+                    ui.label(RichText::new(h).strong());
+                }
                 ui.end_row();
-            }
-        });
+                for r in &t.rows {
+                    ui.label(r.controller.id());
+                    let a = &r.average;
+                    ui.label(format!("{:.2e}", a.steady_state_error));
+                    ui.label(format!("{:.4}", a.time_to_peak));
+                    ui.label(format!("{:.3}", a.settling_time));
+                    ui.label(format!("{:.4}", a.rise_time));
+                    ui.label(if r.robust() {
+                        "0".to_string()
+                    } else {
+                        format!("not robust ({} of {})", r.unstable_runs, r.runs)
+                    });
+                    ui.label(format!("{:.4e}", a.ise));
+                    ui.end_row();
+                }
+            });
     }
 }

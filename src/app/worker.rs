@@ -2,7 +2,9 @@
 //! then wake the UI. The UI thread never computes and never blocks; headless rendering runs
 //! the very same jobs synchronously, so its frames are deterministic.
 
-use crate::core::compare::{ControllerKind, ControllerRun, VariationTable, design_all, responses_at, run_variation};
+use crate::core::compare::{
+    ControllerKind, ControllerRun, VariationTable, design_all, responses_at, run_variation,
+};
 use crate::core::design::{Design, Hooks, Mode, design};
 use crate::core::explore::{Plane, RobustnessSnapshot, cost_surface, robustness_about};
 use crate::core::montecarlo::MonteCarloSettings;
@@ -43,9 +45,19 @@ pub enum Job {
         version: u64,
     },
     /// The five controllers of the comparison study, designed at nominal, simulated at q.
-    Compare { problem: Arc<Problem>, gains: Vec<f64>, q: Vec<f64>, settings: SimSettings, version: u64 },
+    Compare {
+        problem: Arc<Problem>,
+        gains: Vec<f64>,
+        q: Vec<f64>,
+        settings: SimSettings,
+        version: u64,
+    },
     /// The comparison table (Tables 2–4 layout) for one variation.
-    CompareTable { problem: Arc<Problem>, gains: Vec<f64>, settings: MonteCarloSettings },
+    CompareTable {
+        problem: Arc<Problem>,
+        gains: Vec<f64>,
+        settings: MonteCarloSettings,
+    },
 }
 
 pub enum Reply {
@@ -71,7 +83,10 @@ pub enum Reply {
         version: u64,
         trajectory: Box<Trajectory>,
     },
-    Compare { version: u64, runs: Vec<(ControllerKind, ControllerRun)> },
+    Compare {
+        version: u64,
+        runs: Vec<(ControllerKind, ControllerRun)>,
+    },
     CompareTable(Box<VariationTable>),
     Failed {
         what: &'static str,
@@ -174,18 +189,36 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
                 message: e.to_string(),
             }),
         },
-        Job::Compare { problem, gains, q, settings, version } => {
-            let runs = design_all(&problem, &problem.config.compare, &gains).and_then(|c| responses_at(&problem, &c, &q, &settings));
+        Job::Compare {
+            problem,
+            gains,
+            q,
+            settings,
+            version,
+        } => {
+            let runs = design_all(&problem, &problem.config.compare, &gains)
+                .and_then(|c| responses_at(&problem, &c, &q, &settings));
             match runs {
                 Ok(runs) => send(Reply::Compare { version, runs }),
-                Err(e) => send(Reply::Failed { what: "comparison", message: e.to_string() }),
+                Err(e) => send(Reply::Failed {
+                    what: "comparison",
+                    message: e.to_string(),
+                }),
             }
         }
-        Job::CompareTable { problem, gains, settings } => {
-            let table = design_all(&problem, &problem.config.compare, &gains).and_then(|c| run_variation(&problem, &c, &settings, None));
+        Job::CompareTable {
+            problem,
+            gains,
+            settings,
+        } => {
+            let table = design_all(&problem, &problem.config.compare, &gains)
+                .and_then(|c| run_variation(&problem, &c, &settings, None));
             match table {
                 Ok(t) => send(Reply::CompareTable(Box::new(t))),
-                Err(e) => send(Reply::Failed { what: "comparison table", message: e.to_string() }),
+                Err(e) => send(Reply::Failed {
+                    what: "comparison table",
+                    message: e.to_string(),
+                }),
             }
         }
         Job::Animation {

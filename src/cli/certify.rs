@@ -111,10 +111,14 @@ pub fn run(args: &CertifyArgs) -> CliResult<()> {
                     }
                 );
             }
-            println!(
-                "  before that: {:.6} of Q's volume certified in {} sub-boxes",
-                c.certified_fraction, c.boxes
-            );
+            if c.boxes == 0 {
+                println!("  found at a corner of Q, before any sub-box was examined");
+            } else {
+                println!(
+                    "  found after {} sub-boxes; {:.6} of Q's volume had been certified",
+                    c.boxes, c.certified_fraction
+                );
+            }
         }
         Verdict::Undecided => println!(
             "  verdict: UNDECIDED: {:.6} of Q's volume certified; the budget of {} sub-boxes \

@@ -1,7 +1,7 @@
 //! `hipso design`.
 
-use super::output::{fmt_gains, named, num, nums, print_json};
 use super::certify::certificate_json;
+use super::output::{fmt_gains, named, num, nums, print_json};
 use super::{CliResult, Common, load_config, progress_bar};
 use crate::core::certify::{CertifySettings, DEFAULT_MAX_BOXES, Verdict};
 use crate::core::config::BoundsSpec;
@@ -93,9 +93,9 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             None
         },
         certify: args.certify.then(|| CertifySettings {
-            max_boxes: args
-                .max_boxes
-                .map_or(DEFAULT_MAX_BOXES, |m| usize::try_from(m).unwrap_or(usize::MAX)),
+            max_boxes: args.max_boxes.map_or(DEFAULT_MAX_BOXES, |m| {
+                usize::try_from(m).unwrap_or(usize::MAX)
+            }),
         }),
         ..Hooks::default()
     };
@@ -224,10 +224,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             if d.skipped.is_empty() {
                 String::new()
             } else {
-                format!(
-                    "; {} better candidate(s) were passed over",
-                    d.skipped.len()
-                )
+                format!("; {} better candidate(s) were passed over", d.skipped.len())
             }
         );
     }

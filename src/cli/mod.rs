@@ -4,8 +4,8 @@
 //! Exit codes: 0 success; 1 the computation's own failure (a design that cannot be
 //! stabilised, a numerical failure); 2 bad input (flags, configuration, files).
 
-mod compare;
 mod certify;
+mod compare;
 mod design;
 mod evaluate;
 mod gui;

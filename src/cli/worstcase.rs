@@ -83,7 +83,11 @@ pub fn run(args: &WorstcaseArgs) -> CliResult<()> {
         problem.realization.as_str(),
         f
     );
-    println!("  worst found:   {:.9e} at {}", w.value, fmt_q(&names, &w.q));
+    println!(
+        "  worst found:   {:.9e} at {}",
+        w.value,
+        fmt_q(&names, &w.q)
+    );
     println!(
         "  grid + samples ({} points): {:.9e} at {}",
         w.sampled_points,

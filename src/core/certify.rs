@@ -9,24 +9,28 @@
 //! box is unstable somewhere in Q. Sampling can refute robustness but never prove it. This
 //! module proves it, sub-box by sub-box B ⊆ Q:
 //!
-//! 1. **Enclosure of the plant.** A(q), b(q) of eq. 23 are evaluated over B in rigorous affine
-//!    arithmetic ([`Affine`]: one noise symbol per uncertain parameter, interval coefficients
-//!    with outward rounding), so each entry encloses the exact entry at every q ∈ B and keeps its
-//!    first-order dependence on q.
+//! 1. **Enclosure of the plant.** The linear model is taken in descriptor form
+//!    E(q) x' = F(q) x + g(q) u (for the pendulum: eqs. 17–19 linearized, before solving for
+//!    the accelerations, so E holds the mass matrix and no entry divides by it), evaluated over
+//!    B in rigorous affine arithmetic ([`Affine`]: one noise symbol per uncertain parameter,
+//!    interval coefficients with outward rounding). Each entry encloses the exact entry at
+//!    every q ∈ B and keeps its first-order dependence on q.
 //! 2. **Enclosure of the closed-loop polynomial.** By the matrix determinant lemma on the
-//!    Schur complement of the loop of plant and controller (the n + r states of eqs. 3–5, in the
-//!    configured realization, with the gains exactly as given; the reference modes are not part
-//!    of the loop): A(s) = D a − Σ_j b_j [D det(X ← f_x at row j) + N_c det(X ← c at row j)],
-//!    X = sI − A(q), the form of eq. 12 (W*(q) [1; f]). The determinants are Laplace expansions
-//!    along the most uncertain row first ([`char_poly`]); they use additions and
-//!    multiplications only, so no division by a quantity that might contain 0 appears.
+//!    Schur complement of the loop of plant and controller (the n + r states of eqs. 3–5, in
+//!    the configured realization, with the gains exactly as given; the reference modes are
+//!    not part of the loop): det E · A(s) = D det X − Σ_j g_j [D Σ_i f_{x,i} C_{j,i} +
+//!    N_c Σ_i c_i C_{j,i}], X = sE − F(q), C its cofactors, D and N_c the controller's
+//!    denominator and numerator: the polynomial W*(q) [1; f] of eq. 12 times det E > 0. The
+//!    determinants are Laplace expansions along the most uncertain row first ([`char_poly`]):
+//!    additions and multiplications only, so no division by a quantity that might contain 0.
 //! 3. **Stability of the enclosure.** Its coefficient ranges form an interval polynomial whose
-//!    leading coefficient is 1. By Kharitonov's theorem every member is Hurwitz iff the four
-//!    Kharitonov vertex polynomials are, and each vertex is tested with a Routh table computed
-//!    in interval arithmetic, declared Hurwitz only when every first-column entry is proven > 0.
-//!    If that fails, the Routh table of the affine coefficients themselves is tried
-//!    ([`routh`]): it keeps the correlation between coefficients that Kharitonov's box
-//!    forgets. Either success proves that every q ∈ B gives a Hurwitz loop.
+//!    leading coefficient (det E) is proven ≠ 0. By Kharitonov's theorem every member is
+//!    Hurwitz iff the four Kharitonov vertex polynomials are, and each vertex is tested with a
+//!    Routh table computed in interval arithmetic, declared Hurwitz only when every
+//!    first-column entry is proven to have the sign of the leading one. If that fails, the
+//!    Routh table of the affine coefficients themselves is tried ([`routh`]): it keeps the
+//!    correlation between coefficients that Kharitonov's box forgets. Either success proves
+//!    that every q ∈ B gives a Hurwitz loop.
 //! 4. **Branch and bound.** A box that is not proven is bisected, breadth first, along the
 //!    parameter its coefficients are most sensitive to, until every box is proven (verdict
 //!    `certified`), a point is found where the loop is unstable (`unstable`), or the budget of
@@ -36,11 +40,15 @@
 //!    (independent code), have a real part ≥ 0, and an interval Routh table at the point says
 //!    whether the instability is also proven.
 //!
-//! Why not Berkowitz on the (n + r)² loop matrix, the first thing tried: that matrix has
-//! entries of 1e11 (b1·f) whose products cancel by seven digits in the coefficients, and an
-//! enclosure cannot cancel. Over the paper's Q, Berkowitz's coefficient intervals were about
-//! 700 times wider than the coefficients themselves and nothing could be certified; the form
-//! of step 2 certifies the paper's design in a few dozen boxes.
+//! What was tried first, and why it is not used: Berkowitz's division-free algorithm on the
+//! balanced (n + r)² loop matrix in plain interval arithmetic. That matrix has entries of 1e11
+//! (b1·f) whose products cancel by seven digits in the coefficients, and an enclosure cannot
+//! cancel: over the paper's Q its coefficient intervals were about 700 times wider than the
+//! coefficients' true ranges, and nothing was certified in 200 000 boxes. With the form of
+//! step 2 on A = E⁻¹F, the paper's design was certified in 39 boxes, but uncertainty in L or
+//! m2 still cost thousands (a1 a6 − a3 a4 ≡ 0 cannot cancel in intervals); affine arithmetic
+//! and the descriptor form brought those down to tens or hundreds (measured, the module's
+//! tests and `benches/certify.rs`).
 //!
 //! Soundness rests on the inclusion property of each step; the proof is about the model as
 //! configured (the floats of the configuration, not their decimal spelling). Every generation
@@ -301,7 +309,11 @@ impl<'a, T: Enclosure> Minors<'a, T> {
                     .map(|c| {
                         let r = c.range();
                         let w = r.width();
-                        if w == 0.0 { 0.0 } else { w / r.mag().max(f64::MIN_POSITIVE) }
+                        if w == 0.0 {
+                            0.0
+                        } else {
+                            w / r.mag().max(f64::MIN_POSITIVE)
+                        }
                     })
                     .sum::<f64>()
             })
@@ -382,7 +394,11 @@ impl<'a, T: Enclosure> Minors<'a, T> {
     fn full(&mut self) -> EPoly<T> {
         let s = self.row_sign();
         let d = self.det((1 << self.n) - 1);
-        if s < 0.0 { d.into_iter().map(|c| -c).collect() } else { d }
+        if s < 0.0 {
+            d.into_iter().map(|c| -c).collect()
+        } else {
+            d
+        }
     }
 
     /// The cofactors C_{j,i}, i = 0..n, of the skipped row j: (−1)^{i+j} times the minor
@@ -394,7 +410,11 @@ impl<'a, T: Enclosure> Minors<'a, T> {
             .map(|i| {
                 let m = self.det(full & !(1 << i));
                 let neg = (s < 0.0) != ((i + j) % 2 == 1);
-                if neg { m.into_iter().map(|c| -c).collect() } else { m }
+                if neg {
+                    m.into_iter().map(|c| -c).collect()
+                } else {
+                    m
+                }
             })
             .collect()
     }
@@ -605,7 +625,9 @@ impl<'a> Certifier<'a> {
         if d > MAX_SYMBOLS {
             return Err(HipsoError::invalid(
                 "uncertainty",
-                format!("certification handles at most {MAX_SYMBOLS} uncertain parameters, Q has {d}"),
+                format!(
+                    "certification handles at most {MAX_SYMBOLS} uncertain parameters, Q has {d}"
+                ),
             ));
         }
         let (lo, hi) = c.q_bounds();
@@ -690,7 +712,12 @@ impl<'a> Certifier<'a> {
         lo: &[f64],
         hi: &[f64],
     ) -> Option<Vec<Interval>> {
-        Some(self.coefficients(g, lo, hi)?.iter().map(|c| c.range()).collect())
+        Some(
+            self.coefficients(g, lo, hi)?
+                .iter()
+                .map(|c| c.range())
+                .collect(),
+        )
     }
 
     /// Proven stable, proven unstable, or undecided, for one sub-box.
@@ -818,13 +845,21 @@ impl<'a> Certifier<'a> {
             let corners: Vec<Vec<f64>> = (0..1usize << d)
                 .map(|mask| {
                     (0..d)
-                        .map(|k| if mask >> k & 1 == 1 { root.hi[k] } else { root.lo[k] })
+                        .map(|k| {
+                            if mask >> k & 1 == 1 {
+                                root.hi[k]
+                            } else {
+                                root.lo[k]
+                            }
+                        })
                         .collect()
                 })
                 .collect();
             cert.points_checked += corners.len();
-            let found: Vec<Option<Counterexample>> =
-                corners.par_iter().map(|q| self.check_point(&g, q)).collect();
+            let found: Vec<Option<Counterexample>> = corners
+                .par_iter()
+                .map(|q| self.check_point(&g, q))
+                .collect();
             if let Some(c) = found.into_iter().flatten().next() {
                 cert.counterexample = Some(c);
                 return Ok(done(cert, Verdict::Unstable));
@@ -962,15 +997,19 @@ mod tests {
             let c = Certifier::new(&problem).unwrap();
             let g = c.prepare(&f).unwrap();
             for q in problem.grid().iter().step_by(7) {
+                // The enclosure is of det E times the monic polynomial; det E is its leading
+                // coefficient.
                 let iv = c.coefficient_ranges(&g, q, q).unwrap();
+                let det_e = iv[0].mid();
                 let lp = problem.polys_at(q).char_poly(&f);
                 for (a, b) in iv.iter().zip(&lp) {
-                    let tol = 1e-9 * b.abs().max(1.0);
+                    let b = b * det_e;
+                    let tol = 1e-9 * b.abs().max(det_e);
                     assert!(
-                        a.lo() - tol <= *b && *b <= a.hi() + tol,
+                        a.lo() - tol <= b && b <= a.hi() + tol,
                         "{realization:?}: {a:?} vs {b}"
                     );
-                    assert!(a.width() <= 1e-9 * b.abs().max(1.0), "{a:?}");
+                    assert!(a.width() <= tol, "{a:?}");
                 }
             }
         }

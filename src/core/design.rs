@@ -103,8 +103,14 @@ pub fn certify_candidates(
     Err(HipsoError::NotStabilisable(format!(
         "none of the {} candidates that pass the sampled checks could be certified over Q ({} unstable, {} undecided)",
         candidates.len(),
-        skipped.iter().filter(|s| s.verdict == Verdict::Unstable).count(),
-        skipped.iter().filter(|s| s.verdict == Verdict::Undecided).count(),
+        skipped
+            .iter()
+            .filter(|s| s.verdict == Verdict::Unstable)
+            .count(),
+        skipped
+            .iter()
+            .filter(|s| s.verdict == Verdict::Undecided)
+            .count(),
     )))
 }
 

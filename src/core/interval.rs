@@ -375,6 +375,9 @@ impl Affine {
     /// Every value the form can take: c + Σ x_i [−1, 1].
     pub fn range(&self) -> Interval {
         let r = self.radius();
+        if r == 0.0 {
+            return self.c;
+        }
         self.c + Interval::new(-r, r)
     }
 
@@ -454,10 +457,14 @@ impl Mul for Affine {
     fn mul(self, o: Affine) -> Affine {
         if self.n == 0 || o.n == 0 {
             // One factor is an interval constant: no second-order remainder.
-            let (k, mut a) = if self.n == 0 { (self.c, o) } else { (o.c, self) };
-            a.c = a.c * k;
+            let (k, mut a) = if self.n == 0 {
+                (self.c, o)
+            } else {
+                (o.c, self)
+            };
+            a.c *= k;
             for x in &mut a.x[..a.n] {
-                *x = *x * k;
+                *x *= k;
             }
             return a;
         }
@@ -475,6 +482,8 @@ impl Mul for Affine {
 
 impl Div for Affine {
     type Output = Affine;
+    /// x · (1/y), with the reciprocal of [`Affine::recip`].
+    #[allow(clippy::suspicious_arithmetic_impl)]
     fn div(self, o: Affine) -> Affine {
         self * o.recip()
     }
@@ -503,7 +512,7 @@ impl Affine {
     /// self ± o, in place.
     pub fn accumulate(&mut self, o: &Affine, negate: bool) {
         let sign = |v: Interval| if negate { -v } else { v };
-        self.c = self.c + sign(o.c);
+        self.c += sign(o.c);
         for i in 0..o.n {
             self.x[i] = if i < self.n {
                 self.x[i] + sign(o.x[i])
@@ -525,16 +534,16 @@ impl Affine {
         self.n = old_n.max(n);
         if a.n == 0 || b.n == 0 {
             let (k, f) = if a.n == 0 { (a.c, b) } else { (b.c, a) };
-            self.c = self.c + sign(k * f.c);
+            self.c += sign(k * f.c);
             for i in 0..f.n {
-                self.x[i] = self.x[i] + sign(k * f.x[i]);
+                self.x[i] += sign(k * f.x[i]);
             }
             return;
         }
         let rr = (Interval::new(0.0, a.radius()) * Interval::new(0.0, b.radius())).hi();
         self.c = self.c + sign(a.c * b.c) + Interval::new(-rr, rr);
         for i in 0..n {
-            self.x[i] = self.x[i] + sign(a.c * b.x[i] + b.c * a.x[i]);
+            self.x[i] += sign(a.c * b.x[i] + b.c * a.x[i]);
         }
     }
 }

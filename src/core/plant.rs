@@ -293,16 +293,40 @@ impl Plant for HydraulicPendulum {
         Some(DescriptorModel {
             n: 4,
             e: vec![
-                m1 + m2, z, -m2l, z, //
-                z, one, z, z, //
-                -m2l, z, j, z, //
-                z, z, z, vt,
+                m1 + m2,
+                z,
+                -m2l,
+                z, //
+                z,
+                one,
+                z,
+                z, //
+                -m2l,
+                z,
+                j,
+                z, //
+                z,
+                z,
+                z,
+                vt,
             ],
             f: vec![
-                -b, z, z, ap, //
-                z, z, one, z, //
-                z, m2l * g, z, z, //
-                -(four_beta * ap), z, z, -(four_beta * (cleak + kc)),
+                -b,
+                z,
+                z,
+                ap, //
+                z,
+                z,
+                one,
+                z, //
+                z,
+                m2l * g,
+                z,
+                z, //
+                -(four_beta * ap),
+                z,
+                z,
+                -(four_beta * (cleak + kc)),
             ],
             g: vec![z, z, z, four_beta * kq],
             c: vec![z, one, z, z],
@@ -395,7 +419,10 @@ mod tests {
             for i in 0..4 {
                 for k in 0..4 {
                     let x = lin.a(i, k);
-                    assert!((a[(i, k)] - x).abs() <= 1e-12 * (1.0 + x.abs()), "A[{i}{k}]");
+                    assert!(
+                        (a[(i, k)] - x).abs() <= 1e-12 * (1.0 + x.abs()),
+                        "A[{i}{k}]"
+                    );
                 }
                 assert!((b[i] - lin.b[i]).abs() <= 1e-12 * (1.0 + lin.b[i].abs()));
             }

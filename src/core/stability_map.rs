@@ -229,7 +229,10 @@ pub fn stability_map(
             for i in 0..nx {
                 if !map.cells[j * nx + i].exact {
                     let src = map.cells[(j - j % stride) * nx + (i - i % stride)];
-                    map.cells[j * nx + i] = Cell { exact: false, ..src };
+                    map.cells[j * nx + i] = Cell {
+                        exact: false,
+                        ..src
+                    };
                 }
             }
         }

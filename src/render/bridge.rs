@@ -7,6 +7,14 @@ use super::panel::PanelRenderer;
 use super::scene::Scene;
 use std::sync::Arc;
 
+/// The frame's clear colour: egui's dark panel fill (gray 27), so panels need no fill.
+pub const CLEAR: wgpu::Color = wgpu::Color {
+    r: 27.0 / 255.0,
+    g: 27.0 / 255.0,
+    b: 27.0 / 255.0,
+    a: 1.0,
+};
+
 /// Draws `scene` as panel `id` inside an egui rect.
 pub struct PanelCallback {
     pub id: u64,
@@ -64,7 +72,16 @@ pub fn panel_shape(rect: egui::Rect, id: u64, scene: Arc<Scene>) -> egui::Shape 
 
 /// An egui renderer for `format` with our panel renderer registered in its resources.
 pub fn egui_renderer(device: &wgpu::Device, format: wgpu::TextureFormat) -> egui_wgpu::Renderer {
-    let mut r = egui_wgpu::Renderer::new(device, format, egui_wgpu::RendererOptions::PREDICTABLE);
+    // No MSAA and no dithering: frames are byte-identical run to run. egui's "predictable"
+    // manual texture filtering is left off: on a software rasteriser it costs more than the
+    // whole rest of the frame, and lavapipe's own filtering is deterministic.
+    let options = egui_wgpu::RendererOptions {
+        msaa_samples: 1,
+        depth_stencil_format: None,
+        dithering: false,
+        predictable_texture_filtering: false,
+    };
+    let mut r = egui_wgpu::Renderer::new(device, format, options);
     r.callback_resources
         .insert(PanelRenderer::new(device, format));
     r
@@ -110,12 +127,7 @@ pub fn paint_frame(
                     view,
                     resolve_target: None,
                     ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: 0.08,
-                            g: 0.08,
-                            b: 0.09,
-                            a: 1.0,
-                        }),
+                        load: wgpu::LoadOp::Clear(CLEAR),
                         store: wgpu::StoreOp::Store,
                     },
                     depth_slice: None,

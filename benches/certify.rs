@@ -1,0 +1,69 @@
+//! Speed targets of the certificate (issue 5), on 2 cores: certifying the paper's design over
+//! the paper's Q under 1 s; when a widened Q makes the certificate fail, the time to the
+//! counterexample (found at a corner of Q, and found only inside Q by branch and bound).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use hipso::core::certify::{CertifySettings, Verdict, certify};
+use hipso::core::config::Config;
+use hipso::core::problem::Problem;
+use hipso::core::stability_map::{MapSpace, MapSpec, stability_map};
+use hipso::core::worstcase::{Objective, WorstCaseSettings, worst_case};
+use std::hint::black_box;
+
+const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
+
+fn problem(toml: &str) -> Problem {
+    Problem::new(Config::from_toml_str(toml, "bench").expect("config")).expect("problem")
+}
+
+fn benches(c: &mut Criterion) {
+    let settings = CertifySettings::default();
+    let paper = Problem::new(Config::paper()).expect("paper config");
+    let cert = certify(&paper, &PAPER_GAINS, &settings, None).expect("certify");
+    assert_eq!(cert.verdict, Verdict::Certified);
+    c.bench_function("certify_paper_design_paper_q", |b| {
+        b.iter(|| certify(&paper, black_box(&PAPER_GAINS), &settings, None))
+    });
+
+    // Q widened with the pendulum length uncertain, L ∈ [0.1, 0.6]: the paper's design is
+    // unstable at a corner of Q.
+    let wide = problem("[uncertainty]\nL = [0.1, 0.6]\n");
+    let cert = certify(&wide, &PAPER_GAINS, &settings, None).expect("certify");
+    assert_eq!(cert.verdict, Verdict::Unstable);
+    c.bench_function("counterexample_widened_q_corner", |b| {
+        b.iter(|| certify(&wide, black_box(&PAPER_GAINS), &settings, None))
+    });
+
+    // L ∈ [0.1, 0.3], f4 scaled by 0.192: stable at all 81 grid points, unstable only in a
+    // band inside Q, so the counterexample needs the branch and bound.
+    let band = problem("[uncertainty]\nL = [0.1, 0.3]\nCleak = [0.0, 0.0]\n");
+    let mut f = PAPER_GAINS;
+    f[3] *= 0.192;
+    let cert = certify(&band, &f, &settings, None).expect("certify");
+    assert_eq!(cert.verdict, Verdict::Unstable);
+    c.bench_function("counterexample_interior_band", |b| {
+        b.iter(|| certify(&band, black_box(&f), &settings, None))
+    });
+
+    let ws = WorstCaseSettings::from_problem(&paper);
+    let mut g = c.benchmark_group("slow");
+    g.sample_size(10);
+    g.bench_function("worstcase_pole_paper_q", |b| {
+        b.iter(|| worst_case(&paper, black_box(&PAPER_GAINS), Objective::Pole, &ws, None))
+    });
+    let spec = MapSpec {
+        space: MapSpace::Gains,
+        axes: [3, 4],
+        ranges: [[-60.0, 10.0], [-40.0, 10.0]],
+        base: PAPER_GAINS.to_vec(),
+        resolution: [32, 32],
+        max_boxes: 500,
+    };
+    g.bench_function("stability_map_32x32_paper_q", |b| {
+        b.iter(|| stability_map(&paper, black_box(&spec), None, &mut |_| {}))
+    });
+    g.finish();
+}
+
+criterion_group!(certify_benches, benches);
+criterion_main!(certify_benches);
