@@ -86,3 +86,34 @@ fn another_parameter_can_be_made_uncertain() {
             .is_some_and(|s| s.report.runs[0].q.len() == 5)
     );
 }
+
+#[test]
+fn the_swarm_plane_gets_a_certified_stability_map() {
+    let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+    let map = app
+        .swarm
+        .map
+        .clone()
+        .unwrap_or_else(|| panic!("no stability map: {:?}", app.messages));
+    assert_eq!((map.nx, map.ny), (24, 24));
+    assert_eq!(map.stride, 1, "the blocking map is complete");
+    use hipso::core::stability_map::CellClass;
+    let stable = map
+        .cells
+        .iter()
+        .filter(|c| c.class == CellClass::Stable)
+        .count();
+    let unstable = map
+        .cells
+        .iter()
+        .filter(|c| c.class == CellClass::Unstable)
+        .count();
+    // The plane (ε2, ε3) at the global best crosses the stability boundary (see the heat map).
+    assert!(
+        stable > 0 && unstable > 0,
+        "stable {stable}, unstable {unstable}"
+    );
+    app.swarm.axes = (3, 4);
+    app.request_heatmap();
+    assert_eq!(app.swarm.map_key, Some(((3, 4), app.swarm.iteration)));
+}

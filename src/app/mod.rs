@@ -95,6 +95,12 @@ pub struct SwarmState {
     pub heat_version: u64,
     pub heat_ms: f64,
     pub resolution: usize,
+    /// Certified stability map of the same plane (issue 5), refined while it computes.
+    pub map: Option<Arc<crate::core::stability_map::StabilityMap>>,
+    pub show_map: bool,
+    pub map_key: Option<((usize, usize), usize)>,
+    pub map_version: u64,
+    pub map_cancel: Arc<AtomicBool>,
 }
 
 pub struct RobustnessState {
@@ -207,6 +213,11 @@ impl HipsoApp {
                 heat_version: 0,
                 heat_ms: 0.0,
                 resolution: 128,
+                map: None,
+                show_map: true,
+                map_key: None,
+                map_version: 0,
+                map_cancel: Arc::new(AtomicBool::new(false)),
             },
             robustness: RobustnessState {
                 snapshot: None,
@@ -378,8 +389,48 @@ impl HipsoApp {
         self.submit(job);
     }
 
+    /// Certify the cells of the swarm's plane over Q (coarse to fine, on the pool).
+    pub fn request_stability_map(&mut self) {
+        if !self.swarm.show_map {
+            return;
+        }
+        let Some(rec) = self.swarm.history.get(self.swarm.iteration) else {
+            return;
+        };
+        let key = (self.swarm.axes, self.swarm.iteration);
+        if self.swarm.map_key == Some(key) {
+            return;
+        }
+        let (ax, ay) = self.swarm.axes;
+        if ax >= self.bounds.len() || ay >= self.bounds.len() {
+            return;
+        }
+        self.swarm.map_key = Some(key);
+        self.swarm
+            .map_cancel
+            .store(true, std::sync::atomic::Ordering::Relaxed);
+        self.swarm.map_cancel = Arc::new(AtomicBool::new(false));
+        self.swarm.map_version += 1;
+        let spec = crate::core::stability_map::MapSpec {
+            space: crate::core::stability_map::MapSpace::Eps,
+            axes: [ax, ay],
+            ranges: [self.bounds[ax], self.bounds[ay]],
+            base: rec.global_best.clone(),
+            resolution: [24, 24],
+            max_boxes: 300,
+        };
+        let job = Job::StabilityMap {
+            problem: self.problem.clone(),
+            spec,
+            version: self.swarm.map_version,
+            cancel: self.swarm.map_cancel.clone(),
+        };
+        self.submit(job);
+    }
+
     /// Recompute the cost surface if the plane, the iteration or q changed.
     pub fn request_heatmap(&mut self) {
+        self.request_stability_map();
         let Some(ctx) = self.regions.clone() else {
             return;
         };
@@ -475,6 +526,11 @@ impl HipsoApp {
             Reply::Compare { version, runs } => {
                 if version == self.comparison.version {
                     self.comparison.runs = Some(Arc::new(runs));
+                }
+            }
+            Reply::StabilityMap { version, map } => {
+                if version == self.swarm.map_version {
+                    self.swarm.map = Some(Arc::from(map));
                 }
             }
             Reply::CompareTable(t) => {

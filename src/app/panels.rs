@@ -268,6 +268,33 @@ pub fn swarm_scene(app: &HipsoApp) -> Option<Scene> {
             };
             s.push(Prim::disc([x[ax] as f32, x[ay] as f32], 4.0, color));
         }
+        // The certified map over Q, as tints: green certified stable, red proven unstable
+        // somewhere in Q, grey undecided.
+        if app.swarm.show_map
+            && let Some(m) = &app.swarm.map
+        {
+            use crate::core::stability_map::CellClass;
+            let (wx, wy) = ((bx[1] - bx[0]) / m.nx as f64, (by[1] - by[0]) / m.ny as f64);
+            for j in 0..m.ny {
+                for i in 0..m.nx {
+                    let color = match m.cell(i, j).class {
+                        CellClass::Stable => [0.2, 0.9, 0.3, 0.10],
+                        CellClass::Unstable => [1.0, 0.15, 0.15, 0.30],
+                        CellClass::Undecided => [0.7, 0.7, 0.7, 0.35],
+                        CellClass::Invalid => continue,
+                    };
+                    let a = [
+                        (bx[0] + i as f64 * wx) as f32,
+                        (by[0] + j as f64 * wy) as f32,
+                    ];
+                    let b = [
+                        (bx[0] + (i + 1) as f64 * wx) as f32,
+                        (by[0] + (j + 1) as f64 * wy) as f32,
+                    ];
+                    s.push(Prim::rect(a, b, color));
+                }
+            }
+        }
         let g = [rec.global_best[ax] as f32, rec.global_best[ay] as f32];
         s.push(Prim::ring(g, 9.0, [1.0, 0.2, 0.2, 1.0]));
         s.push(Prim::disc(g, 3.0, [1.0, 0.2, 0.2, 1.0]));

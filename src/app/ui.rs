@@ -495,6 +495,13 @@ fn swarm_view(app: &mut HipsoApp, ui: &mut Ui) {
                     }
                 });
         }
+        if ui
+            .checkbox(&mut app.swarm.show_map, "certified map")
+            .changed()
+        {
+            app.swarm.map_key = None;
+            app.request_stability_map();
+        }
         if axes != app.swarm.axes && axes.0 != axes.1 {
             app.swarm.axes = axes;
             app.request_heatmap();
@@ -524,7 +531,7 @@ fn swarm_view(app: &mut HipsoApp, ui: &mut Ui) {
                         best
                     ),
                     format!("ε{} ∈ [{:.2e}, {:.2e}]", ay + 1, b(ay)[0], b(ay)[1]),
-                    "hatched: unstable at q".to_string(),
+                    "hatched: unstable at q; tint: green certified over Q, red unstable in Q, grey undecided".to_string(),
                 ],
             );
         }

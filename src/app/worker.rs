@@ -12,6 +12,7 @@ use crate::core::problem::Problem;
 use crate::core::pso::{ChannelObserver, IterationRecord};
 use crate::core::regions::{RegionContext, design_bounds};
 use crate::core::sim::{SimSettings, Trajectory, simulate};
+use crate::core::stability_map::{MapSpec, StabilityMap, stability_map};
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, Sender, channel, sync_channel};
 use std::sync::{Arc, Mutex};
@@ -52,6 +53,13 @@ pub enum Job {
         settings: SimSettings,
         version: u64,
     },
+    /// The certified stability map of a plane of the box, coarse to fine (issue 5's overlay).
+    StabilityMap {
+        problem: Arc<Problem>,
+        spec: MapSpec,
+        version: u64,
+        cancel: Arc<AtomicBool>,
+    },
     /// The comparison table (Tables 2–4 layout) for one variation.
     CompareTable {
         problem: Arc<Problem>,
@@ -88,6 +96,10 @@ pub enum Reply {
         runs: Vec<(ControllerKind, ControllerRun)>,
     },
     CompareTable(Box<VariationTable>),
+    StabilityMap {
+        version: u64,
+        map: Box<StabilityMap>,
+    },
     Failed {
         what: &'static str,
         message: String,
@@ -202,6 +214,31 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
                 Ok(runs) => send(Reply::Compare { version, runs }),
                 Err(e) => send(Reply::Failed {
                     what: "comparison",
+                    message: e.to_string(),
+                }),
+            }
+        }
+        Job::StabilityMap {
+            problem,
+            spec,
+            version,
+            cancel,
+        } => {
+            let mut update = |m: &StabilityMap| {
+                send(Reply::StabilityMap {
+                    version,
+                    map: Box::new(m.clone()),
+                })
+            };
+            // A cancelled map was superseded by a newer request: nothing to report.
+            match stability_map(&problem, &spec, Some(&cancel), &mut update) {
+                Ok(m) => send(Reply::StabilityMap {
+                    version,
+                    map: Box::new(m),
+                }),
+                Err(crate::core::error::HipsoError::Cancelled) => {}
+                Err(e) => send(Reply::Failed {
+                    what: "stability map",
                     message: e.to_string(),
                 }),
             }

@@ -38,15 +38,23 @@ impl Plane {
 pub fn cost_surface(problem: &Problem, ctx: &RegionContext, q: &[f64], plane: &Plane) -> Vec<f64> {
     let cost = problem.cost_at(q);
     let (nx, ny) = plane.resolution;
+    let nf = problem.gains_dim();
     (0..ny)
         .into_par_iter()
         .flat_map_iter(|j| {
+            // One ε and one gain buffer per row: no allocation per cell.
+            let mut e = plane.point(0, j);
+            let mut f = vec![0.0; nf];
             let cost = &cost;
             (0..nx).map(move |i| {
-                let e = plane.point(i, j);
-                ctx.aug
-                    .gains(&ctx.transform, &e)
-                    .map_or(f64::INFINITY, |f| cost.ise(&f))
+                let fx = (i as f64 + 0.5) / nx as f64;
+                e[plane.axes.0] =
+                    plane.ranges[0][0] + fx * (plane.ranges[0][1] - plane.ranges[0][0]);
+                if ctx.aug.gains_into(&ctx.transform, &e, &mut f) {
+                    cost.ise(&f)
+                } else {
+                    f64::INFINITY
+                }
             })
         })
         .collect()
@@ -96,4 +104,41 @@ pub fn robustness_about(
         max_real_part,
         elapsed_s: start.elapsed().as_secs_f64(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::config::Config;
+
+    #[test]
+    fn cost_surface_cells_are_the_exact_cost_at_their_centres() {
+        let p = Problem::new(Config::paper()).unwrap();
+        let checks = p.check_set();
+        let ctx = RegionContext::new(&p, &checks).unwrap();
+        let q = p.qbox.nominal_q();
+        let plane = Plane {
+            axes: (1, 2),
+            ranges: [[0.0, 5.0], [0.0, 1.0]],
+            base: vec![0.0, 1.0, 0.3, 3e-6, 1.0],
+            resolution: (7, 5),
+        };
+        let values = cost_surface(&p, &ctx, &q, &plane);
+        assert_eq!(values.len(), 35);
+        let cost = p.cost_at(&q);
+        for j in 0..5 {
+            for i in 0..7 {
+                let want = ctx
+                    .aug
+                    .gains(&ctx.transform, &plane.point(i, j))
+                    .map_or(f64::INFINITY, |f| cost.ise(&f));
+                assert_eq!(
+                    values[j * 7 + i].to_bits(),
+                    want.to_bits(),
+                    "cell ({i}, {j})"
+                );
+            }
+        }
+        assert!(values.iter().any(|v| v.is_finite()) && values.iter().any(|v| v.is_infinite()));
+    }
 }

@@ -88,13 +88,18 @@ impl Transform {
 
     /// f from g (both without the leading 1).
     pub fn apply(&self, g: &[f64]) -> Vec<f64> {
+        let mut f = vec![0.0; self.size - 1];
+        self.apply_into(g, &mut f);
+        f
+    }
+
+    /// [`Transform::apply`] into a buffer of n + r entries (no allocation, for hot loops).
+    pub fn apply_into(&self, g: &[f64], f: &mut [f64]) {
         let n = self.size;
-        (1..n)
-            .map(|i| {
-                let row = &self.t[i * n..(i + 1) * n];
-                row[0] + row[1..].iter().zip(g).map(|(a, b)| a * b).sum::<f64>()
-            })
-            .collect()
+        for (i, fi) in (1..n).zip(f.iter_mut()) {
+            let row = &self.t[i * n..(i + 1) * n];
+            *fi = row[0] + row[1..].iter().zip(g).map(|(a, b)| a * b).sum::<f64>();
+        }
     }
 
     /// W**(q) = W*(q) T, (N+1)×(N+1) row-major.
@@ -214,18 +219,25 @@ impl Augmentations {
 
     /// Gains from a point ε of the box: f_str → [1; g] → f = T [1; g].
     pub fn gains(&self, t: &Transform, eps: &[f64]) -> Option<Vec<f64>> {
+        let mut f = vec![0.0; self.size - 1];
+        self.gains_into(t, eps, &mut f).then_some(f)
+    }
+
+    /// [`Augmentations::gains`] into a buffer of n + r entries; false where ε maps to no gains.
+    pub fn gains_into(&self, t: &Transform, eps: &[f64], f: &mut [f64]) -> bool {
         let s = eps.len();
         let lead = eps[s - 1];
         if lead.is_nan() || lead <= 0.0 || !lead.is_finite() {
-            return None;
+            return false;
         }
-        let mut g = vec![0.0; self.size - 1];
+        let mut g = [0.0f64; crate::core::linalg::MAX_DIM];
         // [1, g1, …, g_S, 0…] = (1/ε_S)[ε_S, ε_{S−1}, …, ε_1, 1, 0…]
         for k in 1..s {
             g[k - 1] = eps[s - 1 - k] / lead;
         }
         g[s - 1] = 1.0 / lead;
-        Some(t.apply(&g))
+        t.apply_into(&g[..self.size - 1], f);
+        true
     }
 }
 
