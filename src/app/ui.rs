@@ -531,7 +531,7 @@ fn swarm_view(app: &mut HipsoApp, ui: &mut Ui) {
                         best
                     ),
                     format!("ε{} ∈ [{:.2e}, {:.2e}]", ay + 1, b(ay)[0], b(ay)[1]),
-                    "hatched: unstable at q; tint: green certified over Q, red unstable in Q, grey undecided".to_string(),
+                    "hatch: unstable at q; tint: certified map".to_string(),
                 ],
             );
         }
