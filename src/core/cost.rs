@@ -13,7 +13,7 @@
 //!
 //! An unstable or marginal loop costs +∞, never NaN.
 
-use crate::core::linalg::{MAX_DIM, SmallMat, expm_balanced};
+use crate::core::linalg::MAX_DIM;
 use crate::core::poly;
 use crate::core::tracking::LoopPolys;
 
@@ -115,19 +115,8 @@ fn tail(b: &[f64], a: &[f64], t0: f64) -> Option<f64> {
     let mut bal = comp;
     let d = crate::core::linalg::balance_strided(&mut bal, m, m);
     let mut wt = [0.0f64; MAX_DIM];
-    if m <= 12 {
-        if !crate::core::fixed::expm_apply(&comp[..m * m], m, t0, &d[..m], &bm[..m], &mut wt[..m]) {
-            return None;
-        }
-    } else {
-        let mut sm = SmallMat::zeros(m);
-        for i in 0..m {
-            for j in 0..m {
-                sm.set(i, j, comp[i * m + j]);
-            }
-        }
-        let e = expm_balanced(&sm, t0)?;
-        e.mul_vec(&bm[..m], &mut wt[..m]);
+    if !crate::core::fixed::expm_apply(&comp[..m * m], m, t0, &d[..m], &bm[..m], &mut wt[..m]) {
+        return None;
     }
     poly::ise(&wt[..m], &am[..=m])
 }

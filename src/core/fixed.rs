@@ -2,6 +2,8 @@
 //! dimension so the compiler unrolls the small loops. This is the hot path of the finite-
 //! horizon cost (the [t0, ∞) tail), evaluated once per particle and uncertainty point.
 
+use crate::core::linalg::SmallMat;
+
 type Mat<const N: usize> = [[f64; N]; N];
 
 #[inline(always)]
@@ -159,22 +161,45 @@ fn apply<const N: usize>(m: &[f64], t: f64, d: &[f64], v: &[f64], out: &mut [f64
     true
 }
 
-/// `out = e^{M t} v` for a compact row-major n×n `m`, with the diagonal balancing `d`
-/// (D⁻¹ M D is the balanced matrix). False for n > 12 or on a numerical failure.
-pub fn expm_apply(m: &[f64], n: usize, t: f64, d: &[f64], v: &[f64], out: &mut [f64]) -> bool {
-    match n {
-        1 => apply::<1>(m, t, d, v, out),
-        2 => apply::<2>(m, t, d, v, out),
-        3 => apply::<3>(m, t, d, v, out),
-        4 => apply::<4>(m, t, d, v, out),
-        5 => apply::<5>(m, t, d, v, out),
-        6 => apply::<6>(m, t, d, v, out),
-        7 => apply::<7>(m, t, d, v, out),
-        8 => apply::<8>(m, t, d, v, out),
-        9 => apply::<9>(m, t, d, v, out),
-        10 => apply::<10>(m, t, d, v, out),
-        11 => apply::<11>(m, t, d, v, out),
-        12 => apply::<12>(m, t, d, v, out),
-        _ => false,
+fn exp_small<const N: usize>(m: &SmallMat) -> Option<SmallMat> {
+    let mut a = [[0.0; N]; N];
+    for (i, row) in a.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = m.get(i, j);
+        }
     }
+    let e = expm(&a)?;
+    let mut out = SmallMat::zeros(N);
+    for (i, row) in e.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            out.set(i, j, *v);
+        }
+    }
+    out.is_finite().then_some(out)
+}
+
+/// Calls `$f::<N>($args)` for the runtime dimension `$n` in 1..=16 (`MAX_DIM`), else `$none`.
+macro_rules! dispatch {
+    ($n:expr, $f:ident, ($($arg:expr),*), $none:expr) => {
+        match $n {
+            1 => $f::<1>($($arg),*), 2 => $f::<2>($($arg),*), 3 => $f::<3>($($arg),*),
+            4 => $f::<4>($($arg),*), 5 => $f::<5>($($arg),*), 6 => $f::<6>($($arg),*),
+            7 => $f::<7>($($arg),*), 8 => $f::<8>($($arg),*), 9 => $f::<9>($($arg),*),
+            10 => $f::<10>($($arg),*), 11 => $f::<11>($($arg),*), 12 => $f::<12>($($arg),*),
+            13 => $f::<13>($($arg),*), 14 => $f::<14>($($arg),*), 15 => $f::<15>($($arg),*),
+            16 => $f::<16>($($arg),*),
+            _ => $none,
+        }
+    };
+}
+
+/// e^{A} of a [`SmallMat`] (the one scaling-and-squaring implementation in the crate).
+pub fn expm_small(m: &SmallMat) -> Option<SmallMat> {
+    dispatch!(m.n, exp_small, (m), None)
+}
+
+/// `out = e^{M t} v` for a compact row-major n×n `m`, with the diagonal balancing `d`
+/// (D⁻¹ M D is the balanced matrix). False for n > 16 or on a numerical failure.
+pub fn expm_apply(m: &[f64], n: usize, t: f64, d: &[f64], v: &[f64], out: &mut [f64]) -> bool {
+    dispatch!(n, apply, (m, t, d, v, out), false)
 }

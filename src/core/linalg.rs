@@ -307,74 +307,13 @@ pub fn solve(a: &SmallMat, b: &SmallMat) -> Option<SmallMat> {
 }
 
 /// Matrix exponential e^{A} by scaling and squaring with the [13/13] Padé approximant
-/// (Higham 2005). The caller balances first when the matrix is badly scaled.
+/// (Higham 2005), monomorphised per dimension in [`crate::core::fixed`]. The caller balances
+/// first when the matrix is badly scaled.
 pub fn expm(a: &SmallMat) -> Option<SmallMat> {
-    const B: [f64; 14] = [
-        64764752532480000.0,
-        32382376266240000.0,
-        7771770303897600.0,
-        1187353796428800.0,
-        129060195264000.0,
-        10559470521600.0,
-        670442572800.0,
-        33522128640.0,
-        1323241920.0,
-        40840800.0,
-        960960.0,
-        16380.0,
-        182.0,
-        1.0,
-    ];
-    const THETA13: f64 = 5.371920351148152;
-    let n = a.n;
     if !a.is_finite() {
         return None;
     }
-    let norm = a.norm1();
-    let s = if norm > THETA13 {
-        (norm / THETA13).log2().ceil().max(0.0) as i32
-    } else {
-        0
-    };
-    if s > 1000 {
-        return None;
-    }
-    let mut x = *a;
-    x.scale(0.5f64.powi(s));
-    let i = SmallMat::identity(n);
-    let x2 = x.mul(&x);
-    let x4 = x2.mul(&x2);
-    let x6 = x4.mul(&x2);
-    // U = X [X6 (b13 X6 + b11 X4 + b9 X2) + b7 X6 + b5 X4 + b3 X2 + b1 I]
-    let mut t = SmallMat::zeros(n);
-    t.axpy(B[13], &x6);
-    t.axpy(B[11], &x4);
-    t.axpy(B[9], &x2);
-    let mut u = x6.mul(&t);
-    u.axpy(B[7], &x6);
-    u.axpy(B[5], &x4);
-    u.axpy(B[3], &x2);
-    u.axpy(B[1], &i);
-    let u = x.mul(&u);
-    // V = X6 (b12 X6 + b10 X4 + b8 X2) + b6 X6 + b4 X4 + b2 X2 + b0 I
-    let mut t = SmallMat::zeros(n);
-    t.axpy(B[12], &x6);
-    t.axpy(B[10], &x4);
-    t.axpy(B[8], &x2);
-    let mut v = x6.mul(&t);
-    v.axpy(B[6], &x6);
-    v.axpy(B[4], &x4);
-    v.axpy(B[2], &x2);
-    v.axpy(B[0], &i);
-    let mut p = v;
-    p.axpy(1.0, &u);
-    let mut q = v;
-    q.axpy(-1.0, &u);
-    let mut r = solve(&q, &p)?;
-    for _ in 0..s {
-        r = r.mul(&r);
-    }
-    if r.is_finite() { Some(r) } else { None }
+    crate::core::fixed::expm_small(a)
 }
 
 /// e^{A t} for a badly scaled A: balance, exponentiate, undo the (exact, power-of-two)
