@@ -7,7 +7,7 @@ use hipso::core::config::Config;
 use hipso::core::cost::IseCost;
 use hipso::core::design::{Hooks, Mode, design};
 use hipso::core::problem::{Problem, rng, stream};
-use hipso::core::pso::{PsoSettings, minimize};
+use hipso::core::pso::minimize;
 use hipso::core::regions::RegionContext;
 use std::hint::black_box;
 
@@ -31,7 +31,7 @@ fn benches(c: &mut Criterion) {
     let checks = p.check_set();
     let ctx = RegionContext::new(&p, &checks).expect("regions");
     let bounds = hipso::core::regions::PAPER_MODIFIED_BOX.to_vec();
-    let settings = PsoSettings::from(&p.config.pso);
+    let settings = p.config.pso.clone();
     let f = |eps: &[f64]| {
         ctx.aug
             .gains(&ctx.transform, eps)

@@ -114,7 +114,7 @@ fn realizations_give_the_same_loop() {
 
 fn settings(particles: usize, iterations: usize) -> PsoSettings {
     let c = Config::paper();
-    let mut s = PsoSettings::from(&c.pso);
+    let mut s = c.pso.clone();
     s.particles = particles;
     s.iterations = iterations;
     s

@@ -19,7 +19,7 @@
 use crate::core::certify::{Certificate, Certifier, CertifySettings, Verdict};
 use crate::core::error::{HipsoError, Result};
 use crate::core::problem::{CaseSet, Problem, rng, stream};
-use crate::core::pso::{IterationRecord, Observer, PsoSettings, minimize};
+use crate::core::pso::{IterationRecord, Observer, minimize};
 use crate::core::regions::{RegionContext, Regions, design_bounds};
 use crate::core::tracking::Realization;
 use rayon::prelude::*;
@@ -196,7 +196,7 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
     let grid_len = problem.grid().len();
     let ctx = RegionContext::new(problem, &checks)?;
     let (bounds, regions) = design_bounds(problem, &ctx)?;
-    let settings = PsoSettings::from(&problem.config.pso);
+    let settings = problem.config.pso.clone();
     let seed = settings.seed;
     let grid = CaseSet {
         qs: checks.qs[..grid_len].to_vec(),

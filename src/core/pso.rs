@@ -21,32 +21,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-#[derive(Debug, Clone, Serialize)]
-pub struct PsoSettings {
-    pub particles: usize,
-    pub iterations: usize,
-    pub w: f64,
-    pub c1: f64,
-    pub c2: f64,
-    pub seed: u64,
-    pub velocity_clamp: f64,
-    pub bound_handling: BoundHandling,
-}
-
-impl From<&PsoSection> for PsoSettings {
-    fn from(p: &PsoSection) -> Self {
-        PsoSettings {
-            particles: p.particles,
-            iterations: p.iterations,
-            w: p.w,
-            c1: p.c1,
-            c2: p.c2,
-            seed: p.seed,
-            velocity_clamp: p.velocity_clamp,
-            bound_handling: p.bound_handling,
-        }
-    }
-}
+/// The PSO's settings are the configuration's `[pso]` section itself.
+pub type PsoSettings = PsoSection;
 
 /// Everything about one iteration, owned, so it can be sent to another thread.
 #[derive(Debug, Clone, Serialize)]
