@@ -228,16 +228,7 @@ pub fn run_points(
             format!("has {} entries, expected {}", f.len(), problem.gains_dim()),
         ));
     }
-    if let Some(q) = qs.iter().find(|q| q.len() != problem.qbox.dim()) {
-        return Err(HipsoError::invalid(
-            "q",
-            format!(
-                "has {} entries, the box has {}",
-                q.len(),
-                problem.qbox.dim()
-            ),
-        ));
-    }
+    problem.check_points(&qs)?;
     let sim = settings.sim();
     sim.validate()?;
     let done = AtomicUsize::new(0);

@@ -143,6 +143,21 @@ impl Problem {
         self.cases(qs)
     }
 
+    /// Error unless every point has one coordinate per uncertain parameter.
+    pub fn check_points<Q: AsRef<[f64]>>(&self, qs: &[Q]) -> Result<()> {
+        match qs
+            .iter()
+            .map(AsRef::as_ref)
+            .find(|q| q.len() != self.qbox.dim())
+        {
+            Some(q) => Err(crate::core::error::HipsoError::invalid(
+                "q",
+                format!("has {} entries, the box has {}", q.len(), self.qbox.dim()),
+            )),
+            None => Ok(()),
+        }
+    }
+
     /// Gains in the augmented realization.
     pub fn to_augmented(&self, f: &[f64]) -> Result<Vec<f64>> {
         convert_gains(f, self.realization, Realization::Augmented, &self.reference)

@@ -152,7 +152,7 @@ pub fn initial_plant_state(problem: &Problem, p: &[f64], y0: f64) -> Vec<f64> {
 /// Output-sample times k·dt up to the horizon, with the step that led to each (0 for the
 /// first). The last step is shortened to land exactly on the horizon; every other step is
 /// exactly `dt`.
-fn sample_times(horizon: f64, dt: f64) -> Vec<(f64, f64)> {
+pub(crate) fn sample_times(horizon: f64, dt: f64) -> Vec<(f64, f64)> {
     let full = (horizon / dt * (1.0 + 1e-12)).floor() as usize;
     let mut t: Vec<(f64, f64)> = (0..=full)
         .map(|k| (k as f64 * dt, if k == 0 { 0.0 } else { dt }))

@@ -487,21 +487,6 @@ fn continuous_loop(
     Ok(ContinuousLoop { a, u, eps, m })
 }
 
-/// Output-sample times with the step leading to each (as in [`crate::core::sim`]).
-fn sample_times(horizon: f64, dt: f64) -> Vec<(f64, f64)> {
-    let full = (horizon / dt * (1.0 + 1e-12)).floor() as usize;
-    let mut t: Vec<(f64, f64)> = (0..=full)
-        .map(|k| (k as f64 * dt, if k == 0 { 0.0 } else { dt }))
-        .collect();
-    let rest = horizon - full as f64 * dt;
-    if rest > 1e-9 * dt {
-        t.push((horizon, rest));
-    } else if let Some(l) = t.last_mut() {
-        l.0 = horizon;
-    }
-    t
-}
-
 fn expm_or_err(a: &SmallMat, t: f64) -> Result<SmallMat> {
     expm_balanced(a, t).ok_or_else(|| HipsoError::Numerical {
         stage: "comparison simulation".into(),
@@ -610,7 +595,7 @@ fn simulate_continuous(
         .map(|z| z.0)
         .fold(f64::NEG_INFINITY, f64::max);
     let dim = cl.a.n;
-    let times = sample_times(sim.horizon, sim.dt);
+    let times = crate::core::sim::sample_times(sim.horizon, sim.dt);
     let phi = expm_or_err(&cl.a, sim.dt)?;
     let mut traj = empty_trajectory(problem, times.len());
     let mut s = vec![0.0; dim];
@@ -693,7 +678,7 @@ fn simulate_sampled(
         }
     }
     let phi = expm_or_err(&m, sim.dt)?;
-    let times = sample_times(sim.horizon, sim.dt);
+    let times = crate::core::sim::sample_times(sim.horizon, sim.dt);
     let mut traj = empty_trajectory(problem, times.len());
     let mut z = vec![0.0; dim];
     z[..n].copy_from_slice(x0);
@@ -815,16 +800,7 @@ pub fn run_points(
     progress: Option<&(dyn Fn(usize) + Sync)>,
 ) -> Result<Vec<Vec<RunOutcome>>> {
     mc.sim().validate()?;
-    if let Some(q) = qs.iter().find(|q| q.len() != problem.qbox.dim()) {
-        return Err(HipsoError::invalid(
-            "q",
-            format!(
-                "has {} entries, the box has {}",
-                q.len(),
-                problem.qbox.dim()
-            ),
-        ));
-    }
+    problem.check_points(qs)?;
     let jobs: Vec<(usize, usize)> = (0..controllers.len())
         .flat_map(|c| (0..qs.len()).map(move |i| (c, i)))
         .collect();
@@ -904,16 +880,7 @@ pub fn responses_at(
     q: &[f64],
     sim: &SimSettings,
 ) -> Result<Vec<(ControllerKind, ControllerRun)>> {
-    if q.len() != problem.qbox.dim() {
-        return Err(HipsoError::invalid(
-            "q",
-            format!(
-                "has {} entries, the box has {}",
-                q.len(),
-                problem.qbox.dim()
-            ),
-        ));
-    }
+    problem.check_points(&[q])?;
     let p = problem.qbox.point(q);
     controllers
         .par_iter()
