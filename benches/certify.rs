@@ -3,11 +3,11 @@
 //! counterexample (found at a corner of Q, and found only inside Q by branch and bound).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use hipso::core::certify::{CertifySettings, Verdict, certify};
+use hipso::core::analysis::stability_map::{MapSpace, MapSpec, stability_map};
+use hipso::core::analysis::worstcase::{Objective, WorstCaseSettings, worst_case};
 use hipso::core::config::Config;
-use hipso::core::problem::Problem;
-use hipso::core::stability_map::{MapSpace, MapSpec, stability_map};
-use hipso::core::worstcase::{Objective, WorstCaseSettings, worst_case};
+use hipso::core::model::problem::Problem;
+use hipso::core::verify::certify::{CertifySettings, Verdict, certify};
 use std::hint::black_box;
 
 const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];

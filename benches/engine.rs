@@ -4,11 +4,11 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hipso::core::config::Config;
-use hipso::core::cost::IseCost;
-use hipso::core::design::{Hooks, Mode, design};
-use hipso::core::problem::{Problem, rng, stream};
-use hipso::core::pso::minimize;
-use hipso::core::regions::RegionContext;
+use hipso::core::design::cost::IseCost;
+use hipso::core::design::modes::{Hooks, Mode, design};
+use hipso::core::design::pso::minimize;
+use hipso::core::design::regions::RegionContext;
+use hipso::core::model::problem::{Problem, rng, stream};
 use std::hint::black_box;
 
 const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
@@ -30,7 +30,7 @@ fn benches(c: &mut Criterion) {
 
     let checks = p.check_set();
     let ctx = RegionContext::new(&p, &checks).expect("regions");
-    let bounds = hipso::core::regions::PAPER_MODIFIED_BOX.to_vec();
+    let bounds = hipso::core::design::regions::PAPER_MODIFIED_BOX.to_vec();
     let settings = p.config.pso.clone();
     let f = |eps: &[f64]| {
         ctx.aug

@@ -5,11 +5,11 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use hipso::app::View;
 use hipso::app::headless::{Renderer, headless_app, set_frame};
+use hipso::core::analysis::explore::{Plane, cost_surface, robustness_about};
+use hipso::core::analysis::montecarlo::MonteCarloSettings;
 use hipso::core::config::Config;
-use hipso::core::explore::{Plane, cost_surface, robustness_about};
-use hipso::core::montecarlo::MonteCarloSettings;
-use hipso::core::problem::Problem;
-use hipso::core::regions::{PAPER_MODIFIED_BOX, RegionContext};
+use hipso::core::design::regions::{PAPER_MODIFIED_BOX, RegionContext};
+use hipso::core::model::problem::Problem;
 use std::hint::black_box;
 
 const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];

@@ -97,7 +97,7 @@ fn the_swarm_plane_gets_a_certified_stability_map() {
         .unwrap_or_else(|| panic!("no stability map: {:?}", app.messages));
     assert_eq!((map.nx, map.ny), (24, 24));
     assert_eq!(map.stride, 1, "the blocking map is complete");
-    use hipso::core::stability_map::CellClass;
+    use hipso::core::analysis::stability_map::CellClass;
     let stable = map
         .cells
         .iter()

@@ -2,18 +2,20 @@
 //! against exact rational evaluation, Kharitonov against brute force, the verdicts on designs
 //! of known answer, the worst-case search, the stability map and the CLI contract.
 
-use hipso::core::certify::{
+use hipso::core::analysis::stability_map::{
+    CellClass, MapSpace, MapSpec, cell_centre, stability_map,
+};
+use hipso::core::analysis::worstcase::{Objective, WorstCaseSettings, worst_case};
+use hipso::core::config::Config;
+use hipso::core::design::modes::{Hooks, Mode, certify_candidates, design};
+use hipso::core::model::problem::Problem;
+use hipso::core::model::tracking::ClosedLoop;
+use hipso::core::numerics::interval::{Affine, Interval};
+use hipso::core::numerics::poly;
+use hipso::core::verify::certify::{
     Certifier, CertifySettings, KharitonovOutcome, RouthOutcome, Verdict, certify, char_poly,
     kharitonov, kharitonov_polynomials, routh,
 };
-use hipso::core::config::Config;
-use hipso::core::design::{Hooks, Mode, certify_candidates, design};
-use hipso::core::interval::{Affine, Interval};
-use hipso::core::poly;
-use hipso::core::problem::Problem;
-use hipso::core::stability_map::{CellClass, MapSpace, MapSpec, cell_centre, stability_map};
-use hipso::core::tracking::ClosedLoop;
-use hipso::core::worstcase::{Objective, WorstCaseSettings, worst_case};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::cmp::Ordering;

@@ -1,25 +1,31 @@
 //! The comparison study (Section 6, Tables 2–4): the Riccati, LMI and QP designs, their
 //! equations and inequalities, infeasibility, nominal stability, and the study's draws.
 
-use hipso::core::compare::hinf::HinfController;
-use hipso::core::compare::lmi::{LmiController, LmiVertices, vertex_models};
-use hipso::core::compare::mpc::{Mpc, discretize};
-use hipso::core::compare::pi::{PiController, exact_ise};
-use hipso::core::compare::proposed::{PAPER_GAINS_PRINTED, Proposed};
-use hipso::core::compare::riccati::{care_general, care_residual, dare, dare_residual, lqr};
-use hipso::core::compare::{
+use hipso::core::analysis::compare::hinf::HinfController;
+use hipso::core::analysis::compare::LmiVertices;
+use hipso::core::analysis::compare::lmi::{LmiController, vertex_models};
+use hipso::core::analysis::compare::mpc::{Mpc, discretize};
+use hipso::core::analysis::compare::pi::{PiController, exact_ise};
+use hipso::core::analysis::compare::proposed::{PAPER_GAINS_PRINTED, Proposed};
+use hipso::core::analysis::compare::{
     CompareSettings, Controller, ControllerKind, Law, SampledLaw, augment_integrator, design_all,
     nominal_model, run_points, run_variation, simulate,
 };
+use hipso::core::analysis::montecarlo::{MonteCarloSettings, draw_points};
+use hipso::core::analysis::sim::{SimSettings, simulate_linear};
 use hipso::core::config::{Config, Sampling};
 use hipso::core::error::HipsoError;
-use hipso::core::montecarlo::{MonteCarloSettings, draw_points};
-use hipso::core::problem::Problem;
-use hipso::core::sim::{SimSettings, simulate_linear};
+use hipso::core::model::problem::Problem;
+use hipso::core::numerics::riccati::{care_general, care_residual, dare, dare_residual, lqr};
 use nalgebra::DMatrix;
 
 fn problem() -> Problem {
     Problem::new(Config::paper()).unwrap()
+}
+
+/// The `[compare]` section of the embedded configuration: the one source of its defaults.
+fn paper_compare() -> CompareSettings {
+    Config::paper().compare
 }
 
 fn short_mc(pb: &Problem, runs: usize, variation: f64) -> MonteCarloSettings {
@@ -107,7 +113,7 @@ fn care_without_stabilising_solution_is_an_error() {
 #[test]
 fn hinf_gamma_is_the_bisected_optimum_and_is_achieved() {
     let pb = problem();
-    let h = HinfController::design(&pb, &CompareSettings::default()).unwrap();
+    let h = HinfController::design(&pb, &paper_compare()).unwrap();
     eprintln!("{}", h.summary());
     let hp = &h.problem;
     // The Riccati equation at the design γ holds to tolerance, with X ⪰ 0.
@@ -148,7 +154,7 @@ fn check_lmi_region(c: &LmiController) {
 #[test]
 fn lmi_solution_satisfies_its_inequalities() {
     let pb = problem();
-    let c = LmiController::design(&pb, &CompareSettings::default()).unwrap();
+    let c = LmiController::design(&pb, &paper_compare()).unwrap();
     eprintln!("{}", c.summary());
     assert_eq!(c.problem.vertices.len(), 1);
     check_lmi_region(&c);
@@ -157,7 +163,7 @@ fn lmi_solution_satisfies_its_inequalities() {
 #[test]
 fn lmi_over_the_box_vertices_holds_at_every_corner() {
     let pb = problem();
-    let mut s = CompareSettings::default();
+    let mut s = paper_compare();
     s.lmi.vertices = LmiVertices::Box;
     let c = LmiController::design(&pb, &s).unwrap();
     assert_eq!(c.problem.vertices.len(), 16);
@@ -171,7 +177,7 @@ fn exact_integrator_lmi_is_reported_infeasible() {
     let pb = problem();
     let s = CompareSettings {
         leak: 0.0,
-        ..Default::default()
+        ..paper_compare()
     };
     match LmiController::design(&pb, &s) {
         Err(HipsoError::Infeasible { stage, .. }) => assert_eq!(stage, "LMI"),
@@ -190,7 +196,7 @@ fn exact_integrator_lmi_is_reported_infeasible() {
 #[test]
 fn disjoint_pole_region_is_reported_infeasible() {
     let pb = problem();
-    let mut s = CompareSettings::default();
+    let mut s = paper_compare();
     s.lmi.decay_rate = 10.0;
     s.lmi.disk_center = 0.0;
     s.lmi.disk_radius = 5.0;
@@ -203,7 +209,7 @@ fn disjoint_pole_region_is_reported_infeasible() {
 #[test]
 fn every_design_is_stable_at_nominal() {
     let pb = problem();
-    let ctrls = design_all(&pb, &CompareSettings::default(), &PAPER_GAINS_PRINTED).unwrap();
+    let ctrls = design_all(&pb, &paper_compare(), &PAPER_GAINS_PRINTED).unwrap();
     let kinds: Vec<ControllerKind> = ctrls.iter().map(|c| c.kind()).collect();
     assert_eq!(kinds, ControllerKind::ALL);
     let sim = SimSettings {
@@ -237,7 +243,7 @@ fn every_design_is_stable_at_nominal() {
 #[test]
 fn mpc_unconstrained_law_is_schur_stable_at_nominal() {
     let pb = problem();
-    let s = CompareSettings::default();
+    let s = paper_compare();
     let m = Mpc::design(&pb, &s).unwrap();
     let (kx, _) = m.unconstrained_gain();
     let (ad, bd) = discretize(&nominal_model(&pb), m.period()).unwrap();
@@ -275,7 +281,7 @@ fn proposed_controller_reproduces_the_engine_simulation() {
 fn exact_ise_agrees_with_the_sampled_one() {
     let pb = problem();
     let model = nominal_model(&pb);
-    let pi = PiController::design(&pb, &CompareSettings::default()).unwrap();
+    let pi = PiController::design(&pb, &paper_compare()).unwrap();
     let exact = exact_ise(&pb, &model, &pi.ss).unwrap();
     assert!((exact - pi.ise).abs() <= 1e-12 * exact);
     let sim = SimSettings {
@@ -287,7 +293,7 @@ fn exact_ise_agrees_with_the_sampled_one() {
     let traj = simulate(&pb, &pb.qbox.nominal, &pi, &sim)
         .unwrap()
         .trajectory;
-    let m = hipso::core::metrics::StepMetrics::from_trajectory(&traj, 0.02).unwrap();
+    let m = hipso::core::analysis::metrics::StepMetrics::from_trajectory(&traj, 0.02).unwrap();
     assert!((m.ise - exact).abs() < 1e-4 * exact, "{} vs {exact}", m.ise);
     let Law::Continuous(_) = pi.law() else {
         panic!("the PI is continuous")
@@ -297,7 +303,7 @@ fn exact_ise_agrees_with_the_sampled_one() {
 #[test]
 fn every_controller_sees_the_same_draws() {
     let pb = problem();
-    let ctrls = design_all(&pb, &CompareSettings::default(), &PAPER_GAINS_PRINTED).unwrap();
+    let ctrls = design_all(&pb, &paper_compare(), &PAPER_GAINS_PRINTED).unwrap();
     let mc = short_mc(&pb, 3, 100.0);
     let qs = draw_points(&pb, &mc);
     let out = run_points(&pb, &ctrls, &qs, &mc, None).unwrap();
@@ -312,7 +318,7 @@ fn every_controller_sees_the_same_draws() {
 #[test]
 fn study_is_identical_with_one_or_two_threads() {
     let pb = problem();
-    let ctrls = design_all(&pb, &CompareSettings::default(), &PAPER_GAINS_PRINTED).unwrap();
+    let ctrls = design_all(&pb, &paper_compare(), &PAPER_GAINS_PRINTED).unwrap();
     let mc = short_mc(&pb, 3, 20.0);
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -343,7 +349,7 @@ fn unstable_runs_are_counted_not_averaged() {
     // An input limit far below what the unstable pendulum needs: the MPC loop saturates and
     // diverges. Such runs must be counted as unstable, and kept out of the averages.
     let pb = problem();
-    let mut s = CompareSettings::default();
+    let mut s = paper_compare();
     s.mpc.input_limit = 1e-5;
     let ctrls: Vec<Box<dyn Controller>> = vec![
         Box::new(Proposed::new(&pb, &PAPER_GAINS_PRINTED).unwrap()),
@@ -373,8 +379,8 @@ fn vertex_models_are_the_corners_of_q() {
 }
 
 #[test]
-fn embedded_compare_section_matches_the_defaults() {
-    assert_eq!(Config::paper().compare, CompareSettings::default());
+fn embedded_compare_section_is_validated() {
+    assert!(Config::paper().compare.validate().is_ok());
     let bad = Config::from_toml_str("[compare.mpc]\nhorizon = 0\n", "t");
     assert!(matches!(bad, Err(e) if e.is_bad_input()));
     let bad = Config::from_toml_str("[compare]\nbogus = 1\n", "t");

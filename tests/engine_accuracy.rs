@@ -3,10 +3,10 @@
 //! simulation of the closed loop.
 
 use hipso::core::config::Config;
-use hipso::core::linalg::{SmallMat, char_poly, expm_balanced};
-use hipso::core::poly;
-use hipso::core::problem::Problem;
-use hipso::core::tracking::{ClosedLoop, LoopPolys, Realization};
+use hipso::core::model::problem::Problem;
+use hipso::core::model::tracking::{ClosedLoop, LoopPolys, Realization};
+use hipso::core::numerics::linalg::{SmallMat, char_poly, expm_balanced};
+use hipso::core::numerics::poly;
 
 const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
 
@@ -99,7 +99,7 @@ fn w_star_matches_the_papers_definition() {
         let polys = LoopPolys::new(&model, &p.reference, realization);
         let nn = polys.degree;
         let alpha = |f: &[f64]| -> Vec<f64> {
-            let fa = hipso::core::tracking::convert_gains(
+            let fa = hipso::core::model::tracking::convert_gains(
                 f,
                 realization,
                 Realization::Augmented,
@@ -153,15 +153,15 @@ fn exact_ise_matches_fine_simulation_on_the_papers_design() {
         let exact = cost.ise(&PAPER_GAINS);
         let cl = p.closed_loop(&p.qbox.point(&q), &PAPER_GAINS).unwrap();
         let x0 = cl.initial_state(&[0.0; 4], &p.reference);
-        let sim = ise_by_quadrature(&cl, &x0, p.t0);
+        let sim = ise_by_quadrature(&cl, &x0, p.t0());
         let rel = (exact - sim).abs() / sim;
         assert!(
             rel < 1e-8,
             "q={q:?}: exact {exact:e} vs simulated {sim:e} (rel {rel:e})"
         );
         // And the infinite-horizon value differs from it by the (small, positive) tail.
-        let inf =
-            hipso::core::cost::IseCost::new(cost.polys.clone(), f64::INFINITY).ise(&PAPER_GAINS);
+        let inf = hipso::core::design::cost::IseCost::new(cost.polys.clone(), f64::INFINITY)
+            .ise(&PAPER_GAINS);
         assert!(inf >= exact);
         eprintln!(
             "q={q:?}: ISE[0,20] = {exact:.12e}, sim {sim:.12e}, tail {:.3e}",

@@ -2,13 +2,13 @@
 //! across thread counts, and the design's verification.
 
 use hipso::core::config::Config;
-use hipso::core::design::{Hooks, Mode, design};
-use hipso::core::poly;
-use hipso::core::problem::{Problem, rng};
-use hipso::core::pso::{HistoryObserver, PsoSettings, minimize};
-use hipso::core::tracking::{
+use hipso::core::design::modes::{Hooks, Mode, design};
+use hipso::core::design::pso::{HistoryObserver, PsoSettings, minimize};
+use hipso::core::model::problem::{Problem, rng};
+use hipso::core::model::tracking::{
     ClosedLoop, LoopPolys, Realization, ReferenceGenerator, convert_gains,
 };
+use hipso::core::numerics::poly;
 use rand::RngExt;
 use std::sync::atomic::AtomicBool;
 

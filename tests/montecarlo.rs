@@ -1,10 +1,10 @@
 //! Simulation, step metrics and Monte Carlo validation of the paper's design.
 
+use hipso::core::analysis::metrics::StepMetrics;
+use hipso::core::analysis::montecarlo::{self, MonteCarloSettings, write_csv};
+use hipso::core::analysis::sim::{SimSettings, simulate, simulate_nonlinear};
 use hipso::core::config::{Config, Sampling};
-use hipso::core::metrics::StepMetrics;
-use hipso::core::montecarlo::{self, MonteCarloSettings, write_csv};
-use hipso::core::problem::Problem;
-use hipso::core::sim::{SimSettings, simulate, simulate_nonlinear};
+use hipso::core::model::problem::Problem;
 
 const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
 
@@ -153,8 +153,8 @@ fn paper_design_metrics_at_nominal_match_table_2() {
     assert!(m1.settling_time > m2.settling_time);
     assert!(m2.steady_state_error < 1e-3);
     // The sampled ISE agrees with the exact cost over the same horizon.
-    let exact =
-        hipso::core::cost::IseCost::new(pb.polys_at(&pb.qbox.nominal_q()), 30.0).ise(&PAPER_GAINS);
+    let exact = hipso::core::design::cost::IseCost::new(pb.polys_at(&pb.qbox.nominal_q()), 30.0)
+        .ise(&PAPER_GAINS);
     assert!((m2.ise / exact - 1.0).abs() < 1e-4, "{} vs {exact}", m2.ise);
 }
 

@@ -8,15 +8,15 @@ pub mod ui;
 pub mod window;
 pub mod worker;
 
+use crate::core::analysis::explore::{Plane, RobustnessSnapshot};
+use crate::core::analysis::montecarlo::MonteCarloSettings;
+use crate::core::analysis::sim::{SimSettings, Trajectory};
 use crate::core::config::{Config, Sampling};
-use crate::core::design::Design;
-use crate::core::explore::{Plane, RobustnessSnapshot};
-use crate::core::montecarlo::MonteCarloSettings;
-use crate::core::problem::Problem;
-use crate::core::pso::IterationRecord;
-use crate::core::regions::RegionContext;
-use crate::core::sim::{SimSettings, Trajectory};
-use crate::core::tracking::{PAPER_GAINS, Realization, convert_gains};
+use crate::core::design::modes::Design;
+use crate::core::design::pso::IterationRecord;
+use crate::core::design::regions::RegionContext;
+use crate::core::model::problem::Problem;
+use crate::core::model::tracking::{PAPER_GAINS, Realization, convert_gains};
 use crate::render::Heatmap;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -96,7 +96,7 @@ pub struct SwarmState {
     pub heat_ms: f64,
     pub resolution: usize,
     /// Certified stability map of the same plane (issue 5), refined while it computes.
-    pub map: Option<Arc<crate::core::stability_map::StabilityMap>>,
+    pub map: Option<Arc<crate::core::analysis::stability_map::StabilityMap>>,
     pub show_map: bool,
     pub map_key: Option<((usize, usize), usize)>,
     pub map_version: u64,
@@ -117,12 +117,12 @@ pub struct ComparisonState {
     pub runs: Option<
         Arc<
             Vec<(
-                crate::core::compare::ControllerKind,
-                crate::core::compare::ControllerRun,
+                crate::core::analysis::compare::ControllerKind,
+                crate::core::analysis::compare::ControllerRun,
             )>,
         >,
     >,
-    pub table: Option<Arc<crate::core::compare::VariationTable>>,
+    pub table: Option<Arc<crate::core::analysis::compare::VariationTable>>,
     pub variation: f64,
     pub version: u64,
     pub key: Option<(u64, usize)>,
@@ -177,7 +177,7 @@ impl HipsoApp {
         let gains = convert_gains(
             &PAPER_GAINS,
             Realization::Printed,
-            problem.realization,
+            problem.realization(),
             &problem.reference,
         )
         .unwrap_or_else(|_| PAPER_GAINS.to_vec());
@@ -411,8 +411,8 @@ impl HipsoApp {
             .store(true, std::sync::atomic::Ordering::Relaxed);
         self.swarm.map_cancel = Arc::new(AtomicBool::new(false));
         self.swarm.map_version += 1;
-        let spec = crate::core::stability_map::MapSpec {
-            space: crate::core::stability_map::MapSpace::Eps,
+        let spec = crate::core::analysis::stability_map::MapSpec {
+            space: crate::core::analysis::stability_map::MapSpace::Eps,
             axes: [ax, ay],
             ranges: [self.bounds[ax], self.bounds[ay]],
             base: rec.global_best.clone(),
@@ -621,7 +621,7 @@ impl HipsoApp {
     pub fn save_design(&self, path: &str) -> Result<(), String> {
         let file = DesignFile {
             gains: self.gains.clone(),
-            realization: self.problem.realization,
+            realization: self.problem.realization(),
             source: self.gains_source.clone(),
         };
         let text = toml::to_string_pretty(&file).map_err(|e| e.to_string())?;
@@ -635,7 +635,7 @@ impl HipsoApp {
             let f = convert_gains(
                 &d.gains,
                 d.realization,
-                self.problem.realization,
+                self.problem.realization(),
                 &self.problem.reference,
             )
             .map_err(|e| e.to_string())?;

@@ -2,7 +2,7 @@
 //! and colours, nothing more. (The numbers themselves come from the core, on the worker.)
 
 use super::HipsoApp;
-use crate::core::explore::Plane;
+use crate::core::analysis::explore::Plane;
 use crate::render::scene::Rgba;
 use crate::render::{Heatmap, Prim, Scene};
 
@@ -273,7 +273,7 @@ pub fn swarm_scene(app: &HipsoApp) -> Option<Scene> {
         if app.swarm.show_map
             && let Some(m) = &app.swarm.map
         {
-            use crate::core::stability_map::CellClass;
+            use crate::core::analysis::stability_map::CellClass;
             let (wx, wy) = ((bx[1] - bx[0]) / m.nx as f64, (by[1] - by[0]) / m.ny as f64);
             for j in 0..m.ny {
                 for i in 0..m.nx {
@@ -448,7 +448,7 @@ pub fn comparison_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2])> {
         s.polyline(&pts, 2.5, ACCENT);
     }
     for (kind, r) in runs.iter() {
-        let k = crate::core::compare::ControllerKind::ALL
+        let k = crate::core::analysis::compare::ControllerKind::ALL
             .iter()
             .position(|c| c == kind)
             .unwrap_or(0);

@@ -299,7 +299,7 @@ fn controls(app: &mut HipsoApp, ui: &mut Ui) {
             app.use_design("paper");
         }
     });
-    let ms = |d: &crate::core::design::Design| {
+    let ms = |d: &crate::core::design::modes::Design| {
         if app.show_timings {
             format!(", {:.0} ms", d.elapsed_s * 1e3)
         } else {
@@ -743,7 +743,7 @@ fn comparison_view(app: &mut HipsoApp, ui: &mut Ui) {
     }
     ui.horizontal_wrapped(|ui| {
         for (k, c) in panels::COMPARE_COLORS.iter().enumerate() {
-            let name = crate::core::compare::ControllerKind::ALL
+            let name = crate::core::analysis::compare::ControllerKind::ALL
                 .get(k)
                 .map_or("?", |c| c.id());
             let col = Color32::from_rgb(

@@ -2,17 +2,17 @@
 //! then wake the UI. The UI thread never computes and never blocks; headless rendering runs
 //! the very same jobs synchronously, so its frames are deterministic.
 
-use crate::core::compare::{
+use crate::core::analysis::compare::{
     ControllerKind, ControllerRun, VariationTable, design_all, responses_at, run_variation,
 };
-use crate::core::design::{Design, Hooks, Mode, design};
-use crate::core::explore::{Plane, RobustnessSnapshot, cost_surface, robustness_about};
-use crate::core::montecarlo::MonteCarloSettings;
-use crate::core::problem::Problem;
-use crate::core::pso::{ChannelObserver, IterationRecord};
-use crate::core::regions::{RegionContext, design_bounds};
-use crate::core::sim::{SimSettings, Trajectory, simulate};
-use crate::core::stability_map::{MapSpec, StabilityMap, stability_map};
+use crate::core::analysis::explore::{Plane, RobustnessSnapshot, cost_surface, robustness_about};
+use crate::core::analysis::montecarlo::MonteCarloSettings;
+use crate::core::analysis::sim::{SimSettings, Trajectory, simulate};
+use crate::core::analysis::stability_map::{MapSpec, StabilityMap, stability_map};
+use crate::core::design::modes::{Design, Hooks, Mode, design};
+use crate::core::design::pso::{ChannelObserver, IterationRecord};
+use crate::core::design::regions::{RegionContext, design_bounds};
+use crate::core::model::problem::Problem;
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, Sender, channel, sync_channel};
 use std::sync::{Arc, Mutex};

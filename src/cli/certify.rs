@@ -1,10 +1,9 @@
 //! `hipso certify`: robust stability over the whole continuous box Q, proven or refuted.
 
-use super::design::fmt_q;
-use super::output::{named, num, nums, print_json};
+use super::output::{certificate_json, fmt_q, nums, print_json};
 use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains};
-use crate::core::certify::{Certificate, CertifySettings, DEFAULT_MAX_BOXES, Verdict, certify};
-use crate::core::problem::Problem;
+use crate::core::model::problem::Problem;
+use crate::core::verify::certify::{CertifySettings, DEFAULT_MAX_BOXES, Verdict, certify};
 use clap::Args;
 use serde_json::{Value, json};
 
@@ -22,23 +21,6 @@ pub struct CertifyArgs {
     #[arg(long, default_value_t = DEFAULT_MAX_BOXES as u64,
           value_parser = clap::value_parser!(u64).range(1..))]
     pub max_boxes: u64,
-}
-
-/// The certificate as the JSON object shared by `certify` and `design --certify`.
-pub fn certificate_json(names: &[&str], c: &Certificate) -> Value {
-    json!({
-        "verdict": c.verdict.as_str(),
-        "certified_fraction": num(c.certified_fraction),
-        "boxes": c.boxes,
-        "certified_boxes": c.certified_boxes,
-        "boxes_left": c.undecided.len(),
-        "counterexample_q": c.counterexample.as_ref().map(|x| named(names, &x.q)),
-        "counterexample_max_real_part": c.counterexample.as_ref().map(|x| num(x.max_real_part)),
-        "counterexample_proven": c.counterexample.as_ref().map(|x| x.proven),
-        "max_level": c.max_level,
-        "points_checked": c.points_checked,
-        "elapsed_s": c.elapsed_s,
-    })
 }
 
 pub fn run(args: &CertifyArgs) -> CliResult<()> {
@@ -67,7 +49,7 @@ pub fn run(args: &CertifyArgs) -> CliResult<()> {
             .collect();
         if let Value::Object(m) = &mut v {
             m.insert("gains".into(), nums(&f));
-            m.insert("realization".into(), json!(problem.realization.as_str()));
+            m.insert("realization".into(), json!(problem.realization().as_str()));
             m.insert("max_boxes".into(), json!(settings.max_boxes));
             m.insert(
                 "q_box".into(),
@@ -86,7 +68,7 @@ pub fn run(args: &CertifyArgs) -> CliResult<()> {
     }
     println!(
         "hipso certify — gains ({}): {:?}",
-        problem.realization.as_str(),
+        problem.realization().as_str(),
         f
     );
     for u in &problem.qbox.params {

@@ -1,5 +1,5 @@
 //! `hipso compare`: the comparison study of Section 6 (Tables 2–4). Designs the five
-//! controllers at nominal ([`crate::core::compare::design_all`]), draws the Monte Carlo points
+//! controllers at nominal ([`crate::core::analysis::compare::design_all`]), draws the Monte Carlo points
 //! once per variation and runs every controller on them.
 
 use super::output::{num, print_json};
@@ -7,9 +7,9 @@ use super::{
     CliResult, Common, Gains, SamplingArg, gains_or_paper, load_config, parse_gains,
     parse_non_negative, progress_bar,
 };
-use crate::core::compare::{ControllerSummary, VariationTable, design_all, run_study};
-use crate::core::montecarlo::{MonteCarloOverrides, MonteCarloSettings};
-use crate::core::problem::Problem;
+use crate::core::analysis::compare::{ControllerSummary, VariationTable, design_all, run_study};
+use crate::core::analysis::montecarlo::{MonteCarloOverrides, MonteCarloSettings};
+use crate::core::model::problem::Problem;
 use clap::Args;
 use serde_json::{Value, json};
 

@@ -1,12 +1,11 @@
 //! `hipso design`.
 
-use super::certify::certificate_json;
-use super::output::{fmt_gains, named, num, nums, print_json};
+use super::output::{certificate_json, fmt_gains, fmt_q, named, num, nums, print_json};
 use super::{CliResult, Common, load_config, progress_bar};
-use crate::core::certify::{CertifySettings, DEFAULT_MAX_BOXES, Verdict};
 use crate::core::config::BoundsSpec;
-use crate::core::design::{Hooks, Mode, design};
-use crate::core::problem::Problem;
+use crate::core::design::modes::{Hooks, Mode, design};
+use crate::core::model::problem::Problem;
+use crate::core::verify::certify::{CertifySettings, DEFAULT_MAX_BOXES, Verdict};
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
@@ -116,7 +115,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             "eps": nums(&d.eps),
             "mean_ise": num(d.mean_ise),
             "nominal_ise": num(d.nominal_ise),
-            "t0": num(problem.t0),
+            "t0": num(problem.t0()),
             "box": d.bounds.iter().map(|b| nums(b)).collect::<Vec<_>>(),
             "regions": regions,
             "evaluations": d.evaluations,
@@ -177,8 +176,8 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         println!("    f{} = {:+.9e}", i + 1, g);
     }
     println!("  as a flag: --gains {}", fmt_gains(&d.gains));
-    let horizon = if problem.t0.is_finite() {
-        format!("[0, {} s]", problem.t0)
+    let horizon = if problem.t0().is_finite() {
+        format!("[0, {} s]", problem.t0())
     } else {
         "[0, inf)".into()
     };
@@ -233,13 +232,4 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         d.evaluations, d.elapsed_s
     );
     Ok(())
-}
-
-pub fn fmt_q(names: &[&str], q: &[f64]) -> String {
-    names
-        .iter()
-        .zip(q)
-        .map(|(n, v)| format!("{n}={v:.4e}"))
-        .collect::<Vec<_>>()
-        .join(", ")
 }

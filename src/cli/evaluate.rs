@@ -1,12 +1,11 @@
 //! `hipso evaluate`.
 
-use super::design::fmt_q;
-use super::output::{named, num, nums, print_json};
+use super::output::{fmt_q, named, num, nums, print_json};
 use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains};
-use crate::core::design::verify;
-use crate::core::metrics::StepMetrics;
-use crate::core::problem::Problem;
-use crate::core::sim::{SimSettings, simulate};
+use crate::core::analysis::metrics::StepMetrics;
+use crate::core::analysis::sim::{SimSettings, simulate};
+use crate::core::design::modes::verify;
+use crate::core::model::problem::Problem;
 use clap::Args;
 use serde_json::json;
 
@@ -47,7 +46,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
     if args.common.json {
         return print_json(&json!({
             "gains": nums(&f),
-            "realization": problem.realization.as_str(),
+            "realization": problem.realization().as_str(),
             "robust_stable": v.robust_stable,
             "max_real_part": num(v.max_real_part),
             "worst_q": named(&names, &v.worst_q),
@@ -55,7 +54,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
             "nominal_poles": poles.iter().map(|p| nums(&[p.0, p.1])).collect::<Vec<_>>(),
             "nominal": {
                 "ise": num(ise),
-                "t0": num(problem.t0),
+                "t0": num(problem.t0()),
                 "time_to_peak": num(m.time_to_peak),
                 "rise_time": num(m.rise_time),
                 "settling_time": num(m.settling_time),
@@ -67,7 +66,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
     }
     println!(
         "hipso evaluate — gains ({}): {:?}",
-        problem.realization.as_str(),
+        problem.realization().as_str(),
         f
     );
     println!(
@@ -89,7 +88,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
         mc.horizon,
         mc.settling_band * 100.0
     );
-    println!("    ISE over [0, {}]    {:.9e}", problem.t0, ise);
+    println!("    ISE over [0, {}]    {:.9e}", problem.t0(), ise);
     println!("    time to peak        {:.4} s", m.time_to_peak);
     println!("    rise time (10-90%)  {:.4} s", m.rise_time);
     println!("    settling time       {:.4} s", m.settling_time);

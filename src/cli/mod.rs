@@ -8,6 +8,7 @@ mod certify;
 mod compare;
 mod design;
 mod evaluate;
+#[cfg(feature = "gui")]
 mod gui;
 mod montecarlo;
 mod output;
@@ -16,12 +17,12 @@ mod worstcase;
 
 use crate::core::config::{Config, Sampling};
 use crate::core::error::HipsoError;
-use crate::core::problem::Problem;
-use crate::core::tracking::{Realization, convert_gains};
+use crate::core::model::problem::Problem;
+use crate::core::model::tracking::{Realization, convert_gains};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::process::ExitCode;
 
-pub use crate::core::tracking::PAPER_GAINS;
+pub use crate::core::model::tracking::PAPER_GAINS;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -52,8 +53,10 @@ pub enum Command {
     /// Search Q for the worst case (largest pole real part, or ISE) of given gains.
     Worstcase(worstcase::WorstcaseArgs),
     /// Open the interactive window (the default with no subcommand).
+    #[cfg(feature = "gui")]
     Gui(gui::GuiArgs),
     /// Render the window's views off-screen to PNG (no display needed).
+    #[cfg(feature = "gui")]
     Render(gui::RenderArgs),
 }
 
@@ -90,8 +93,13 @@ impl From<SamplingArg> for Sampling {
 pub enum CliError {
     #[error(transparent)]
     Core(#[from] HipsoError),
+    #[cfg(feature = "gui")]
     #[error(transparent)]
     App(#[from] crate::app::headless::AppError),
+    #[error(
+        "this build has no window (built without the `gui` feature); run `hipso design` or `hipso --help`"
+    )]
+    NoGui,
     #[error("cannot write {path}: {source}")]
     Write {
         path: String,
@@ -105,11 +113,16 @@ impl CliError {
         match self {
             CliError::Core(e) if e.is_bad_input() => 2,
             CliError::Write { .. } => 2,
+            #[cfg(feature = "gui")]
             CliError::App(crate::app::headless::AppError::Core(e)) if e.is_bad_input() => 2,
+            #[cfg(feature = "gui")]
             CliError::App(crate::app::headless::AppError::Render(
                 crate::render::RenderError::Write { .. },
             )) => 2,
-            CliError::Core(_) | CliError::App(_) => 1,
+            #[cfg(feature = "gui")]
+            CliError::App(_) => 1,
+            CliError::NoGui => 2,
+            CliError::Core(_) => 1,
         }
     }
 }
@@ -134,8 +147,13 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        #[cfg(feature = "gui")]
         None => gui::run_gui(&gui::GuiArgs::default()),
+        #[cfg(not(feature = "gui"))]
+        None => Err(CliError::NoGui),
+        #[cfg(feature = "gui")]
         Some(Command::Gui(a)) => gui::run_gui(&a),
+        #[cfg(feature = "gui")]
         Some(Command::Render(a)) => gui::run_render(&a),
         Some(Command::Design(a)) => design::run(&a),
         Some(Command::Evaluate(a)) => evaluate::run(&a),
@@ -208,7 +226,7 @@ pub fn gains_or_paper(problem: &Problem, gains: &Option<Gains>) -> CliResult<Vec
             convert_gains(
                 &PAPER_GAINS,
                 Realization::Printed,
-                problem.realization,
+                problem.realization(),
                 &problem.reference,
             )?
         }

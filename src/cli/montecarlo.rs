@@ -5,8 +5,10 @@ use super::{
     CliError, CliResult, Common, Gains, SamplingArg, gains_or_paper, load_config, parse_gains,
     parse_non_negative, progress_bar,
 };
-use crate::core::montecarlo::{MonteCarloOverrides, MonteCarloSettings, run as run_mc, write_csv};
-use crate::core::problem::Problem;
+use crate::core::analysis::montecarlo::{
+    MonteCarloOverrides, MonteCarloSettings, run as run_mc, write_csv,
+};
+use crate::core::model::problem::Problem;
 use clap::Args;
 use serde_json::json;
 

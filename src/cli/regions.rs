@@ -2,10 +2,10 @@
 
 use super::output::{num, nums, print_json};
 use super::{CliResult, Common, load_config};
-use crate::core::problem::Problem;
-use crate::core::regions::{
+use crate::core::design::regions::{
     PAPER_BOX, PAPER_MODIFIED_BOX, RegionContext, design_bounds, stable_fraction,
 };
+use crate::core::model::problem::Problem;
 use clap::Args;
 use serde_json::json;
 
@@ -34,7 +34,7 @@ pub fn run(args: &RegionsArgs) -> CliResult<()> {
     };
     if args.common.json {
         return print_json(&json!({
-            "realization": problem.realization.as_str(),
+            "realization": problem.realization().as_str(),
             "intervals": computed.intervals.iter().map(|i| json!({
                 "step": i.step, "lo": num(i.lo), "hi": num(i.hi), "unbounded": i.unbounded, "chosen": num(i.chosen),
             })).collect::<Vec<_>>(),
@@ -51,7 +51,7 @@ pub fn run(args: &RegionsArgs) -> CliResult<()> {
     }
     println!(
         "hipso regions — Algorithm 1 in the {} realization, robust Hurwitz checks on {} points of Q (grid + samples)",
-        problem.realization.as_str(),
+        problem.realization().as_str(),
         checks.len()
     );
     for i in &computed.intervals {

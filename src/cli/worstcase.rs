@@ -1,10 +1,9 @@
 //! `hipso worstcase`: the worst q in the continuous box Q for given gains.
 
-use super::design::fmt_q;
-use super::output::{named, num, nums, print_json};
+use super::output::{fmt_q, named, num, nums, print_json};
 use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains};
-use crate::core::problem::Problem;
-use crate::core::worstcase::{Objective, WorstCaseSettings, worst_case};
+use crate::core::analysis::worstcase::{Objective, WorstCaseSettings, worst_case};
+use crate::core::model::problem::Problem;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
@@ -58,7 +57,7 @@ pub fn run(args: &WorstcaseArgs) -> CliResult<()> {
         return print_json(&json!({
             "objective": objective.as_str(),
             "gains": nums(&f),
-            "realization": problem.realization.as_str(),
+            "realization": problem.realization().as_str(),
             "q": named(&names, &w.q),
             "value": num(w.value),
             "unstable_at_q": w.unstable_at_q,
@@ -80,7 +79,7 @@ pub fn run(args: &WorstcaseArgs) -> CliResult<()> {
     };
     println!(
         "hipso worstcase — {what}, gains ({}): {:?}",
-        problem.realization.as_str(),
+        problem.realization().as_str(),
         f
     );
     println!(

@@ -1,24 +1,22 @@
 //! The numeric core. It never imports egui, wgpu or winit: everything here is plain data and
 //! functions, usable from the CLI, the GUI's worker pool and the tests alike.
+//!
+//! The groups, from the bottom up (each imports only from groups listed before it):
+//! - [`error`] and [`config`]: leaves; the error enum and the typed configuration sections.
+//! - [`numerics`]: small dense linear algebra, one exponential, polynomials (Routh/Hurwitz,
+//!   Åström), sound interval/affine arithmetic, Riccati and Lyapunov solvers.
+//! - [`model`]: the plant, the reference generator and tracking loop, the uncertainty box, and
+//!   the [`model::problem::Problem`] that ties a configuration to them.
+//! - [`verify`]: the certificate of robust stability over the whole of Q.
+//! - [`design`]: the exact ISE cost, Algorithm 1's regions, the PSO (Algorithm 2) and the two
+//!   design modes.
+//! - [`analysis`]: simulation, step metrics, Monte Carlo, the certified stability map,
+//!   the worst case, the comparison study and the app's computations.
 
-pub mod certify;
-pub mod compare;
+pub mod analysis;
 pub mod config;
-pub mod cost;
 pub mod design;
 pub mod error;
-pub mod explore;
-pub mod fixed;
-pub mod interval;
-pub mod linalg;
-pub mod metrics;
-pub mod montecarlo;
-pub mod plant;
-pub mod poly;
-pub mod problem;
-pub mod pso;
-pub mod regions;
-pub mod sim;
-pub mod stability_map;
-pub mod tracking;
-pub mod worstcase;
+pub mod model;
+pub mod numerics;
+pub mod verify;

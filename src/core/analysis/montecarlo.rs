@@ -1,0 +1,338 @@
+//! Monte Carlo validation of a design (Section 6): draw uncertainty points, check the linear
+//! loop's stability at each, simulate it (linear or nonlinear) and average the step metrics.
+//!
+//! Points are drawn sequentially from one seeded ChaCha stream ([`stream::MONTE_CARLO`]), and
+//! the runs, done in parallel, are collected in draw order: a report is bit-identical for any
+//! number of threads.
+//!
+//! Sampling modes ([`Sampling`]), with v = variation in percent:
+//! - `Paper` (the Section 6 formula): q_i = lo + (hi − lo)·rand()·v/100. It samples only the
+//!   lower part of each range (and goes beyond hi when v > 100).
+//! - `Percent`: q_i uniform in nominal_i·(1 ± v/100); for a zero nominal (Cleak) uniform in
+//!   nominal_i ± (hi − lo)·v/100. Clipped to the parameter's domain (≥ 0, or the smallest
+//!   positive number for a strictly positive parameter).
+//! - `Uniform`: q_i uniform in [lo, hi] (v ignored).
+
+use crate::core::analysis::metrics::{StepMetrics, average};
+use crate::core::analysis::sim::{SimSettings, Trajectory, simulate};
+use crate::core::config::{Config, Sampling};
+use crate::core::error::{HipsoError, Result};
+use crate::core::model::plant::Domain;
+use crate::core::model::problem::{self, Problem, stream};
+use rand::RngExt;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::io::Write;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MonteCarloSettings {
+    pub runs: usize,
+    pub sampling: Sampling,
+    /// Percent.
+    pub variation: f64,
+    /// Simulated time [s].
+    pub horizon: f64,
+    /// Output sample step [s].
+    pub dt: f64,
+    /// Settling band, fraction of the peak.
+    pub settling_band: f64,
+    /// Initial pendulum offset from upright [deg].
+    pub initial_angle_deg: f64,
+    pub nonlinear: bool,
+    pub seed: u64,
+    /// Keep every run's trajectory in the report (memory: runs × horizon/dt × signals).
+    pub keep_trajectories: bool,
+}
+
+/// Optional replacements for the configured settings (e.g. from command-line flags).
+#[derive(Debug, Clone, Default)]
+pub struct MonteCarloOverrides {
+    pub runs: Option<usize>,
+    pub sampling: Option<Sampling>,
+    pub variation: Option<f64>,
+    pub horizon: Option<f64>,
+    pub dt: Option<f64>,
+    pub settling_band: Option<f64>,
+    pub initial_angle_deg: Option<f64>,
+    pub nonlinear: Option<bool>,
+    pub seed: Option<u64>,
+    pub keep_trajectories: Option<bool>,
+}
+
+impl MonteCarloSettings {
+    /// `[montecarlo]` of the configuration, with the seed of `[pso]` (the one configured seed;
+    /// Monte Carlo draws from its own stream of it).
+    pub fn from_config(config: &Config) -> Self {
+        let mc = &config.montecarlo;
+        MonteCarloSettings {
+            runs: mc.runs,
+            sampling: mc.sampling,
+            variation: mc.variation,
+            horizon: mc.horizon,
+            dt: mc.dt,
+            settling_band: mc.settling_band,
+            initial_angle_deg: mc.initial_angle_deg,
+            nonlinear: mc.nonlinear,
+            seed: config.pso.seed,
+            keep_trajectories: false,
+        }
+    }
+
+    pub fn with_overrides(mut self, o: &MonteCarloOverrides) -> Self {
+        macro_rules! set {
+            ($($f:ident),*) => { $( if let Some(v) = o.$f { self.$f = v; } )* };
+        }
+        set!(
+            runs,
+            sampling,
+            variation,
+            horizon,
+            dt,
+            settling_band,
+            initial_angle_deg,
+            nonlinear,
+            seed,
+            keep_trajectories
+        );
+        self
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if self.runs == 0 {
+            return Err(HipsoError::invalid("runs", "must be at least 1"));
+        }
+        if !(self.variation >= 0.0 && self.variation.is_finite()) {
+            return Err(HipsoError::invalid(
+                "variation",
+                format!("must be a non-negative percentage, got {}", self.variation),
+            ));
+        }
+        if !(self.settling_band > 0.0 && self.settling_band < 1.0) {
+            return Err(HipsoError::invalid(
+                "settling_band",
+                format!("must lie in (0, 1), got {}", self.settling_band),
+            ));
+        }
+        self.sim().validate()
+    }
+
+    pub fn sim(&self) -> SimSettings {
+        SimSettings {
+            horizon: self.horizon,
+            dt: self.dt,
+            initial_angle_rad: self.initial_angle_deg.to_radians(),
+            nonlinear: self.nonlinear,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RunResult {
+    /// Box coordinates (one value per uncertain parameter, in `qbox.params` order).
+    pub q: Vec<f64>,
+    /// Linear loop Hurwitz at q and the simulation did not diverge.
+    pub stable: bool,
+    /// Largest real part of the linear closed-loop poles at q.
+    pub max_real_part: f64,
+    /// The simulation stopped early (non-finite or out of bounds).
+    pub diverged: bool,
+    /// None for an unstable run.
+    pub metrics: Option<StepMetrics>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<Trajectory>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MonteCarloReport {
+    pub settings: MonteCarloSettings,
+    /// Names of the uncertain parameters, the order of each run's `q`.
+    pub parameter_names: Vec<String>,
+    pub runs: Vec<RunResult>,
+    /// Mean metrics over the stable runs (NaN when there are none).
+    pub average: StepMetrics,
+    pub unstable_runs: usize,
+}
+
+/// The uncertainty points of `settings`, drawn sequentially from the seeded stream.
+pub fn draw_points(problem: &Problem, settings: &MonteCarloSettings) -> Vec<Vec<f64>> {
+    draw_points_about(problem, settings, &problem.qbox.nominal_q())
+}
+
+/// As [`draw_points`], with `Percent` sampling centred on `center` (box coordinates) instead
+/// of the nominal point: the GUI's ± % control about the sliders.
+pub fn draw_points_about(
+    problem: &Problem,
+    settings: &MonteCarloSettings,
+    center: &[f64],
+) -> Vec<Vec<f64>> {
+    let mut rng = problem::rng(settings.seed, stream::MONTE_CARLO, 0);
+    let v = settings.variation / 100.0;
+    let specs = problem.plant.parameters();
+    (0..settings.runs)
+        .map(|_| {
+            problem
+                .qbox
+                .params
+                .iter()
+                .zip(center)
+                .map(|(u, &nom)| {
+                    let r: f64 = rng.random();
+                    match settings.sampling {
+                        Sampling::Paper => u.lo + (u.hi - u.lo) * r * v,
+                        Sampling::Uniform => u.lo + (u.hi - u.lo) * r,
+                        Sampling::Percent => {
+                            let half = if nom != 0.0 {
+                                nom.abs() * v
+                            } else {
+                                (u.hi - u.lo) * v
+                            };
+                            let x = nom + half * (2.0 * r - 1.0);
+                            match specs[u.index].domain {
+                                Domain::NonNegative => x.max(0.0),
+                                Domain::Positive => x.max(f64::MIN_POSITIVE),
+                            }
+                        }
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Draw the points of `settings` and validate the design `f` (gains in the problem's
+/// realization) on them. `progress`, if given, is called with the number of completed runs
+/// as each one completes (from worker threads, in no particular order).
+pub fn run(
+    problem: &Problem,
+    f: &[f64],
+    settings: &MonteCarloSettings,
+    progress: Option<&(dyn Fn(usize) + Sync)>,
+) -> Result<MonteCarloReport> {
+    settings.validate()?;
+    let qs = draw_points(problem, settings);
+    run_points(problem, f, qs, settings, progress)
+}
+
+/// Validate `f` on given points (`settings.runs` and the sampling settings are not used).
+pub fn run_points(
+    problem: &Problem,
+    f: &[f64],
+    qs: Vec<Vec<f64>>,
+    settings: &MonteCarloSettings,
+    progress: Option<&(dyn Fn(usize) + Sync)>,
+) -> Result<MonteCarloReport> {
+    if f.len() != problem.gains_dim() {
+        return Err(HipsoError::invalid(
+            "gains",
+            format!("has {} entries, expected {}", f.len(), problem.gains_dim()),
+        ));
+    }
+    problem.check_points(&qs)?;
+    let sim = settings.sim();
+    sim.validate()?;
+    let done = AtomicUsize::new(0);
+    let runs: Vec<RunResult> = qs
+        .into_par_iter()
+        .map(|q| {
+            let r = run_one(problem, f, q, settings, &sim);
+            if let Some(cb) = progress {
+                cb(done.fetch_add(1, Ordering::Relaxed) + 1);
+            }
+            r
+        })
+        .collect::<Result<_>>()?;
+    let (avg, unstable_runs) = average(runs.iter().map(|r| r.metrics.as_ref()));
+    Ok(MonteCarloReport {
+        settings: settings.clone(),
+        parameter_names: problem.qbox.names().iter().map(|s| s.to_string()).collect(),
+        runs,
+        average: avg,
+        unstable_runs,
+    })
+}
+
+fn run_one(
+    problem: &Problem,
+    f: &[f64],
+    q: Vec<f64>,
+    settings: &MonteCarloSettings,
+    sim: &SimSettings,
+) -> Result<RunResult> {
+    let p = problem.qbox.point(&q);
+    let routh = problem.cost_at(&q).is_stable(f);
+    let max_real_part = problem
+        .closed_loop(&p, f)?
+        .poles()
+        .iter()
+        .map(|z| z.0)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let linear_stable = routh && max_real_part < 0.0;
+    if !linear_stable && !settings.keep_trajectories {
+        // Metrics of an unstable loop mean nothing: skip the simulation.
+        return Ok(RunResult {
+            q,
+            stable: false,
+            max_real_part,
+            diverged: false,
+            metrics: None,
+            trajectory: None,
+        });
+    }
+    let traj = simulate(problem, &p, f, sim)?;
+    let stable = linear_stable && !traj.diverged;
+    let metrics = if stable {
+        StepMetrics::from_trajectory(&traj, settings.settling_band)
+    } else {
+        None
+    };
+    Ok(RunResult {
+        q,
+        stable,
+        max_real_part,
+        diverged: traj.diverged,
+        metrics,
+        trajectory: settings.keep_trajectories.then_some(traj),
+    })
+}
+
+/// One row per run: index, q by parameter name, stable, max_real_part and each metric (empty
+/// for an unstable run). Numbers in Rust's shortest round-trip form.
+pub fn write_csv<W: Write>(report: &MonteCarloReport, mut w: W) -> std::io::Result<()> {
+    let mut header = vec!["run".to_string()];
+    header.extend(report.parameter_names.iter().cloned());
+    header.extend(
+        [
+            "stable",
+            "max_real_part",
+            "steady_state_error",
+            "time_to_peak",
+            "settling_time",
+            "rise_time",
+            "ise",
+        ]
+        .map(String::from),
+    );
+    writeln!(w, "{}", header.join(","))?;
+    for (i, r) in report.runs.iter().enumerate() {
+        let mut row = vec![i.to_string()];
+        row.extend(r.q.iter().map(|v| v.to_string()));
+        row.push(r.stable.to_string());
+        row.push(r.max_real_part.to_string());
+        match &r.metrics {
+            Some(m) => row.extend(
+                [
+                    m.steady_state_error,
+                    m.time_to_peak,
+                    m.settling_time,
+                    m.rise_time,
+                    m.ise,
+                ]
+                .map(|v| v.to_string()),
+            ),
+            None => row.extend(std::iter::repeat_n(String::new(), 5)),
+        }
+        writeln!(w, "{}", row.join(","))?;
+    }
+    Ok(())
+}

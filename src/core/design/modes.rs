@@ -1,0 +1,416 @@
+//! The two design modes and the robustness verification every reported design passes.
+//!
+//! - `paper`: eq. 16 as printed. One inner PSO per grid case (81 by default) minimising that
+//!   case's ISE inside the stability box, then the 81×81 cross-evaluation of each case's best
+//!   gains over all cases, then the candidate of least average cost. Section 4.4's variant is
+//!   the same with `design.bounds = "modified"` (or the printed `"paper-modified"` box).
+//! - `robust`: one PSO minimising the mean ISE over the grid directly; a candidate costs +∞
+//!   unless it is robustly stable on the grid plus the random samples.
+//!
+//! Either way the reported design is the best candidate that is Hurwitz at every grid point
+//! and every random sample of Q; if there is none, the design fails with `NotStabilisable`.
+//!
+//! With `Hooks::certify` set, sampling is not enough: the candidates (paper mode: the inner
+//! runs' bests in order of average cost; robust mode: the swarm's personal bests in order of
+//! cost) are certified over the whole continuous Q ([`crate::core::verify::certify`]) in that order,
+//! and the first with a `certified` verdict is reported. Every candidate passed over is listed
+//! in `Design::skipped`, with its verdict, so the report says what the certificate changed.
+
+use crate::core::design::cost::CaseSet;
+use crate::core::design::pso::{IterationRecord, Observer, minimize};
+use crate::core::design::regions::{RegionContext, Regions, design_bounds};
+use crate::core::error::{HipsoError, Result};
+use crate::core::model::problem::{Problem, rng, stream};
+use crate::core::model::tracking::Realization;
+use crate::core::verify::certify::{Certificate, Certifier, CertifySettings, Verdict};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    Paper,
+    Robust,
+}
+
+/// Optional hooks: progress (done, total), cancellation, an observer of the PSO
+/// iterations (robust mode: the one swarm; paper mode: the inner swarm of grid case 0), and
+/// certification of the candidates over the whole of Q (`None`: sampled checks only).
+#[derive(Default)]
+pub struct Hooks<'a> {
+    pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
+    pub cancel: Option<&'a AtomicBool>,
+    pub observer: Option<&'a mut (dyn Observer + Send)>,
+    pub certify: Option<CertifySettings>,
+}
+
+/// A candidate that passed the sampled checks but not the certificate.
+#[derive(Debug, Clone, Serialize)]
+pub struct SkippedCandidate {
+    /// Paper mode: the grid case whose inner run produced it.
+    pub case: Option<usize>,
+    /// Its place in the order of cost (0: the best).
+    pub rank: usize,
+    /// Its mean ISE over the grid.
+    pub mean_ise: f64,
+    pub verdict: Verdict,
+    pub certified_fraction: f64,
+    /// Where it is unstable, when the verdict is `unstable`.
+    pub counterexample_q: Option<Vec<f64>>,
+}
+
+/// Forwards to an optional observer and keeps the last record (the final swarm).
+struct KeepLast<'a> {
+    inner: Option<&'a mut (dyn Observer + Send)>,
+    last: Option<IterationRecord>,
+}
+
+impl Observer for KeepLast<'_> {
+    fn observe(&mut self, record: &IterationRecord) {
+        if let Some(o) = self.inner.as_deref_mut() {
+            o.observe(record);
+        }
+        self.last = Some(record.clone());
+    }
+}
+
+/// Certify candidates `(grid case, mean ISE, gains)` in the given order (best first); the
+/// first certified one wins. Returns its index, its certificate, and the candidates passed
+/// over; `NotStabilisable` when none is certified.
+pub fn certify_candidates(
+    problem: &Problem,
+    settings: &CertifySettings,
+    cancel: Option<&AtomicBool>,
+    candidates: &[(Option<usize>, f64, Vec<f64>)],
+) -> Result<(usize, Certificate, Vec<SkippedCandidate>)> {
+    let certifier = Certifier::new(problem)?;
+    let mut skipped = Vec::new();
+    for (rank, (case, mean_ise, f)) in candidates.iter().enumerate() {
+        let c = certifier.certify(f, settings, cancel)?;
+        if c.verdict == Verdict::Certified {
+            return Ok((rank, c, skipped));
+        }
+        skipped.push(SkippedCandidate {
+            case: *case,
+            rank,
+            mean_ise: *mean_ise,
+            verdict: c.verdict,
+            certified_fraction: c.certified_fraction,
+            counterexample_q: c.counterexample.map(|x| x.q),
+        });
+    }
+    Err(HipsoError::NotStabilisable(format!(
+        "none of the {} candidates that pass the sampled checks could be certified over Q ({} unstable, {} undecided)",
+        candidates.len(),
+        skipped
+            .iter()
+            .filter(|s| s.verdict == Verdict::Unstable)
+            .count(),
+        skipped
+            .iter()
+            .filter(|s| s.verdict == Verdict::Undecided)
+            .count(),
+    )))
+}
+
+/// Robust stability of one gain vector over a set of uncertainty points.
+#[derive(Debug, Clone, Serialize)]
+pub struct Verification {
+    pub robust_stable: bool,
+    /// Largest real part of any closed-loop pole over the points.
+    pub max_real_part: f64,
+    /// Box coordinates of the point where it occurs.
+    pub worst_q: Vec<f64>,
+    pub checked_points: usize,
+}
+
+/// Eigenvalue check at every point of `cases` (independent of the Routh test used in search).
+pub fn verify(problem: &Problem, f: &[f64], cases: &CaseSet) -> Result<Verification> {
+    let fa = problem.to_augmented(f)?;
+    let worst: Vec<(f64, usize)> = cases
+        .qs
+        .par_iter()
+        .enumerate()
+        .map(|(i, q)| {
+            let model = problem.plant.linearize(&problem.qbox.point(q));
+            let cl = crate::core::model::tracking::ClosedLoop::new(&model, &problem.reference, &fa);
+            let m = cl
+                .poles()
+                .iter()
+                .map(|p| p.0)
+                .fold(f64::NEG_INFINITY, f64::max);
+            (if m.is_nan() { f64::INFINITY } else { m }, i)
+        })
+        .collect();
+    let (max_re, idx) = worst
+        .iter()
+        .copied()
+        .fold((f64::NEG_INFINITY, 0), |a, b| if b.0 > a.0 { b } else { a });
+    let routh_ok = cases.all_stable(f);
+    Ok(Verification {
+        robust_stable: routh_ok && max_re < 0.0,
+        max_real_part: max_re,
+        worst_q: cases.qs.get(idx).cloned().unwrap_or_default(),
+        checked_points: cases.len(),
+    })
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Design {
+    pub mode: Mode,
+    pub realization: Realization,
+    /// Gains in the configured realization.
+    pub gains: Vec<f64>,
+    pub gains_augmented: Vec<f64>,
+    /// The point of the stability box the gains come from.
+    pub eps: Vec<f64>,
+    /// Mean ISE over the grid cases.
+    pub mean_ise: f64,
+    /// ISE at the nominal point.
+    pub nominal_ise: f64,
+    pub bounds: Vec<[f64; 2]>,
+    pub regions: Option<Regions>,
+    pub evaluations: usize,
+    pub elapsed_s: f64,
+    pub verification: Verification,
+    /// The certificate over the whole of Q, when certification was asked for.
+    pub certificate: Option<Certificate>,
+    /// Candidates better than the reported one that the certificate rejected.
+    pub skipped: Vec<SkippedCandidate>,
+    /// Paper mode: the inner PSO's best cost for each grid case (Figs. 3 and 6).
+    pub case_best_costs: Vec<f64>,
+    /// Paper mode: each candidate's average cost over all cases (Figs. 4 and 7).
+    pub candidate_mean_costs: Vec<f64>,
+    /// Paper mode: the case whose candidate was chosen.
+    pub chosen_case: Option<usize>,
+    /// Robust mode: best and mean cost per iteration.
+    pub best_history: Vec<f64>,
+    pub mean_history: Vec<f64>,
+}
+
+/// Run a design in the given mode with the problem's configuration.
+pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
+    let start = Instant::now();
+    let checks = problem.check_set();
+    let grid_len = problem.grid().len();
+    let ctx = RegionContext::new(problem, &checks)?;
+    let (bounds, regions) = design_bounds(problem, &ctx)?;
+    let settings = problem.config.pso.clone();
+    let seed = settings.seed;
+    let grid = CaseSet {
+        qs: checks.qs[..grid_len].to_vec(),
+        costs: checks.costs[..grid_len].to_vec(),
+    };
+    let gains_of = |eps: &[f64]| ctx.aug.gains(&ctx.transform, eps);
+    let Hooks {
+        progress,
+        cancel,
+        mut observer,
+        certify,
+    } = hooks;
+    let mut certificate = None;
+    let mut skipped = Vec::new();
+
+    let mut out = match mode {
+        Mode::Paper => {
+            let done = std::sync::atomic::AtomicUsize::new(0);
+            let obs0 = observer.take();
+            // Case 0 runs first, on this thread, so it alone may stream to the observer.
+            let run_case = |i: usize, obs: Option<&mut dyn Observer>| {
+                let c = &grid.costs[i];
+                let cost = |eps: &[f64]| gains_of(eps).map_or(f64::INFINITY, |f| c.ise(&f));
+                let r = minimize(
+                    &cost,
+                    &bounds,
+                    &settings,
+                    rng(seed, stream::PSO, i as u64),
+                    obs,
+                    cancel,
+                    false,
+                );
+                let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if let Some(p) = progress {
+                    p(d, grid_len + 1);
+                }
+                r
+            };
+            let first = run_case(0, obs0.map(|o| o as &mut dyn Observer))?;
+            let mut inner = vec![first];
+            let rest: Result<Vec<_>> = (1..grid_len)
+                .into_par_iter()
+                .map(|i| run_case(i, None))
+                .collect();
+            inner.extend(rest?);
+            let case_best_costs: Vec<f64> = inner.iter().map(|r| r.best_cost).collect();
+            let mut evaluations: usize = inner.iter().map(|r| r.evaluations).sum();
+            // 81×81 cross-evaluation: each case's best gains averaged over every case.
+            let candidate_mean_costs: Vec<f64> = inner
+                .par_iter()
+                .map(|r| gains_of(&r.best).map_or(f64::INFINITY, |f| grid.mean_ise(&f)))
+                .collect();
+            evaluations += grid_len * grid_len;
+            if let Some(p) = progress {
+                p(grid_len + 1, grid_len + 1);
+            }
+            let mut order: Vec<usize> = (0..grid_len)
+                .filter(|&i| candidate_mean_costs[i].is_finite())
+                .collect();
+            order.sort_by(|&a, &b| {
+                candidate_mean_costs[a]
+                    .total_cmp(&candidate_mean_costs[b])
+                    .then(a.cmp(&b))
+            });
+            let passing: Vec<usize> = order
+                .into_iter()
+                .filter(|&i| gains_of(&inner[i].best).is_some_and(|f| checks.all_stable(&f)))
+                .collect();
+            if passing.is_empty() {
+                return Err(HipsoError::NotStabilisable(
+                    "no candidate of the 81 inner runs is stable on the grid and the random samples".into(),
+                ));
+            }
+            let chosen = match &certify {
+                None => passing[0],
+                Some(settings) => {
+                    let candidates: Vec<(Option<usize>, f64, Vec<f64>)> = passing
+                        .iter()
+                        .map(|&i| {
+                            let f = gains_of(&inner[i].best).unwrap_or_default();
+                            (Some(i), candidate_mean_costs[i], f)
+                        })
+                        .collect();
+                    let (rank, c, s) = certify_candidates(problem, settings, cancel, &candidates)?;
+                    certificate = Some(c);
+                    skipped = s;
+                    passing[rank]
+                }
+            };
+            let eps = inner[chosen].best.clone();
+            Partial {
+                gains: gains_of(&eps).unwrap_or_default(),
+                eps,
+                mean_ise: candidate_mean_costs[chosen],
+                evaluations,
+                case_best_costs,
+                candidate_mean_costs,
+                chosen_case: Some(chosen),
+                best_history: Vec::new(),
+                mean_history: Vec::new(),
+            }
+        }
+        Mode::Robust => {
+            let samples = CaseSet {
+                qs: checks.qs[grid_len..].to_vec(),
+                costs: checks.costs[grid_len..].to_vec(),
+            };
+            let cost = |eps: &[f64]| match gains_of(eps) {
+                Some(f) if samples.all_stable(&f) => grid.mean_ise(&f),
+                _ => f64::INFINITY,
+            };
+            let mut keep = KeepLast {
+                inner: observer,
+                last: None,
+            };
+            let r = minimize(
+                &cost,
+                &bounds,
+                &settings,
+                rng(seed, stream::PSO, 0),
+                Some(&mut keep as &mut dyn Observer),
+                cancel,
+                true,
+            )?;
+            if !r.best_cost.is_finite() {
+                return Err(HipsoError::NotStabilisable(
+                    "no particle was robustly stable on the grid and the random samples".into(),
+                ));
+            }
+            let (eps, mean_ise) = match &certify {
+                None => (r.best.clone(), r.best_cost),
+                Some(cs) => {
+                    // The global best, then the other personal bests, in order of cost.
+                    let mut cands: Vec<(Vec<f64>, f64)> = vec![(r.best.clone(), r.best_cost)];
+                    if let Some(last) = &keep.last {
+                        let mut idx: Vec<usize> = (0..last.best_costs.len())
+                            .filter(|&i| last.best_costs[i].is_finite())
+                            .collect();
+                        idx.sort_by(|&a, &b| {
+                            last.best_costs[a]
+                                .total_cmp(&last.best_costs[b])
+                                .then(a.cmp(&b))
+                        });
+                        for i in idx {
+                            let p = &last.best_positions[i];
+                            if !cands.iter().any(|(q, _)| q == p) {
+                                cands.push((p.clone(), last.best_costs[i]));
+                            }
+                        }
+                    }
+                    let candidates: Vec<(Option<usize>, f64, Vec<f64>)> = cands
+                        .iter()
+                        .map(|(e, c)| (None, *c, gains_of(e).unwrap_or_default()))
+                        .collect();
+                    let (rank, c, s) = certify_candidates(problem, cs, cancel, &candidates)?;
+                    certificate = Some(c);
+                    skipped = s;
+                    cands.swap_remove(rank)
+                }
+            };
+            Partial {
+                gains: gains_of(&eps).unwrap_or_default(),
+                eps,
+                mean_ise,
+                evaluations: r.evaluations * grid_len,
+                case_best_costs: Vec::new(),
+                candidate_mean_costs: Vec::new(),
+                chosen_case: None,
+                best_history: r.best_history,
+                mean_history: r.mean_history,
+            }
+        }
+    };
+    let verification = verify(problem, &out.gains, &checks)?;
+    if !verification.robust_stable {
+        return Err(HipsoError::NotStabilisable(format!(
+            "the best candidate fails the eigenvalue check (max Re = {:e})",
+            verification.max_real_part
+        )));
+    }
+    let nominal_ise = problem.cost_at(&problem.qbox.nominal_q()).ise(&out.gains);
+    let gains_augmented = problem.to_augmented(&out.gains)?;
+    Ok(Design {
+        mode,
+        realization: problem.realization(),
+        gains: std::mem::take(&mut out.gains),
+        gains_augmented,
+        eps: out.eps,
+        mean_ise: out.mean_ise,
+        nominal_ise,
+        bounds,
+        regions,
+        evaluations: out.evaluations,
+        elapsed_s: start.elapsed().as_secs_f64(),
+        verification,
+        certificate,
+        skipped,
+        case_best_costs: out.case_best_costs,
+        candidate_mean_costs: out.candidate_mean_costs,
+        chosen_case: out.chosen_case,
+        best_history: out.best_history,
+        mean_history: out.mean_history,
+    })
+}
+
+struct Partial {
+    gains: Vec<f64>,
+    eps: Vec<f64>,
+    mean_ise: f64,
+    evaluations: usize,
+    case_best_costs: Vec<f64>,
+    candidate_mean_costs: Vec<f64>,
+    chosen_case: Option<usize>,
+    best_history: Vec<f64>,
+    mean_history: Vec<f64>,
+}

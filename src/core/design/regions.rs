@@ -1,0 +1,499 @@
+//! Stability regions of the controller parameters: Algorithm 1 of the paper (Section 3.2,
+//! eqs. 12–15), hand-written since no crate does Hurwitz-invariance augmentations.
+//!
+//! W**(q) = W*(q) T, with [1; f] = T [1; g]. Its last υ−1 columns belong to gains held at zero;
+//! the core c̄(q) is a υ-row piece of the last remaining column; each step σ adds one column
+//! on the left and one row above ("up") or below ("down"), giving W_σ(q). With the earlier ε
+//! fixed, step σ finds the interval I_σ of ε_σ > 0 for which p_σ(s) = [s^… … 1] W_σ(q) ε̃_σ is
+//! Hurwitz at every checked q, then fixes ε_σ inside it (`design.pick`). The final step's
+//! polynomial is ε_S times the closed-loop polynomial, so the box I = I_1 × … × I_S maps to
+//! gains by f_str = (1/ε_S)[ε_S, ε_{S−1}, …, ε_1, 1, 0, …, 0] → [1; g] → f = T [1; g].
+//!
+//! The box is *not* a guarantee: each interval was found with the other ε held at one value.
+//! [`stable_fraction`] measures how much of it is robustly stable.
+
+use crate::core::config::{Augmentation, BoundsSpec, TransformSpec};
+use crate::core::design::cost::CaseSet;
+use crate::core::error::{HipsoError, Result};
+use crate::core::model::plant::idx;
+use crate::core::model::problem::{Problem, rng, stream};
+use crate::core::model::tracking::LoopPolys;
+use rand::RngExt;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// The invertible, uncertainty-independent T of Remark 1, with [1; f] = T [1; g].
+#[derive(Debug, Clone)]
+pub struct Transform {
+    pub size: usize,
+    pub t: Vec<f64>,
+}
+
+impl Transform {
+    pub fn identity(size: usize) -> Self {
+        let mut t = vec![0.0; size * size];
+        for i in 0..size {
+            t[i * size + i] = 1.0;
+        }
+        Transform { size, t }
+    }
+
+    /// Section 4.2's T (NOTES.md reading): f1 = g6, f2 = G(g5 − g4), f3 = H g5, f4 = −g3,
+    /// f5 = −(g2 + g5), f6 = −g1, with G = g L m2/(I2 + L² m2) and H = L m2/(I2 + L² m2) at the
+    /// nominal plant.
+    pub fn paper(p: &[f64]) -> Self {
+        let j = p[idx::I2] + p[idx::L] * p[idx::L] * p[idx::M2];
+        let h = p[idx::L] * p[idx::M2] / j;
+        let g = p[idx::G] * h;
+        let mut t = Self::identity(7);
+        t.t.iter_mut().for_each(|x| *x = 0.0);
+        let mut set = |r: usize, c: usize, v: f64| t.t[r * 7 + c] = v;
+        set(0, 0, 1.0);
+        set(1, 6, 1.0);
+        set(2, 5, g);
+        set(2, 4, -g);
+        set(3, 5, h);
+        set(4, 3, -1.0);
+        set(5, 2, -1.0);
+        set(5, 5, -1.0);
+        set(6, 1, -1.0);
+        t
+    }
+
+    pub fn from_problem(problem: &Problem) -> Result<Self> {
+        let size = problem.gains_dim() + 1;
+        match &problem.config.design.transform {
+            TransformSpec::Named(s) if s == "identity" => Ok(Self::identity(size)),
+            TransformSpec::Named(_) => {
+                if problem.plant.name() != "hydraulic-pendulum" || size != 7 {
+                    return Err(HipsoError::invalid(
+                        "design.transform",
+                        "\"paper\" is the hydraulic pendulum's T for r = 2; give a matrix",
+                    ));
+                }
+                Ok(Self::paper(&problem.qbox.nominal))
+            }
+            TransformSpec::Matrix(m) => {
+                let t: Vec<f64> = m.iter().flatten().copied().collect();
+                let tr = Transform { size, t };
+                if tr.t[0] != 1.0 || (1..size).any(|j| tr.t[j] != 0.0) {
+                    return Err(HipsoError::invalid(
+                        "design.transform",
+                        "first row must be [1, 0, ..., 0] so that [1; f] = T [1; g]",
+                    ));
+                }
+                Ok(tr)
+            }
+        }
+    }
+
+    /// f from g (both without the leading 1).
+    pub fn apply(&self, g: &[f64]) -> Vec<f64> {
+        let mut f = vec![0.0; self.size - 1];
+        self.apply_into(g, &mut f);
+        f
+    }
+
+    /// [`Transform::apply`] into a buffer of n + r entries (no allocation, for hot loops).
+    pub fn apply_into(&self, g: &[f64], f: &mut [f64]) {
+        let n = self.size;
+        for (i, fi) in (1..n).zip(f.iter_mut()) {
+            let row = &self.t[i * n..(i + 1) * n];
+            *fi = row[0] + row[1..].iter().zip(g).map(|(a, b)| a * b).sum::<f64>();
+        }
+    }
+
+    /// W**(q) = W*(q) T, (N+1)×(N+1) row-major.
+    pub fn w_double_star(&self, polys: &LoopPolys) -> Vec<f64> {
+        let n = self.size;
+        let mut out = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                out[i * n + j] = (0..n).map(|k| polys.w_star(i, k) * self.t[k * n + j]).sum();
+            }
+        }
+        out
+    }
+}
+
+/// The augmentation structure of Algorithm 1.
+#[derive(Debug, Clone)]
+pub struct Augmentations {
+    /// N + 1: rows (and columns) of W**.
+    pub size: usize,
+    pub core_top: usize,
+    pub core_bottom: usize,
+    pub steps: Vec<Augmentation>,
+}
+
+impl Augmentations {
+    pub fn from_problem(problem: &Problem) -> Result<Self> {
+        let d = &problem.config.design;
+        let size = problem.gains_dim() + 1;
+        let rows = &d.core_rows;
+        if rows.is_empty() || rows.windows(2).any(|w| w[1] != w[0] + 1) {
+            return Err(HipsoError::invalid(
+                "design.core_rows",
+                "must be consecutive row indices",
+            ));
+        }
+        let (top, bottom) = (rows[0], rows[rows.len() - 1]);
+        if bottom >= size {
+            return Err(HipsoError::invalid(
+                "design.core_rows",
+                format!("rows run from 0 to {}", size - 1),
+            ));
+        }
+        let expected = size - rows.len();
+        if d.augmentations.len() != expected {
+            return Err(HipsoError::invalid(
+                "design.augmentations",
+                format!(
+                    "needs n + r + 1 - (core size) = {expected} steps, got {}",
+                    d.augmentations.len()
+                ),
+            ));
+        }
+        let ups = d
+            .augmentations
+            .iter()
+            .filter(|a| **a == Augmentation::Up)
+            .count();
+        let downs = d.augmentations.len() - ups;
+        if ups != top || downs != size - 1 - bottom {
+            return Err(HipsoError::invalid(
+                "design.augmentations",
+                format!(
+                    "from core rows {top}..{bottom} the steps must add {top} rows above (up) and {} below (down)",
+                    size - 1 - bottom
+                ),
+            ));
+        }
+        Ok(Augmentations {
+            size,
+            core_top: top,
+            core_bottom: bottom,
+            steps: d.augmentations.clone(),
+        })
+    }
+
+    /// S: the number of free parameters ε.
+    pub fn dim(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Column of W** holding the core (the last gain that is not held at zero).
+    pub fn core_col(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Rows covered after `k` steps.
+    pub fn rows_after(&self, k: usize) -> (usize, usize) {
+        let mut top = self.core_top;
+        let mut bottom = self.core_bottom;
+        for a in &self.steps[..k] {
+            match a {
+                Augmentation::Up => top -= 1,
+                Augmentation::Down => bottom += 1,
+            }
+        }
+        (top, bottom)
+    }
+
+    /// p_σ(s) (coefficients highest first) for ε_1..ε_σ at one q.
+    pub fn step_poly(&self, wss: &[f64], eps: &[f64]) -> Vec<f64> {
+        let sigma = eps.len();
+        let (top, bottom) = self.rows_after(sigma);
+        let c = self.core_col();
+        let n = self.size;
+        (top..=bottom)
+            .map(|row| {
+                // columns c−σ..=c with weights [ε_σ, …, ε_1, 1]
+                let mut s = wss[row * n + c];
+                for (k, &e) in eps.iter().enumerate() {
+                    s += wss[row * n + c - 1 - k] * e;
+                }
+                s
+            })
+            .collect()
+    }
+
+    /// Gains from a point ε of the box: f_str → [1; g] → f = T [1; g].
+    pub fn gains(&self, t: &Transform, eps: &[f64]) -> Option<Vec<f64>> {
+        let mut f = vec![0.0; self.size - 1];
+        self.gains_into(t, eps, &mut f).then_some(f)
+    }
+
+    /// [`Augmentations::gains`] into a buffer of n + r entries; false where ε maps to no gains.
+    pub fn gains_into(&self, t: &Transform, eps: &[f64], f: &mut [f64]) -> bool {
+        let s = eps.len();
+        let lead = eps[s - 1];
+        if lead.is_nan() || lead <= 0.0 || !lead.is_finite() {
+            return false;
+        }
+        let mut g = [0.0f64; crate::core::numerics::linalg::MAX_DIM];
+        // [1, g1, …, g_S, 0…] = (1/ε_S)[ε_S, ε_{S−1}, …, ε_1, 1, 0…]
+        for k in 1..s {
+            g[k - 1] = eps[s - 1 - k] / lead;
+        }
+        g[s - 1] = 1.0 / lead;
+        t.apply_into(&g[..self.size - 1], f);
+        true
+    }
+}
+
+/// Smallest ε of the interval scan; the largest is [`SCAN_MAX`].
+const SCAN_MIN: f64 = 1e-14;
+/// Beyond this an interval is reported as open above (`unbounded`).
+pub const SCAN_MAX: f64 = 1e12;
+
+/// The boxes printed in the paper (Section 4.3 and Section 4.4), for the 5-step structure.
+pub const PAPER_BOX: [[f64; 2]; 5] = [
+    [0.0, 0.5],
+    [0.0, 0.8],
+    [0.0, 0.006],
+    [0.0, 4e-6],
+    [0.0, 1.0],
+];
+pub const PAPER_MODIFIED_BOX: [[f64; 2]; 5] =
+    [[0.0, 0.5], [0.0, 5.0], [0.0, 1.0], [0.0, 3e-6], [0.0, 1.0]];
+
+/// One interval of Algorithm 1.
+#[derive(Debug, Clone, Serialize)]
+pub struct StepInterval {
+    pub step: usize,
+    pub lo: f64,
+    pub hi: f64,
+    /// True when ε_σ was stable up to the search limit (the interval is open above).
+    pub unbounded: bool,
+    /// The value at which ε_σ was fixed for the next step.
+    pub chosen: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Regions {
+    pub intervals: Vec<StepInterval>,
+    /// Largest |entry| of W** that the augmentation structure needs to be zero, relative to
+    /// the largest entry of its row, over the checked points (0 when the pattern holds).
+    pub zero_pattern_residual: f64,
+}
+
+impl Regions {
+    pub fn bounds(&self) -> Vec<[f64; 2]> {
+        self.intervals.iter().map(|i| [i.lo, i.hi]).collect()
+    }
+}
+
+/// The context Algorithm 1 runs in: T, the augmentations, and W** at every checked q.
+pub struct RegionContext {
+    pub transform: Transform,
+    pub aug: Augmentations,
+    pub wss: Vec<Vec<f64>>,
+}
+
+impl RegionContext {
+    pub fn new(problem: &Problem, cases: &CaseSet) -> Result<Self> {
+        let transform = Transform::from_problem(problem)?;
+        let aug = Augmentations::from_problem(problem)?;
+        let wss = cases
+            .costs
+            .par_iter()
+            .map(|c| transform.w_double_star(&c.polys))
+            .collect();
+        Ok(RegionContext {
+            transform,
+            aug,
+            wss,
+        })
+    }
+
+    fn robust(&self, eps: &[f64]) -> bool {
+        self.wss
+            .iter()
+            .all(|w| crate::core::numerics::poly::is_hurwitz(&self.aug.step_poly(w, eps)))
+    }
+
+    /// The W** entries outside each step's rows/columns that the structure assumes are zero:
+    /// in each column added at step σ, the rows outside W_σ's row range.
+    fn zero_pattern_residual(&self) -> f64 {
+        let n = self.aug.size;
+        let c = self.aug.core_col();
+        let mut worst: f64 = 0.0;
+        for w in &self.wss {
+            for sigma in 0..=self.aug.dim() {
+                let col = c - sigma;
+                let (top, bottom) = self.aug.rows_after(sigma);
+                for row in 0..n {
+                    if row < top || row > bottom {
+                        let scale = (0..n).map(|j| w[row * n + j].abs()).fold(0.0, f64::max);
+                        if scale > 0.0 {
+                            worst = worst.max(w[row * n + col].abs() / scale);
+                        }
+                    }
+                }
+            }
+            // Columns of the gains held at zero play no part.
+        }
+        worst
+    }
+
+    /// Algorithm 1. `first` fixes ε_1 instead of the `pick` rule (Section 4.4's variant).
+    pub fn algorithm1(&self, pick: f64, first: Option<f64>) -> Result<Regions> {
+        let mut eps: Vec<f64> = Vec::new();
+        let mut intervals = Vec::new();
+        for sigma in 1..=self.aug.dim() {
+            let (lo, hi, unbounded) = self.interval(&eps).ok_or_else(|| {
+                HipsoError::NotStabilisable(format!(
+                    "Algorithm 1 step {sigma}: no eps_{sigma} > 0 makes p_{sigma} robustly Hurwitz"
+                ))
+            })?;
+            let chosen = match (sigma, first) {
+                (1, Some(v)) => v.clamp(lo, hi),
+                // An interval open above has no midpoint: interpolate on a log scale between
+                // the smallest stable value scanned and the search limit.
+                _ if unbounded => SCAN_MIN.max(lo).powf(1.0 - pick) * hi.powf(pick),
+                _ => lo + pick * (hi - lo),
+            };
+            intervals.push(StepInterval {
+                step: sigma,
+                lo,
+                hi,
+                unbounded,
+                chosen,
+            });
+            eps.push(chosen);
+        }
+        Ok(Regions {
+            intervals,
+            zero_pattern_residual: self.zero_pattern_residual(),
+        })
+    }
+
+    /// The interval of ε_σ > 0 (earlier ε fixed) on which p_σ is robustly Hurwitz: the first
+    /// stable run of a logarithmic scan from 1e-14 to 1e12, refined by bisection at both ends.
+    fn interval(&self, fixed: &[f64]) -> Option<(f64, f64, bool)> {
+        let test = |e: f64| {
+            let mut v = fixed.to_vec();
+            v.push(e);
+            self.robust(&v)
+        };
+        let (lo_exp, hi_exp, per_decade) = (-14i32, 12i32, 8i32);
+        let grid: Vec<f64> = ((lo_exp * per_decade)..=(hi_exp * per_decade))
+            .map(|k| 10f64.powf(k as f64 / per_decade as f64))
+            .collect();
+        let first = grid.iter().position(|&e| test(e))?;
+        let mut last = first;
+        while last + 1 < grid.len() && test(grid[last + 1]) {
+            last += 1;
+        }
+        let lo = if first == 0 {
+            0.0
+        } else {
+            bisect(grid[first - 1], grid[first], test, false)
+        };
+        let (hi, unbounded) = if last + 1 == grid.len() {
+            (grid[last], true)
+        } else {
+            (bisect(grid[last], grid[last + 1], test, true), false)
+        };
+        Some((lo, hi, unbounded))
+    }
+}
+
+/// Boundary between `a` and `b` where `f` changes; `stable_at_a` says which side is stable.
+/// Returns the last point on the stable side.
+fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> bool, stable_at_a: bool) -> f64 {
+    for _ in 0..60 {
+        let m = 0.5 * (a + b);
+        if m <= a || m >= b {
+            break;
+        }
+        if f(m) == stable_at_a {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    if stable_at_a { a } else { b }
+}
+
+/// PSO bounds from the configuration: Algorithm 1's box, Section 4.4's modified box, or an
+/// explicit list.
+pub fn design_bounds(
+    problem: &Problem,
+    ctx: &RegionContext,
+) -> Result<(Vec<[f64; 2]>, Option<Regions>)> {
+    let d = &problem.config.design;
+    match &d.bounds {
+        BoundsSpec::Explicit(b) => {
+            if b.len() != ctx.aug.dim() {
+                return Err(HipsoError::invalid(
+                    "design.bounds",
+                    format!("needs {} intervals, got {}", ctx.aug.dim(), b.len()),
+                ));
+            }
+            Ok((b.iter().map(|iv| [iv[0], iv[1]]).collect(), None))
+        }
+        BoundsSpec::Named(name) if name == "paper" || name == "paper-modified" => {
+            if ctx.aug.dim() != 5 {
+                return Err(HipsoError::invalid(
+                    "design.bounds",
+                    format!(
+                        "\"{name}\" is the paper's 5-interval box; this structure has {}",
+                        ctx.aug.dim()
+                    ),
+                ));
+            }
+            let b = if name == "paper" {
+                PAPER_BOX
+            } else {
+                PAPER_MODIFIED_BOX
+            };
+            Ok((b.to_vec(), None))
+        }
+        BoundsSpec::Named(name) => {
+            let base = ctx.algorithm1(d.pick, None)?;
+            if name == "algorithm1" {
+                return Ok((base.bounds(), Some(base)));
+            }
+            // Section 4.4: a random first particle in I_1, then the remaining regions
+            // recalculated from it.
+            let i1 = &base.intervals[0];
+            let mut r = rng(problem.config.pso.seed, stream::MODIFIED_BOUNDS, 0);
+            let e1 = i1.lo + (i1.hi - i1.lo) * r.random::<f64>();
+            let modified = ctx.algorithm1(d.pick, Some(e1))?;
+            Ok((modified.bounds(), Some(modified)))
+        }
+    }
+}
+
+/// Fraction of `samples` uniform points of the box whose gains are robustly stable on `cases`.
+pub fn stable_fraction(
+    problem: &Problem,
+    ctx: &RegionContext,
+    cases: &CaseSet,
+    bounds: &[[f64; 2]],
+    samples: usize,
+) -> f64 {
+    if samples == 0 {
+        return f64::NAN;
+    }
+    let mut r = rng(problem.config.pso.seed, stream::BOX_SAMPLES, 0);
+    let points: Vec<Vec<f64>> = (0..samples)
+        .map(|_| {
+            bounds
+                .iter()
+                .map(|b| b[0] + (b[1] - b[0]) * r.random::<f64>())
+                .collect()
+        })
+        .collect();
+    let stable = points
+        .par_iter()
+        .filter(|eps| {
+            ctx.aug
+                .gains(&ctx.transform, eps)
+                .is_some_and(|f| cases.all_stable(&f))
+        })
+        .count();
+    stable as f64 / samples as f64
+}

@@ -1,0 +1,381 @@
+//! The reference generator, the tracking controller and the closed loop (Section 3,
+//! eqs. 2–12), for any reference order r.
+//!
+//! Two realizations of the controller are supported (NOTES.md, "Reference and controller"):
+//! - `Augmented` (eqs. 6–12): u = f x̃ with x̃ = [ε, ε', …, ε^(r−1), z], z = D(d/dt) x. In
+//!   transfer-function form this is u = f_x·x + (f_1 + f_2 s + … + f_r s^(r−1))/D(s) · ε.
+//! - `Printed` (eqs. 3–5 as printed, the paper's gains): x_c' = A_c x_c + b_c ε,
+//!   b_c = [f_r, …, f_1]ᵀ, A_c the observer companion of D, υ = c_c x_c with c_c = [0,…,0,1].
+//!
+//! Both give a controller N(s)/D(s) whose numerator is linear in the first r gains, so the
+//! closed-loop characteristic polynomial is affine in f in either (eq. 12), and the gains
+//! convert by an r×r linear map.
+
+use crate::core::error::{HipsoError, Result};
+use crate::core::model::plant::LinearModel;
+use crate::core::numerics::linalg::SmallMat;
+use crate::core::numerics::poly;
+
+/// y_r from x_r' = A_r x_r (eq. 2), A_r the companion form of D(s) = s^r + d1 s^(r−1) + … + dr.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceGenerator {
+    pub d: Vec<f64>,
+    pub x0: Vec<f64>,
+}
+
+impl ReferenceGenerator {
+    pub fn order(&self) -> usize {
+        self.d.len()
+    }
+    /// D(s) = s^r + d1 s^(r−1) + … + dr.
+    pub fn denominator(&self) -> Vec<f64> {
+        let mut p = vec![1.0];
+        p.extend_from_slice(&self.d);
+        p
+    }
+    /// A_r: the controllable companion form with last row [−dr, …, −d1].
+    pub fn matrix(&self) -> SmallMat {
+        let r = self.order();
+        let mut m = SmallMat::zeros(r);
+        for i in 0..r.saturating_sub(1) {
+            m.set(i, i + 1, 1.0);
+        }
+        for j in 0..r {
+            m.set(r - 1, j, -self.d[r - 1 - j]);
+        }
+        m
+    }
+    /// N_r(s) with Y_r(s) = N_r(s)/D(s) for y_r = c_r x_r, c_r = [1, 0, …, 0].
+    pub fn numerator(&self) -> Vec<f64> {
+        let r = self.order();
+        let mut c = vec![0.0; r];
+        c[0] = 1.0;
+        numerator(&self.matrix(), &self.denominator(), &self.x0, &c)
+    }
+    /// y_r(t) = c_r e^{A_r t} x_r(0).
+    pub fn value(&self, t: f64) -> f64 {
+        let e = crate::core::numerics::linalg::expm_balanced(&self.matrix(), t);
+        match e {
+            Some(e) => (0..self.order()).map(|j| e.get(0, j) * self.x0[j]).sum(),
+            None => f64::NAN,
+        }
+    }
+}
+
+/// Numerator of c (sI − A)^{-1} v, i.e. c adj(sI − A) v, from the Faddeev–LeVerrier recursion
+/// adj(sI − A) = Σ_k s^{n−1−k} B_k, B_0 = I, B_k = A B_{k−1} + a_k I. Returns n coefficients
+/// (degree ≤ n−1), highest first. `charpoly` is det(sI − A) with n+1 coefficients.
+pub fn numerator(a: &SmallMat, charpoly: &[f64], v: &[f64], c: &[f64]) -> Vec<f64> {
+    let n = a.n;
+    let mut out = vec![0.0; n];
+    let mut w = v.to_vec();
+    let mut tmp = vec![0.0; n];
+    for (k, o) in out.iter_mut().enumerate() {
+        if k > 0 {
+            a.mul_vec(&w, &mut tmp);
+            for i in 0..n {
+                w[i] = tmp[i] + charpoly[k] * v[i];
+            }
+        }
+        *o = c.iter().zip(w.iter()).map(|(x, y)| x * y).sum();
+    }
+    out
+}
+
+/// The paper's final gains (Section 5), in the printed realization, signs resolved as in
+/// NOTES.md.
+pub const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
+
+pub use crate::core::config::Realization;
+
+/// The r×r map from printed-realization gains (f_1..f_r) to augmented gains: row k holds the
+/// coefficient of s^k of N(s) = c_c adj(sI − A_c) b_c for each printed gain.
+pub fn printed_to_augmented_map(reference: &ReferenceGenerator) -> Vec<f64> {
+    let r = reference.order();
+    let dpoly = reference.denominator();
+    // A_c: observer companion, first column [−d1, …, −dr], superdiagonal ones.
+    let mut ac = SmallMat::zeros(r);
+    for i in 0..r {
+        ac.set(i, 0, -reference.d[i]);
+        if i + 1 < r {
+            ac.set(i, i + 1, 1.0);
+        }
+    }
+    let mut cc = vec![0.0; r];
+    cc[r - 1] = 1.0;
+    let mut m = vec![0.0; r * r];
+    for j in 0..r {
+        // Printed gain f_{j+1} sits at b_c[r − 1 − j].
+        let mut bc = vec![0.0; r];
+        bc[r - 1 - j] = 1.0;
+        let num = numerator(&ac, &dpoly, &bc, &cc); // highest power first, r coefficients
+        for k in 0..r {
+            // augmented gain k (0-based) multiplies s^k
+            m[k * r + j] = num[r - 1 - k];
+        }
+    }
+    m
+}
+
+/// Gains (length r + n) converted between realizations.
+pub fn convert_gains(
+    f: &[f64],
+    from: Realization,
+    to: Realization,
+    reference: &ReferenceGenerator,
+) -> Result<Vec<f64>> {
+    if from == to {
+        return Ok(f.to_vec());
+    }
+    let r = reference.order();
+    let m = printed_to_augmented_map(reference);
+    let mut out = f.to_vec();
+    match (from, to) {
+        (Realization::Printed, Realization::Augmented) => {
+            for k in 0..r {
+                out[k] = (0..r).map(|j| m[k * r + j] * f[j]).sum();
+            }
+        }
+        (Realization::Augmented, Realization::Printed) => {
+            let mut mm = SmallMat::zeros(r);
+            let mut rhs = SmallMat::zeros(r);
+            for k in 0..r {
+                for j in 0..r {
+                    mm.set(k, j, m[k * r + j]);
+                }
+                rhs.set(k, 0, f[k]);
+            }
+            let x = crate::core::numerics::linalg::solve(&mm, &rhs).ok_or_else(|| {
+                HipsoError::invalid(
+                    "reference.d",
+                    "the printed realization is singular for this reference (d_r = 0)",
+                )
+            })?;
+            for k in 0..r {
+                out[k] = x.get(k, 0);
+            }
+        }
+        _ => unreachable!(),
+    }
+    Ok(out)
+}
+
+/// The closed loop of plant, controller (augmented gains, controllable realization with
+/// x_c(0) = 0) and reference generator, with state [x (n), x_c (r), x_r (r)].
+pub struct ClosedLoop {
+    pub n: usize,
+    pub r: usize,
+    pub a: SmallMat,
+    /// Row giving ε = c x − c_r x_r.
+    pub eps: Vec<f64>,
+    /// Row giving u.
+    pub u: Vec<f64>,
+}
+
+impl ClosedLoop {
+    pub fn new(model: &LinearModel, reference: &ReferenceGenerator, f_aug: &[f64]) -> Self {
+        let n = model.n;
+        let r = reference.order();
+        let dim = n + 2 * r;
+        let mut a = SmallMat::zeros(dim);
+        let (fe, fx) = f_aug.split_at(r);
+        // u = fx·x + fe·x_c
+        let mut u = vec![0.0; dim];
+        u[..n].copy_from_slice(fx);
+        u[n..n + r].copy_from_slice(fe);
+        let mut eps = vec![0.0; dim];
+        eps[..n].copy_from_slice(&model.c);
+        eps[n + r] = -1.0;
+        for i in 0..n {
+            for j in 0..n {
+                a.set(i, j, model.a(i, j));
+            }
+            for j in 0..dim {
+                a.add_to(i, j, model.b[i] * u[j]);
+            }
+        }
+        // x_c' = A_D x_c + e_r ε, A_D the controllable companion of D.
+        let ad = reference.matrix();
+        for i in 0..r {
+            for j in 0..r {
+                a.set(n + i, n + j, ad.get(i, j));
+                a.set(n + r + i, n + r + j, ad.get(i, j));
+            }
+        }
+        for j in 0..dim {
+            a.add_to(n + r - 1, j, eps[j]);
+        }
+        ClosedLoop { n, r, a, eps, u }
+    }
+
+    /// Initial state: plant at `x0`, controller at rest, reference at its x_r(0).
+    pub fn initial_state(&self, x0: &[f64], reference: &ReferenceGenerator) -> Vec<f64> {
+        let mut s = vec![0.0; self.n + 2 * self.r];
+        s[..self.n].copy_from_slice(x0);
+        s[self.n + self.r..].copy_from_slice(&reference.x0);
+        s
+    }
+
+    /// Eigenvalues of the plant–controller part (the reference modes are excluded).
+    pub fn poles(&self) -> Vec<(f64, f64)> {
+        let m = self.n + self.r;
+        let dm = nalgebra::DMatrix::from_fn(m, m, |i, j| self.a.get(i, j));
+        crate::core::numerics::linalg::eigenvalues(&dm)
+    }
+}
+
+/// Per-q polynomial data of the loop: the paper's W*(q) (eq. 12) and the matching numerator of
+/// the tracking error E(s) = B(s)/A(s), both affine in the gains f of a chosen realization:
+/// A(s) = W*(q) [1; f], B(s) = W_B(q) [1; f].
+///
+/// With a(s) = det(sI − A(q)), n_i(s) = e_iᵀ adj(sI − A) b and n_y = c adj(sI − A) b:
+/// A(s) = D a − Σ_i f_{x,i} D n_i − N(s) n_y, N(s) = Σ_k f_k s^{k−1} (augmented), and with the
+/// plant and controller at rest, E(s) = −N_r(s) (a − Σ_i f_{x,i} n_i) — the D(s) cancels: the
+/// internal model. Row i of W* is the coefficient of s^(N−i), N = n + r.
+#[derive(Debug, Clone)]
+pub struct LoopPolys {
+    /// N = n + r: degree of the closed-loop polynomial.
+    pub degree: usize,
+    /// (N+1) × (N+1), row-major.
+    pub w: Vec<f64>,
+    /// N × (N+1), row-major.
+    pub wb: Vec<f64>,
+}
+
+impl LoopPolys {
+    pub fn new(
+        model: &LinearModel,
+        reference: &ReferenceGenerator,
+        realization: Realization,
+    ) -> Self {
+        let n = model.n;
+        let r = reference.order();
+        let big_n = n + r;
+        let mut am = SmallMat::zeros(n);
+        for i in 0..n {
+            for j in 0..n {
+                am.set(i, j, model.a(i, j));
+            }
+        }
+        let a_poly = crate::core::numerics::linalg::char_poly(&am);
+        let mut ni: Vec<Vec<f64>> = Vec::with_capacity(n);
+        // n_i via the balanced matrix: adj is similarity-covariant, so compute in balanced
+        // coordinates and scale back, which keeps the recursion's terms of one size.
+        let mut bal = am;
+        let dscale = crate::core::numerics::linalg::balance(&mut bal);
+        let bb: Vec<f64> = (0..n).map(|i| model.b[i] / dscale[i]).collect();
+        for i in 0..n {
+            let mut e = vec![0.0; n];
+            e[i] = 1.0;
+            let mut num = numerator(&bal, &a_poly, &bb, &e);
+            num.iter_mut().for_each(|c| *c *= dscale[i]);
+            ni.push(num);
+        }
+        let mut ny = vec![0.0; n];
+        for i in 0..n {
+            for k in 0..n {
+                ny[k] += model.c[i] * ni[i][k];
+            }
+        }
+        let dpoly = reference.denominator();
+        let nr = reference.numerator();
+        let cols = big_n + 1;
+        let mut w = vec![0.0; cols * cols];
+        let mut wb = vec![0.0; big_n * cols];
+        let set_col = |m: &mut Vec<f64>, rows: usize, col: usize, p: &[f64]| {
+            let p = poly::pad(p, rows);
+            for (row, v) in p.iter().enumerate() {
+                m[row * cols + col] = *v;
+            }
+        };
+        set_col(&mut w, cols, 0, &poly::mul(&dpoly, &a_poly));
+        for k in 1..=r {
+            // −s^{k−1} n_y
+            let mut p: Vec<f64> = ny.iter().map(|c| -c).collect();
+            p.extend(std::iter::repeat_n(0.0, k - 1));
+            set_col(&mut w, cols, k, &p);
+        }
+        for i in 0..n {
+            let p: Vec<f64> = poly::mul(&dpoly, &ni[i]).iter().map(|c| -c).collect();
+            set_col(&mut w, cols, r + 1 + i, &p);
+        }
+        let b0: Vec<f64> = poly::mul(&nr, &a_poly).iter().map(|c| -c).collect();
+        set_col(&mut wb, big_n, 0, &trim_leading(&b0, big_n));
+        for i in 0..n {
+            set_col(
+                &mut wb,
+                big_n,
+                r + 1 + i,
+                &trim_leading(&poly::mul(&nr, &ni[i]), big_n),
+            );
+        }
+        let mut lp = LoopPolys {
+            degree: big_n,
+            w,
+            wb,
+        };
+        if realization == Realization::Printed {
+            lp.fold_realization(&printed_to_augmented_map(reference), r);
+        }
+        lp
+    }
+
+    /// Re-express the columns for gains of another realization: W ← W · blockdiag(1, M, I).
+    fn fold_realization(&mut self, m: &[f64], r: usize) {
+        let cols = self.degree + 1;
+        for mat in [&mut self.w, &mut self.wb] {
+            let rows = mat.len() / cols;
+            for row in 0..rows {
+                let old: Vec<f64> = (0..r).map(|k| mat[row * cols + 1 + k]).collect();
+                for j in 0..r {
+                    mat[row * cols + 1 + j] = (0..r).map(|k| old[k] * m[k * r + j]).sum();
+                }
+            }
+        }
+    }
+
+    /// A(s) = W* [1; f] into `out` (N+1 coefficients).
+    #[inline]
+    pub fn char_poly_into(&self, f: &[f64], out: &mut [f64]) {
+        affine(&self.w, self.degree + 1, f, out);
+    }
+    /// B(s) = W_B [1; f] into `out` (N coefficients).
+    #[inline]
+    pub fn err_numerator_into(&self, f: &[f64], out: &mut [f64]) {
+        affine(&self.wb, self.degree + 1, f, out);
+    }
+    pub fn char_poly(&self, f: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.degree + 1];
+        self.char_poly_into(f, &mut out);
+        out
+    }
+    pub fn err_numerator(&self, f: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.degree];
+        self.err_numerator_into(f, &mut out);
+        out
+    }
+    /// Element (row, col) of W*(q).
+    pub fn w_star(&self, row: usize, col: usize) -> f64 {
+        self.w[row * (self.degree + 1) + col]
+    }
+}
+
+fn trim_leading(p: &[f64], len: usize) -> Vec<f64> {
+    if p.len() <= len {
+        return p.to_vec();
+    }
+    // Leading coefficients beyond the degree bound are structurally zero.
+    p[p.len() - len..].to_vec()
+}
+
+#[inline]
+fn affine(m: &[f64], cols: usize, f: &[f64], out: &mut [f64]) {
+    for (row, o) in out.iter_mut().enumerate() {
+        let r = &m[row * cols..(row + 1) * cols];
+        let mut s = r[0];
+        for (c, fj) in r[1..].iter().zip(f.iter()) {
+            s += c * fj;
+        }
+        *o = s;
+    }
+}

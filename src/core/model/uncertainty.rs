@@ -1,0 +1,190 @@
+//! The uncertainty box Q (the parameters whose range is not a point) and the plant's
+//! parameter vector, read from `[plant]`, `[nominal]` and `[uncertainty]` and checked against
+//! the plant's parameter list and domains.
+
+use crate::core::config::{Config, finite};
+use crate::core::error::{HipsoError, Result};
+use crate::core::model::plant::{Domain, HydraulicPendulum, Plant};
+
+/// One uncertain parameter: its index in the plant's parameter vector and its range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UncertainParam {
+    pub index: usize,
+    pub name: &'static str,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// The uncertainty box Q over the parameters whose range is not a point.
+#[derive(Debug, Clone)]
+pub struct UncertainBox {
+    pub nominal: Vec<f64>,
+    pub params: Vec<UncertainParam>,
+}
+
+impl UncertainBox {
+    pub fn dim(&self) -> usize {
+        self.params.len()
+    }
+    /// The full parameter vector at box coordinates `q` (one value per uncertain parameter).
+    pub fn point(&self, q: &[f64]) -> Vec<f64> {
+        let mut p = self.nominal.clone();
+        for (u, &v) in self.params.iter().zip(q) {
+            p[u.index] = v;
+        }
+        p
+    }
+    /// The grid of `levels` values per parameter (lo..hi evenly; 1 level is the midpoint),
+    /// first parameter slowest. levels = 3 over the paper's 4 parameters gives its 81 cases.
+    pub fn grid(&self, levels: usize) -> Vec<Vec<f64>> {
+        let d = self.dim();
+        let count = levels.pow(d as u32);
+        let mut out = Vec::with_capacity(count);
+        for mut k in 0..count {
+            let mut q = vec![0.0; d];
+            for i in (0..d).rev() {
+                let l = k % levels;
+                k /= levels;
+                let u = &self.params[i];
+                q[i] = if levels == 1 {
+                    0.5 * (u.lo + u.hi)
+                } else {
+                    u.lo + (u.hi - u.lo) * l as f64 / (levels - 1) as f64
+                };
+            }
+            out.push(q);
+        }
+        out
+    }
+    /// Box coordinates of the nominal point.
+    pub fn nominal_q(&self) -> Vec<f64> {
+        self.params.iter().map(|u| self.nominal[u.index]).collect()
+    }
+    pub fn names(&self) -> Vec<&'static str> {
+        self.params.iter().map(|u| u.name).collect()
+    }
+}
+
+/// The plant named by `plant.model`.
+pub fn plant_for(config: &Config) -> Result<Box<dyn Plant>> {
+    match config.plant.get("model").map(|v| v.as_str()) {
+        None | Some(Some("hydraulic-pendulum")) => Ok(Box::new(HydraulicPendulum)),
+        _ => Err(HipsoError::invalid(
+            "plant.model",
+            "unknown model (known: \"hydraulic-pendulum\")",
+        )),
+    }
+}
+
+/// Nominal values for every plant parameter: `[nominal]` overrides `[plant]`.
+pub fn nominal_vector(config: &Config, plant: &dyn Plant) -> Result<Vec<f64>> {
+    let mut p = Vec::new();
+    for spec in plant.parameters() {
+        let v = if let Some(v) = config.nominal.get(spec.name) {
+            *v
+        } else if let Some(v) = config.plant.get(spec.name) {
+            value_f64(v, &format!("plant.{}", spec.name))?
+        } else {
+            return Err(HipsoError::invalid(
+                format!("plant.{}", spec.name),
+                "missing: set it in [plant] or [nominal]",
+            ));
+        };
+        p.push(v);
+    }
+    Ok(p)
+}
+
+impl UncertainBox {
+    /// Q from the configuration, after checking every parameter key against the plant.
+    pub fn from_config(config: &Config, plant: &dyn Plant) -> Result<Self> {
+        validate_parameters(config, plant)?;
+        let nominal = nominal_vector(config, plant)?;
+        let mut params = Vec::new();
+        for (i, spec) in plant.parameters().iter().enumerate() {
+            if let Some(r) = config.uncertainty.get(spec.name)
+                && r[1] > r[0]
+            {
+                params.push(UncertainParam {
+                    index: i,
+                    name: spec.name,
+                    lo: r[0],
+                    hi: r[1],
+                });
+            }
+        }
+        Ok(UncertainBox { nominal, params })
+    }
+}
+
+fn validate_parameters(config: &Config, plant: &dyn Plant) -> Result<()> {
+    let specs = plant.parameters();
+    for key in config.plant.keys() {
+        if key != "model" && !specs.iter().any(|s| s.name == key) {
+            return Err(unknown_param("plant", key, plant));
+        }
+    }
+    for key in config.nominal.keys() {
+        if !specs.iter().any(|s| s.name == key) {
+            return Err(unknown_param("nominal", key, plant));
+        }
+    }
+    let nominal = nominal_vector(config, plant)?;
+    for (spec, &v) in specs.iter().zip(&nominal) {
+        let table = if config.nominal.contains_key(spec.name) {
+            "nominal"
+        } else {
+            "plant"
+        };
+        check_domain(&format!("{table}.{}", spec.name), v, spec.domain)?;
+    }
+    for (key, r) in &config.uncertainty {
+        let field = format!("uncertainty.{key}");
+        let Some(spec) = specs.iter().find(|s| s.name == key) else {
+            return Err(unknown_param("uncertainty", key, plant));
+        };
+        if r.len() != 2 {
+            return Err(HipsoError::invalid(field, "must be [lo, hi]"));
+        }
+        check_domain(&field, r[0], spec.domain)?;
+        check_domain(&field, r[1], spec.domain)?;
+        if r[0] > r[1] {
+            return Err(HipsoError::invalid(
+                field,
+                format!("lo = {} > hi = {}", r[0], r[1]),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn unknown_param(table: &str, key: &str, plant: &dyn Plant) -> HipsoError {
+    let names: Vec<&str> = plant.parameters().iter().map(|s| s.name).collect();
+    HipsoError::invalid(
+        format!("{table}.{key}"),
+        format!("unknown parameter (known: {})", names.join(", ")),
+    )
+}
+
+fn value_f64(v: &toml::Value, field: &str) -> Result<f64> {
+    match v {
+        toml::Value::Float(x) => Ok(*x),
+        toml::Value::Integer(i) => Ok(*i as f64),
+        _ => Err(HipsoError::invalid(field, "must be a number")),
+    }
+}
+
+fn check_domain(field: &str, v: f64, domain: Domain) -> Result<()> {
+    finite(field, v)?;
+    match domain {
+        Domain::Positive if v <= 0.0 => Err(HipsoError::invalid(
+            field,
+            format!("must be positive, got {v}"),
+        )),
+        Domain::NonNegative if v < 0.0 => Err(HipsoError::invalid(
+            field,
+            format!("must be non-negative, got {v}"),
+        )),
+        _ => Ok(()),
+    }
+}

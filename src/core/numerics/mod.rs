@@ -1,0 +1,10 @@
+//! General numerics, hand-written where no crate fits our small fixed sizes or our soundness
+//! needs: dense linear algebra on small matrices, the matrix exponential, polynomials (Routh,
+//! Hurwitz, Åström's integral), interval/affine arithmetic, Riccati and Lyapunov equations.
+
+pub mod fixed;
+pub mod interval;
+pub mod linalg;
+pub mod poly;
+pub mod riccati;
+pub mod small_mat;

@@ -1,0 +1,231 @@
+//! Real polynomials as coefficient slices, highest power first (`p[0] s^n + … + p[n]`), the
+//! same order as the rows of the paper's W*(q) (eq. 12).
+//!
+//! Hand-written, as the brief asks: the Routh–Hurwitz test and Åström's table for the integral
+//! of a squared rational signal have no well-kept crate. Both run on one table, so a cost
+//! evaluation checks stability and integrates in the same O(n²) pass.
+
+/// Product of two polynomials.
+pub fn mul(a: &[f64], b: &[f64]) -> Vec<f64> {
+    if a.is_empty() || b.is_empty() {
+        return Vec::new();
+    }
+    let mut out = vec![0.0; a.len() + b.len() - 1];
+    for (i, &ai) in a.iter().enumerate() {
+        for (j, &bj) in b.iter().enumerate() {
+            out[i + j] += ai * bj;
+        }
+    }
+    out
+}
+
+/// `a` padded on the left (leading zeros) to `len` coefficients.
+pub fn pad(a: &[f64], len: usize) -> Vec<f64> {
+    assert!(a.len() <= len, "pad: polynomial longer than target");
+    let mut out = vec![0.0; len - a.len()];
+    out.extend_from_slice(a);
+    out
+}
+
+/// Value at a real point (Horner).
+pub fn eval(p: &[f64], s: f64) -> f64 {
+    p.iter().fold(0.0, |acc, &c| acc * s + c)
+}
+
+/// `p(s − σ)`, by repeated synthetic division (a Taylor shift), written into `out`.
+pub fn shift_into(p: &[f64], sigma: f64, out: &mut [f64]) {
+    // Horner's scheme on p(s) with s = t − σ: q(t) = p(t − σ).
+    out.copy_from_slice(p);
+    let n = p.len();
+    for i in 0..n {
+        for j in 1..n - i {
+            out[j] -= sigma * out[j - 1];
+        }
+    }
+}
+
+/// Routh–Hurwitz test by Routh's table on the even/odd parts (the same reduction as
+/// [`ise`]). True when every root has a strictly negative real part. A zero or negative
+/// pivot (a root on or right of the imaginary axis, or a degenerate table) gives false.
+pub fn is_hurwitz(a: &[f64]) -> bool {
+    let mut buf = [0.0f64; 32];
+    let n = a.len();
+    if n > buf.len() {
+        return is_hurwitz_vec(a);
+    }
+    buf[..n].copy_from_slice(a);
+    routh_in_place(&mut buf[..n])
+}
+
+fn is_hurwitz_vec(a: &[f64]) -> bool {
+    let mut v = a.to_vec();
+    routh_in_place(&mut v)
+}
+
+fn routh_in_place(a: &mut [f64]) -> bool {
+    let n = a.len();
+    if n == 0 || !a.iter().all(|c| c.is_finite()) {
+        return false;
+    }
+    let sign = a[0].signum();
+    if sign == 0.0 {
+        return false;
+    }
+    if n == 1 {
+        return true;
+    }
+    // Each step removes the leading power: a_i ← a_{i+1} (i even), a_{i+1} − α a_{i+2} (i odd).
+    let mut len = n;
+    while len > 1 {
+        let (a0, a1) = (a[0] * sign, a[1] * sign);
+        if !(a0 > 0.0 && a1 > 0.0) {
+            return false;
+        }
+        let alpha = a0 / a1;
+        for i in 0..len - 1 {
+            a[i] = if i % 2 == 0 {
+                a[i + 1]
+            } else {
+                a[i + 1] - if i + 2 < len { alpha * a[i + 2] } else { 0.0 }
+            };
+        }
+        len -= 1;
+    }
+    a[0] * sign > 0.0
+}
+
+/// ∫₀^∞ e(t)² dt for the signal with Laplace transform `B(s)/A(s)`, by Åström's table
+/// (Introduction to Stochastic Control Theory, ch. 5). `a` has degree n (n+1 coefficients),
+/// `b` has at most n coefficients (degree ≤ n−1, padded on the left if shorter).
+///
+/// Returns `None` when A is not Hurwitz: the integral diverges (or the loop is marginal), and
+/// the caller reports +∞ rather than a meaningless number.
+pub fn ise(b: &[f64], a: &[f64]) -> Option<f64> {
+    let n = a.len().checked_sub(1)?;
+    if n == 0 || b.len() > n {
+        return None;
+    }
+    let mut abuf = [0.0f64; 32];
+    let mut bbuf = [0.0f64; 32];
+    if n + 1 > abuf.len() {
+        return ise_vec(b, a);
+    }
+    abuf[..=n].copy_from_slice(a);
+    let off = n - b.len();
+    bbuf[off..n].copy_from_slice(b);
+    ise_in_place(&mut abuf[..=n], &mut bbuf[..n])
+}
+
+fn ise_vec(b: &[f64], a: &[f64]) -> Option<f64> {
+    let n = a.len() - 1;
+    let mut av = a.to_vec();
+    let mut bv = pad(b, n);
+    ise_in_place(&mut av, &mut bv)
+}
+
+/// `a`: a_0..a_n; `b`: b_1..b_n stored at indices 0..n-1.
+fn ise_in_place(a: &mut [f64], b: &mut [f64]) -> Option<f64> {
+    if !a.iter().chain(b.iter()).all(|c| c.is_finite()) {
+        return None;
+    }
+    let sign = a[0].signum();
+    if sign == 0.0 {
+        return None;
+    }
+    if sign < 0.0 {
+        a.iter_mut().for_each(|c| *c = -*c);
+        // B/A is unchanged when both flip; e² does not care about b's sign.
+    }
+    let mut k = a.len() - 1; // current degree
+    let mut total = 0.0;
+    while k >= 1 {
+        let (a0, a1) = (a[0], a[1]);
+        if !(a0 > 0.0 && a1 > 0.0) {
+            return None;
+        }
+        let alpha = a0 / a1;
+        let beta = b[0] / a1;
+        total += beta * beta / (2.0 * alpha);
+        // Reduce A_k to A_{k-1} (Routh) and B_k to B_{k-1}.
+        for i in 0..k {
+            a[i] = if i % 2 == 0 {
+                a[i + 1]
+            } else {
+                a[i + 1] - if i + 2 <= k { alpha * a[i + 2] } else { 0.0 }
+            };
+        }
+        // b_i^{k-1} (coefficient of s^{k-1-i}, i = 1..k-1) = b_{i+1} (i odd), b_{i+1} − β a_{i+1} (i even),
+        // with the old a (before reduction) — recompute from a's new values: old a_{i+1} for
+        // i even is new a_i.
+        for i in 1..k {
+            let old_a = a[i]; // new a_i == old a_{i+1} when i is even
+            b[i - 1] = if i % 2 == 1 {
+                b[i]
+            } else {
+                b[i] - beta * old_a
+            };
+        }
+        k -= 1;
+    }
+    if total.is_finite() { Some(total) } else { None }
+}
+
+/// Roots of a polynomial, as eigenvalues of its balanced companion matrix.
+pub fn roots(p: &[f64]) -> Vec<(f64, f64)> {
+    let first = p.iter().position(|&c| c != 0.0);
+    let Some(first) = first else {
+        return Vec::new();
+    };
+    let p = &p[first..];
+    let n = p.len() - 1;
+    if n == 0 {
+        return Vec::new();
+    }
+    let mut m = nalgebra::DMatrix::<f64>::zeros(n, n);
+    for j in 0..n {
+        m[(0, j)] = -p[j + 1] / p[0];
+    }
+    for i in 1..n {
+        m[(i, i - 1)] = 1.0;
+    }
+    crate::core::numerics::linalg::eigenvalues(&m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn first_order_ise_is_closed_form() {
+        // B/A = b/(a0 s + a1): e = (b/a0) e^{-a1 t/a0}, ∫e² = b²/(2 a0 a1).
+        let v = ise(&[3.0], &[2.0, 5.0]).unwrap();
+        assert!((v - 9.0 / 20.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn second_order_ise_is_closed_form() {
+        // 1/(s²+2ζωs+ω²): ∫e² = 1/(4ζω³). Numerator s: ∫ = 1/(4ζω).
+        let (z, w) = (0.3f64, 2.0f64);
+        let a = [1.0, 2.0 * z * w, w * w];
+        assert!((ise(&[1.0], &a).unwrap() - 1.0 / (4.0 * z * w.powi(3))).abs() < 1e-14);
+        assert!((ise(&[1.0, 0.0], &a).unwrap() - 1.0 / (4.0 * z * w)).abs() < 1e-14);
+    }
+
+    #[test]
+    fn unstable_gives_none() {
+        assert!(ise(&[1.0], &[1.0, -1.0]).is_none());
+        assert!(ise(&[1.0], &[1.0, 0.0, 1.0]).is_none());
+        assert!(!is_hurwitz(&[1.0, 0.0, 1.0]));
+        assert!(is_hurwitz(&[1.0, 3.0, 3.0, 1.0]));
+    }
+
+    #[test]
+    fn shift_matches_evaluation() {
+        let p = [1.0, -2.0, 3.0, 0.5];
+        let mut q = [0.0; 4];
+        shift_into(&p, 0.7, &mut q);
+        for s in [-1.0, 0.0, 0.3, 2.0] {
+            assert!((eval(&q, s) - eval(&p, s - 0.7)).abs() < 1e-12);
+        }
+    }
+}

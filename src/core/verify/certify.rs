@@ -1,0 +1,1035 @@
+//! A certificate of robust stability over the whole continuous uncertainty box Q, or a
+//! concrete counterexample, by branch and bound on rigorous enclosures of the closed-loop
+//! characteristic polynomial. Hand-written: the enclosure, Kharitonov's test, the interval
+//! Routh table and the bisection are each a few dozen lines, and no crate does this for
+//! parameters that enter the model nonlinearly.
+//!
+//! Why: the paper (Skarpetis et al., Sections 4 and 6) checks stability at 81 grid points and
+//! 100 random draws and calls its stability box a guarantee; NOTES.md shows that much of that
+//! box is unstable somewhere in Q. Sampling can refute robustness but never prove it. This
+//! module proves it, sub-box by sub-box B ⊆ Q:
+//!
+//! 1. **Enclosure of the plant.** The linear model is taken in descriptor form
+//!    E(q) x' = F(q) x + g(q) u (for the pendulum: eqs. 17–19 linearized, before solving for
+//!    the accelerations, so E holds the mass matrix and no entry divides by it), evaluated over
+//!    B in rigorous affine arithmetic ([`Affine`]: one noise symbol per uncertain parameter,
+//!    interval coefficients with outward rounding). Each entry encloses the exact entry at
+//!    every q ∈ B and keeps its first-order dependence on q.
+//! 2. **Enclosure of the closed-loop polynomial.** By the matrix determinant lemma on the
+//!    Schur complement of the loop of plant and controller (the n + r states of eqs. 3–5, in
+//!    the configured realization, with the gains exactly as given; the reference modes are
+//!    not part of the loop): det E · A(s) = D det X − Σ_j g_j [D Σ_i f_{x,i} C_{j,i} +
+//!    N_c Σ_i c_i C_{j,i}], X = sE − F(q), C its cofactors, D and N_c the controller's
+//!    denominator and numerator: the polynomial W*(q) [1; f] of eq. 12 times det E > 0. The
+//!    determinants are Laplace expansions along the most uncertain row first ([`char_poly`]):
+//!    additions and multiplications only, so no division by a quantity that might contain 0.
+//! 3. **Stability of the enclosure.** Its coefficient ranges form an interval polynomial whose
+//!    leading coefficient (det E) is proven ≠ 0. By Kharitonov's theorem every member is
+//!    Hurwitz iff the four Kharitonov vertex polynomials are, and each vertex is tested with a
+//!    Routh table computed in interval arithmetic, declared Hurwitz only when every
+//!    first-column entry is proven to have the sign of the leading one. If that fails, the
+//!    Routh table of the affine coefficients themselves is tried ([`routh`]): it keeps the
+//!    correlation between coefficients that Kharitonov's box forgets. Either success proves
+//!    that every q ∈ B gives a Hurwitz loop.
+//! 4. **Branch and bound.** A box that is not proven is bisected, breadth first, along the
+//!    parameter its coefficients are most sensitive to, until every box is proven (verdict
+//!    `certified`), a point is found where the loop is unstable (`unstable`), or the budget of
+//!    box evaluations runs out (`undecided`, with the certified volume fraction). Counterexamples
+//!    are sought at the corners of Q and at the midpoint of every undecided box; a point is
+//!    accepted only when the eigenvalues of the closed loop, from [`ClosedLoop::poles`]
+//!    (independent code), have a real part ≥ 0, and an interval Routh table at the point says
+//!    whether the instability is also proven.
+//!
+//! What was tried first, and why it is not used: Berkowitz's division-free algorithm on the
+//! balanced (n + r)² loop matrix in plain interval arithmetic. That matrix has entries of 1e11
+//! (b1·f) whose products cancel by seven digits in the coefficients, and an enclosure cannot
+//! cancel: over the paper's Q its coefficient intervals were about 700 times wider than the
+//! coefficients' true ranges, and nothing was certified in 200 000 boxes. With the form of
+//! step 2 on A = E⁻¹F, the paper's design was certified in 39 boxes, but uncertainty in L or
+//! m2 still cost thousands (a1 a6 − a3 a4 ≡ 0 cannot cancel in intervals); affine arithmetic
+//! and the descriptor form brought those down to tens or hundreds (measured, the module's
+//! tests and `benches/certify.rs`).
+//!
+//! Soundness rests on the inclusion property of each step; the proof is about the model as
+//! configured (the floats of the configuration, not their decimal spelling). Every generation
+//! of boxes is evaluated in parallel and merged in box order, so the result does not depend on
+//! the number of threads.
+//!
+//! [`ClosedLoop::poles`]: crate::core::model::tracking::ClosedLoop::poles
+
+use crate::core::error::{HipsoError, Result};
+use crate::core::model::plant::DescriptorModel;
+use crate::core::model::problem::Problem;
+use crate::core::model::tracking::{Realization, ReferenceGenerator};
+use crate::core::numerics::interval::{Affine, Enclosure, Interval, MAX_SYMBOLS};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Default budget of box evaluations.
+pub const DEFAULT_MAX_BOXES: usize = 20_000;
+
+/// Corners of Q are all checked for counterexamples up to this dimension (2^d points).
+const MAX_CORNER_DIM: usize = 10;
+
+#[derive(Debug, Clone)]
+pub struct CertifySettings {
+    /// Budget: the largest number of sub-boxes evaluated.
+    pub max_boxes: usize,
+}
+
+impl Default for CertifySettings {
+    fn default() -> Self {
+        CertifySettings {
+            max_boxes: DEFAULT_MAX_BOXES,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Verdict {
+    /// Hurwitz for every q in Q (the certified volume fraction is 1).
+    Certified,
+    /// A point of Q where a closed-loop pole has Re ≥ 0.
+    Unstable,
+    /// The budget ran out first.
+    Undecided,
+}
+
+impl Verdict {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Verdict::Certified => "certified",
+            Verdict::Unstable => "unstable",
+            Verdict::Undecided => "undecided",
+        }
+    }
+}
+
+/// Result of a Routh test on enclosed coefficients.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RouthOutcome {
+    /// Every first-column entry proven to have the sign of the leading one: every polynomial
+    /// in the enclosure has all roots in Re < 0.
+    Stable,
+    /// Every first-column entry proven ≠ 0, with a sign change: every polynomial in the
+    /// enclosure has a root with Re > 0.
+    Unstable,
+    /// Some entry's range contains 0.
+    Unknown,
+}
+
+/// Result of Kharitonov's test on an interval polynomial.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum KharitonovOutcome {
+    /// Every polynomial with coefficients in the intervals is Hurwitz (proven).
+    AllStable,
+    /// A Kharitonov polynomial, itself a member of the family, is proven not Hurwitz.
+    SomeUnstable,
+    /// Neither could be proven (a Routh entry straddles 0, or the leading coefficient does).
+    Unknown,
+}
+
+/// A point of Q where the loop is unstable.
+#[derive(Debug, Clone, Serialize)]
+pub struct Counterexample {
+    /// Box coordinates (one value per uncertain parameter, in the order of
+    /// [`crate::core::config::UncertainBox`]).
+    pub q: Vec<f64>,
+    /// Largest real part of the closed-loop poles at q (eigenvalues); ≥ 0.
+    pub max_real_part: f64,
+    /// True when an interval Routh table of the polynomial at q also proves a root with
+    /// Re > 0 (false for a loop that is marginal within rounding).
+    pub proven: bool,
+}
+
+/// A sub-box of Q in box coordinates, `level` bisections deep, so its volume is 2^−level of
+/// Q's.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct QBox {
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub level: u32,
+}
+
+impl QBox {
+    pub fn volume_fraction(&self) -> f64 {
+        0.5f64.powi(self.level as i32)
+    }
+    pub fn midpoint(&self) -> Vec<f64> {
+        self.lo
+            .iter()
+            .zip(&self.hi)
+            .map(|(a, b)| (0.5 * a + 0.5 * b).clamp(*a, *b))
+            .collect()
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Certificate {
+    pub verdict: Verdict,
+    /// Volume fraction of Q proven stable (exactly 1 when certified).
+    pub certified_fraction: f64,
+    /// Sub-boxes evaluated.
+    pub boxes: usize,
+    /// Sub-boxes proven stable.
+    pub certified_boxes: usize,
+    /// Sub-boxes neither proven nor refuted when the search stopped (empty unless undecided).
+    pub undecided: Vec<QBox>,
+    pub counterexample: Option<Counterexample>,
+    /// Deepest bisection level reached.
+    pub max_level: u32,
+    /// Points checked for a counterexample.
+    pub points_checked: usize,
+    pub elapsed_s: f64,
+}
+
+/// The controller as a state-space system in its own realization, from the gains exactly as
+/// given (no conversion between realizations, which would round them).
+#[derive(Debug, Clone)]
+struct ControllerSs {
+    r: usize,
+    /// r×r, row-major.
+    ac: Vec<f64>,
+    /// Input vector of ε.
+    bc: Vec<f64>,
+    /// u = cc·x_c + fx·x.
+    cc: Vec<f64>,
+    fx: Vec<f64>,
+}
+
+impl ControllerSs {
+    fn new(reference: &ReferenceGenerator, realization: Realization, f: &[f64]) -> Self {
+        let r = reference.order();
+        let mut ac = vec![0.0; r * r];
+        let mut bc = vec![0.0; r];
+        let mut cc = vec![0.0; r];
+        match realization {
+            Realization::Printed => {
+                // Eqs. 3–5: A_c the observer companion of D, b_c = [f_r, …, f_1], c_c = e_r.
+                for i in 0..r {
+                    ac[i * r] = -reference.d[i];
+                    if i + 1 < r {
+                        ac[i * r + i + 1] = 1.0;
+                    }
+                }
+                for j in 0..r {
+                    bc[r - 1 - j] = f[j];
+                }
+                cc[r - 1] = 1.0;
+            }
+            Realization::Augmented => {
+                // As ClosedLoop::new: A_D the controllable companion, input e_r, u = f_e·x_c.
+                let ad = reference.matrix();
+                for i in 0..r {
+                    for j in 0..r {
+                        ac[i * r + j] = ad.get(i, j);
+                    }
+                }
+                bc[r - 1] = 1.0;
+                cc.copy_from_slice(&f[..r]);
+            }
+        }
+        ControllerSs {
+            r,
+            ac,
+            bc,
+            cc,
+            fx: f[r..].to_vec(),
+        }
+    }
+}
+
+/// Polynomials of enclosures, lowest power first.
+type EPoly<T> = Vec<T>;
+
+fn padd<T: Enclosure>(a: &mut EPoly<T>, b: &[T], negate: bool) {
+    if a.len() < b.len() {
+        a.resize(b.len(), T::constant(0.0));
+    }
+    for (x, y) in a.iter_mut().zip(b) {
+        x.accumulate(y, negate);
+    }
+}
+
+fn pmul<T: Enclosure>(a: &[T], b: &[T]) -> EPoly<T> {
+    if a.is_empty() || b.is_empty() {
+        return Vec::new();
+    }
+    let mut out = vec![T::constant(0.0); a.len() + b.len() - 1];
+    for (i, x) in a.iter().enumerate() {
+        if x.is_zero() {
+            continue;
+        }
+        for (j, y) in b.iter().enumerate() {
+            if !y.is_zero() {
+                out[i + j].accumulate_product(x, y, false);
+            }
+        }
+    }
+    out
+}
+
+fn pscale<T: Enclosure>(a: &[T], k: T) -> EPoly<T> {
+    a.iter().map(|x| *x * k).collect()
+}
+
+/// Minors of the polynomial matrix X(s) = s·E − F (n×n, row-major; E = I when not given) by
+/// Laplace expansion.
+///
+/// Why Laplace: every term is a product of one entry per row, and the entries of the first row
+/// expanded appear exactly once in the sum, so a determinant whose uncertainty sits in one row
+/// is enclosed with no overestimation from that row at all; rows are expanded most uncertain
+/// first. Algorithms that reach the determinant through powers of the matrix (Berkowitz,
+/// Faddeev–LeVerrier) produce intermediate terms that cancel, and an enclosure cannot cancel.
+/// A diagonal similarity multiplies every Laplace term by the same factor 1, so balancing
+/// would change nothing here. Sub-determinants are memoized on the set of free columns
+/// (2ⁿ of them), so the cost is O(2ⁿ n²) polynomial operations, not n!.
+struct Minors<'a, T> {
+    e: Option<&'a [T]>,
+    f: &'a [T],
+    n: usize,
+    /// Rows in the order they are expanded.
+    rows: Vec<usize>,
+    memo: Vec<Option<EPoly<T>>>,
+}
+
+impl<'a, T: Enclosure> Minors<'a, T> {
+    /// Expansion over all rows except `skip`, most uncertain first.
+    fn new(e: Option<&'a [T]>, f: &'a [T], n: usize, skip: Option<usize>) -> Self {
+        let unc: Vec<f64> = (0..n)
+            .map(|i| {
+                let row = |m: &'a [T]| m[i * n..(i + 1) * n].iter();
+                row(f)
+                    .chain(e.into_iter().flat_map(row))
+                    .map(|c| {
+                        let r = c.range();
+                        let w = r.width();
+                        if w == 0.0 {
+                            0.0
+                        } else {
+                            w / r.mag().max(f64::MIN_POSITIVE)
+                        }
+                    })
+                    .sum::<f64>()
+            })
+            .collect();
+        let mut rows: Vec<usize> = (0..n).filter(|&i| Some(i) != skip).collect();
+        rows.sort_by(|&x, &y| unc[y].total_cmp(&unc[x]).then(x.cmp(&y)));
+        Minors {
+            e,
+            f,
+            n,
+            rows,
+            memo: vec![None; 1 << n],
+        }
+    }
+
+    /// −1 if sorting `self.rows` ascending takes an odd permutation.
+    fn row_sign(&self) -> f64 {
+        let r = &self.rows;
+        let mut inv = 0;
+        for i in 0..r.len() {
+            for j in i + 1..r.len() {
+                if r[i] > r[j] {
+                    inv += 1;
+                }
+            }
+        }
+        if inv % 2 == 0 { 1.0 } else { -1.0 }
+    }
+
+    /// det of rows `self.rows[k..]` (in that order) × the columns of `mask` (ascending),
+    /// k = rows − |mask|.
+    fn det(&mut self, mask: usize) -> EPoly<T> {
+        if mask == 0 {
+            return vec![T::constant(1.0)];
+        }
+        if let Some(p) = &self.memo[mask] {
+            return p.clone();
+        }
+        let k = self.rows.len() - mask.count_ones() as usize;
+        let row = self.rows[k];
+        let mut out: EPoly<T> = vec![T::constant(0.0)];
+        let mut pos = 0;
+        for c in 0..self.n {
+            if mask >> c & 1 == 0 {
+                continue;
+            }
+            // Entry (row, c) of sE − F: −f_{row,c} + s e_{row,c}.
+            let e0 = -self.f[row * self.n + c];
+            let e1 = match self.e {
+                Some(e) => e[row * self.n + c],
+                None => T::constant(if row == c { 1.0 } else { 0.0 }),
+            };
+            let unit = self.e.is_none() && row == c;
+            if !(e0.is_zero() && e1.is_zero()) {
+                let minor = self.det(mask & !(1 << c));
+                let neg = pos % 2 == 1;
+                if out.len() < minor.len() + 1 {
+                    out.resize(minor.len() + 1, T::constant(0.0));
+                }
+                for (t, m) in minor.iter().enumerate() {
+                    if !e0.is_zero() {
+                        out[t].accumulate_product(&e0, m, neg);
+                    }
+                    if unit {
+                        out[t + 1].accumulate(m, neg);
+                    } else if !e1.is_zero() {
+                        out[t + 1].accumulate_product(&e1, m, neg);
+                    }
+                }
+            }
+            pos += 1;
+        }
+        self.memo[mask] = Some(out.clone());
+        out
+    }
+
+    /// det(sE − F) (requires no skipped row).
+    fn full(&mut self) -> EPoly<T> {
+        let s = self.row_sign();
+        let d = self.det((1 << self.n) - 1);
+        if s < 0.0 {
+            d.into_iter().map(|c| -c).collect()
+        } else {
+            d
+        }
+    }
+
+    /// The cofactors C_{j,i}, i = 0..n, of the skipped row j: (−1)^{i+j} times the minor
+    /// without row j and column i. Then Σ_i v_i C_{j,i} = det(X with row j replaced by v).
+    fn cofactors(&mut self, j: usize) -> Vec<EPoly<T>> {
+        let s = self.row_sign();
+        let full = (1usize << self.n) - 1;
+        (0..self.n)
+            .map(|i| {
+                let m = self.det(full & !(1 << i));
+                let neg = (s < 0.0) != ((i + j) % 2 == 1);
+                if neg {
+                    m.into_iter().map(|c| -c).collect()
+                } else {
+                    m
+                }
+            })
+            .collect()
+    }
+}
+
+/// det(sI − A) of an n×n matrix of enclosures (row-major), highest power first (n + 1
+/// coefficients), by the Laplace expansion of [`Minors`]: additions and multiplications only.
+pub fn char_poly<T: Enclosure>(a: &[T], n: usize) -> Vec<T> {
+    assert_eq!(a.len(), n * n, "char_poly: matrix is not n×n");
+    let mut p = Minors::new(None, a, n, None).full();
+    p.resize(n + 1, T::constant(0.0));
+    p.reverse();
+    p
+}
+
+/// Σ_i v_i C_{j,i}(s) for the cofactors of row j of sE − F.
+fn combine<T: Enclosure>(cof: &[EPoly<T>], v: &[T]) -> EPoly<T> {
+    let mut out: EPoly<T> = vec![T::constant(0.0)];
+    for (c, x) in cof.iter().zip(v) {
+        if !x.is_zero() {
+            padd(&mut out, &pscale(c, *x), false);
+        }
+    }
+    out
+}
+
+/// The closed-loop characteristic polynomial of plant and controller times det E, highest
+/// power first (n + r + 1 coefficients; the leading one is det E, not 1), enclosed over the box
+/// the model was evaluated on:
+///
+/// P(s) = D(s) det X − Σ_j g_j [D(s) Σ_i f_{x,i} C_{j,i} + N_c(s) Σ_i c_i C_{j,i}],
+///
+/// X = sE − F, C_{j,i} its cofactors, D = det(sI − A_c), N_c = c_c adj(sI − A_c) b_c. This is
+/// the determinant lemma on the Schur complement of the loop matrix (as in `LoopPolys`:
+/// D a − D f_x·adj(sI − A) b − N_c c·adj(sI − A) b, the polynomial W*(q) [1; f] of eq. 12),
+/// written for the descriptor form, where det(sE − F − g k) = det X − k·adj(X) g and
+/// k·adj(X)_{:,j} = Σ_i k_i C_{j,i}. Each g_j appears once, and the cofactors of row j do not
+/// involve row j: for the hydraulic plant (g = 4βKq e_4, the uncertainty of the paper's Q all
+/// in the P_L row) only the dependency through β is left, which affine arithmetic keeps to
+/// first order. Multiplying by det E changes no root; its sign is checked through the leading
+/// coefficient.
+fn loop_poly(model: &DescriptorModel, k: &ControllerSs) -> Option<Vec<Affine>> {
+    let n = model.n;
+    let r = k.r;
+    let konst = |v: &[f64]| -> Vec<Affine> { v.iter().map(|&x| Affine::constant(x)).collect() };
+    let e = Some(&model.e[..]);
+    let xdet = Minors::new(e, &model.f, n, None).full();
+    let ac = konst(&k.ac);
+    let dpoly = Minors::new(None, &ac, r, None).full();
+    let cc = konst(&k.cc);
+    let bc = konst(&k.bc);
+    let mut ncpoly: EPoly<Affine> = vec![Affine::constant(0.0)];
+    for j in 0..r {
+        if !bc[j].is_zero() {
+            let cof = Minors::new(None, &ac, r, Some(j)).cofactors(j);
+            padd(&mut ncpoly, &pscale(&combine(&cof, &cc), bc[j]), false);
+        }
+    }
+    let fx = konst(&k.fx);
+    let mut out = pmul(&dpoly, &xdet);
+    for j in 0..n {
+        if model.g[j].is_zero() {
+            continue;
+        }
+        let cof = Minors::new(e, &model.f, n, Some(j)).cofactors(j);
+        let mut inner = pmul(&dpoly, &combine(&cof, &fx));
+        padd(&mut inner, &pmul(&ncpoly, &combine(&cof, &model.c)), false);
+        padd(&mut out, &pscale(&inner, model.g[j]), true);
+    }
+    out.resize(n + r + 1, Affine::constant(0.0));
+    out.reverse();
+    out.iter().all(|c| c.range().is_bounded()).then_some(out)
+}
+
+/// Routh's table on enclosed coefficients (highest power first), the same reduction as
+/// [`crate::core::numerics::poly::is_hurwitz`] with every entry an enclosure. Routh's theorem (with no
+/// zero in the first column, its sign changes count the roots with Re > 0) then holds for
+/// every polynomial of the enclosure at once.
+pub fn routh<T: Enclosure>(a: &[T]) -> RouthOutcome {
+    let n = a.len();
+    if n == 0 || a[0].range().contains_zero() {
+        return RouthOutcome::Unknown;
+    }
+    let mut v = a.to_vec();
+    let lead_positive = v[0].range().is_positive();
+    let mut change = false;
+    let mut len = n;
+    while len > 1 {
+        let p = v[1].range();
+        if p.contains_zero() || !p.is_bounded() {
+            return RouthOutcome::Unknown;
+        }
+        if p.is_positive() != lead_positive {
+            change = true;
+        }
+        let alpha = v[0] / v[1];
+        for i in 0..len - 1 {
+            v[i] = if i % 2 == 1 && i + 2 < len {
+                v[i + 1] - alpha * v[i + 2]
+            } else {
+                v[i + 1]
+            };
+        }
+        len -= 1;
+    }
+    if change {
+        RouthOutcome::Unstable
+    } else {
+        RouthOutcome::Stable
+    }
+}
+
+/// The four Kharitonov polynomials (highest power first) of the interval polynomial `p`
+/// (highest power first). With l_i, u_i the bounds of the coefficient of s^i, the patterns
+/// in i = 0, 1, 2, 3 (repeating) are (l, l, u, u), (u, u, l, l), (l, u, u, l) and
+/// (u, l, l, u). `None` when a bound is infinite.
+pub fn kharitonov_polynomials(p: &[Interval]) -> Option<[Vec<f64>; 4]> {
+    if p.iter().any(|c| !c.is_bounded()) {
+        return None;
+    }
+    let n = p.len();
+    // true: the upper bound.
+    const PATTERNS: [[bool; 4]; 4] = [
+        [false, false, true, true],
+        [true, true, false, false],
+        [false, true, true, false],
+        [true, false, false, true],
+    ];
+    let make = |pat: &[bool; 4]| -> Vec<f64> {
+        (0..n)
+            .map(|k| {
+                let power = n - 1 - k;
+                if pat[power % 4] { p[k].hi() } else { p[k].lo() }
+            })
+            .collect()
+    };
+    Some(PATTERNS.map(|pat| make(&pat)))
+}
+
+/// Kharitonov's theorem with rigorous vertex tests (an interval Routh table on each vertex).
+/// A negative leading coefficient is handled by negating the family (same roots).
+pub fn kharitonov(p: &[Interval]) -> KharitonovOutcome {
+    if p.is_empty() || p[0].contains_zero() {
+        return KharitonovOutcome::Unknown;
+    }
+    let flipped: Vec<Interval>;
+    let p = if p[0].is_negative() {
+        flipped = p.iter().map(|c| -*c).collect();
+        &flipped[..]
+    } else {
+        p
+    };
+    let Some(vertices) = kharitonov_polynomials(p) else {
+        return KharitonovOutcome::Unknown;
+    };
+    let mut all = true;
+    for k in &vertices {
+        let iv: Vec<Interval> = k.iter().map(|&c| Interval::point(c)).collect();
+        match routh(&iv) {
+            RouthOutcome::Stable => {}
+            RouthOutcome::Unstable => return KharitonovOutcome::SomeUnstable,
+            RouthOutcome::Unknown => all = false,
+        }
+    }
+    if all {
+        KharitonovOutcome::AllStable
+    } else {
+        KharitonovOutcome::Unknown
+    }
+}
+
+/// Outcome of one sub-box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BoxOutcome {
+    /// Every q in the box gives a Hurwitz loop (proven).
+    Stable,
+    /// Every q in the box gives an unstable loop (proven by the affine Routh table).
+    Unstable,
+    /// Neither proven.
+    Undecided,
+}
+
+/// A sub-box's outcome, and how strongly its polynomial depends on each parameter there (the
+/// split rule's guide).
+#[derive(Debug, Clone)]
+pub struct BoxEval {
+    pub outcome: BoxOutcome,
+    pub sensitivity: Vec<f64>,
+}
+
+/// Certification of one problem's loop; holds nothing but the problem, so it is cheap.
+pub struct Certifier<'a> {
+    problem: &'a Problem,
+}
+
+/// Gains checked and turned into the controller's state-space form.
+pub struct PreparedGains {
+    ctrl: ControllerSs,
+    gains: Vec<f64>,
+}
+
+impl<'a> Certifier<'a> {
+    /// Fails when the plant has no affine linearization or Q has too many parameters.
+    pub fn new(problem: &'a Problem) -> Result<Self> {
+        let c = Certifier { problem };
+        let d = problem.qbox.dim();
+        if d > MAX_SYMBOLS {
+            return Err(HipsoError::invalid(
+                "uncertainty",
+                format!(
+                    "certification handles at most {MAX_SYMBOLS} uncertain parameters, Q has {d}"
+                ),
+            ));
+        }
+        let (lo, hi) = c.q_bounds();
+        let ok = c
+            .affine_params(&lo, &hi)
+            .and_then(|p| problem.plant.descriptor_affine(&p))
+            .is_some();
+        if !ok {
+            return Err(HipsoError::invalid(
+                "plant.model",
+                format!(
+                    "\"{}\" has no enclosure of its linear model, which certification needs",
+                    problem.plant.name()
+                ),
+            ));
+        }
+        Ok(c)
+    }
+
+    pub fn problem(&self) -> &Problem {
+        self.problem
+    }
+
+    fn q_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        let q = &self.problem.qbox;
+        (
+            q.params.iter().map(|u| u.lo).collect(),
+            q.params.iter().map(|u| u.hi).collect(),
+        )
+    }
+
+    /// The whole of Q as a box.
+    pub fn root_box(&self) -> QBox {
+        let (lo, hi) = self.q_bounds();
+        QBox { lo, hi, level: 0 }
+    }
+
+    /// Check the gains (count, finiteness) and build the controller.
+    pub fn prepare(&self, f: &[f64]) -> Result<PreparedGains> {
+        let n = self.problem.gains_dim();
+        if f.len() != n {
+            return Err(HipsoError::invalid(
+                "gains",
+                format!("expected {n} values (n + r), got {}", f.len()),
+            ));
+        }
+        if let Some(x) = f.iter().find(|x| !x.is_finite()) {
+            return Err(HipsoError::invalid(
+                "gains",
+                format!("must be finite, got {x}"),
+            ));
+        }
+        Ok(PreparedGains {
+            ctrl: ControllerSs::new(&self.problem.reference, self.problem.realization(), f),
+            gains: f.to_vec(),
+        })
+    }
+
+    /// The full parameter vector as affine forms: symbol k for the k-th uncertain parameter on
+    /// [lo_k, hi_k], the configured floats elsewhere.
+    fn affine_params(&self, lo: &[f64], hi: &[f64]) -> Option<Vec<Affine>> {
+        let q = &self.problem.qbox;
+        let mut p: Vec<Affine> = q.nominal.iter().map(|&x| Affine::constant(x)).collect();
+        for (k, u) in q.params.iter().enumerate() {
+            p[u.index] = Affine::symbol(k, lo[k], hi[k])?;
+        }
+        Some(p)
+    }
+
+    /// Enclosures of the closed-loop polynomial's coefficients (highest power first, N + 1 of
+    /// them) over the sub-box [lo, hi] of Q, as affine forms in the box's noise symbols.
+    pub fn coefficients(&self, g: &PreparedGains, lo: &[f64], hi: &[f64]) -> Option<Vec<Affine>> {
+        let p = self.affine_params(lo, hi)?;
+        let model = self.problem.plant.descriptor_affine(&p)?;
+        loop_poly(&model, &g.ctrl)
+    }
+
+    /// The coefficient ranges over [lo, hi].
+    pub fn coefficient_ranges(
+        &self,
+        g: &PreparedGains,
+        lo: &[f64],
+        hi: &[f64],
+    ) -> Option<Vec<Interval>> {
+        Some(
+            self.coefficients(g, lo, hi)?
+                .iter()
+                .map(|c| c.range())
+                .collect(),
+        )
+    }
+
+    /// Proven stable, proven unstable, or undecided, for one sub-box.
+    pub fn evaluate_box(&self, g: &PreparedGains, lo: &[f64], hi: &[f64]) -> BoxEval {
+        let d = lo.len();
+        let Some(c) = self.coefficients(g, lo, hi) else {
+            return BoxEval {
+                outcome: BoxOutcome::Undecided,
+                sensitivity: vec![0.0; d],
+            };
+        };
+        let ranges: Vec<Interval> = c.iter().map(|x| x.range()).collect();
+        let outcome = if kharitonov(&ranges) == KharitonovOutcome::AllStable {
+            BoxOutcome::Stable
+        } else {
+            match routh(&c) {
+                RouthOutcome::Stable => BoxOutcome::Stable,
+                RouthOutcome::Unstable => BoxOutcome::Unstable,
+                RouthOutcome::Unknown => BoxOutcome::Undecided,
+            }
+        };
+        let sensitivity = (0..d)
+            .map(|k| {
+                c.iter()
+                    .zip(&ranges)
+                    .map(|(x, r)| {
+                        let m = r.mag();
+                        if m > 0.0 && m.is_finite() {
+                            x.coefficient(k).mag() / m
+                        } else {
+                            0.0
+                        }
+                    })
+                    .sum()
+            })
+            .collect();
+        BoxEval {
+            outcome,
+            sensitivity,
+        }
+    }
+
+    /// Routh test of the loop at one point q (a degenerate box), in interval arithmetic.
+    pub fn point_routh(&self, g: &PreparedGains, q: &[f64]) -> RouthOutcome {
+        match self.coefficient_ranges(g, q, q) {
+            Some(c) => routh(&c),
+            None => RouthOutcome::Unknown,
+        }
+    }
+
+    /// Largest real part of the closed-loop poles at q, by eigenvalues
+    /// ([`crate::core::model::tracking::ClosedLoop::poles`]).
+    pub fn max_real_part(&self, g: &PreparedGains, q: &[f64]) -> Result<f64> {
+        let p = self.problem.qbox.point(q);
+        let cl = self.problem.closed_loop(&p, &g.gains)?;
+        let m = cl
+            .poles()
+            .iter()
+            .map(|z| z.0)
+            .fold(f64::NEG_INFINITY, f64::max);
+        Ok(if m.is_nan() { f64::INFINITY } else { m })
+    }
+
+    /// A counterexample at q, if the loop is unstable there: the f64 Routh test must fail, the
+    /// interval Routh test must not prove stability, and the eigenvalues must show a pole with
+    /// Re ≥ 0.
+    pub fn check_point(&self, g: &PreparedGains, q: &[f64]) -> Option<Counterexample> {
+        // A cheap f64 screen first (the loop polynomial of eq. 12 and its Routh test): only a
+        // point that fails it is worth the rigorous test and the eigenvalues.
+        let screen = self.problem.polys_at(q).char_poly(&g.gains);
+        if crate::core::numerics::poly::is_hurwitz(&screen) {
+            return None;
+        }
+        let routh = self.point_routh(g, q);
+        if routh == RouthOutcome::Stable {
+            return None;
+        }
+        let m = self.max_real_part(g, q).ok()?;
+        (m >= 0.0).then(|| Counterexample {
+            q: q.to_vec(),
+            max_real_part: m,
+            proven: routh == RouthOutcome::Unstable,
+        })
+    }
+
+    /// Branch and bound over Q (see the module doc).
+    pub fn certify(
+        &self,
+        f: &[f64],
+        settings: &CertifySettings,
+        cancel: Option<&AtomicBool>,
+    ) -> Result<Certificate> {
+        let start = Instant::now();
+        if settings.max_boxes == 0 {
+            return Err(HipsoError::invalid("max_boxes", "must be at least 1"));
+        }
+        let g = self.prepare(f)?;
+        let root = self.root_box();
+        let d = root.lo.len();
+        let widths: Vec<f64> = root.lo.iter().zip(&root.hi).map(|(a, b)| b - a).collect();
+        let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
+        let mut cert = Certificate {
+            verdict: Verdict::Undecided,
+            certified_fraction: 0.0,
+            boxes: 0,
+            certified_boxes: 0,
+            undecided: Vec::new(),
+            counterexample: None,
+            max_level: 0,
+            points_checked: 0,
+            elapsed_s: 0.0,
+        };
+        let done = |mut c: Certificate, verdict: Verdict| {
+            c.verdict = verdict;
+            if verdict == Verdict::Certified {
+                c.certified_fraction = 1.0;
+            }
+            c.certified_fraction = c.certified_fraction.min(1.0);
+            c.elapsed_s = start.elapsed().as_secs_f64();
+            c
+        };
+
+        // The corners of Q first: where a sampled check would look too.
+        if d <= MAX_CORNER_DIM {
+            let corners: Vec<Vec<f64>> = (0..1usize << d)
+                .map(|mask| {
+                    (0..d)
+                        .map(|k| {
+                            if mask >> k & 1 == 1 {
+                                root.hi[k]
+                            } else {
+                                root.lo[k]
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            cert.points_checked += corners.len();
+            let found: Vec<Option<Counterexample>> = corners
+                .par_iter()
+                .map(|q| self.check_point(&g, q))
+                .collect();
+            if let Some(c) = found.into_iter().flatten().next() {
+                cert.counterexample = Some(c);
+                return Ok(done(cert, Verdict::Unstable));
+            }
+        }
+
+        let mut pending = vec![root];
+        while !pending.is_empty() {
+            if cancelled() {
+                return Err(HipsoError::Cancelled);
+            }
+            let take = pending.len().min(settings.max_boxes - cert.boxes);
+            let rest = pending.split_off(take);
+            let results: Vec<(BoxEval, Option<Counterexample>)> = pending
+                .par_iter()
+                .map(|b| {
+                    if cancelled() {
+                        return (
+                            BoxEval {
+                                outcome: BoxOutcome::Undecided,
+                                sensitivity: Vec::new(),
+                            },
+                            None,
+                        );
+                    }
+                    let e = self.evaluate_box(&g, &b.lo, &b.hi);
+                    let cex = match e.outcome {
+                        BoxOutcome::Stable => None,
+                        _ => self.check_point(&g, &b.midpoint()),
+                    };
+                    (e, cex)
+                })
+                .collect();
+            if cancelled() {
+                return Err(HipsoError::Cancelled);
+            }
+            cert.boxes += take;
+            let mut next = Vec::new();
+            for (b, (e, cex)) in pending.into_iter().zip(results) {
+                cert.max_level = cert.max_level.max(b.level);
+                if e.outcome == BoxOutcome::Stable {
+                    cert.certified_boxes += 1;
+                    cert.certified_fraction += b.volume_fraction();
+                    continue;
+                }
+                cert.points_checked += 1;
+                if let Some(c) = cex {
+                    cert.counterexample = Some(c);
+                    return Ok(done(cert, Verdict::Unstable));
+                }
+                match split(&b, &widths, &e.sensitivity) {
+                    Some((l, r)) => {
+                        next.push(l);
+                        next.push(r);
+                    }
+                    None => cert.undecided.push(b),
+                }
+            }
+            cert.undecided.extend(rest);
+            pending = next;
+            if cert.boxes >= settings.max_boxes {
+                cert.undecided.append(&mut pending);
+            }
+        }
+        let verdict = if cert.undecided.is_empty() {
+            Verdict::Certified
+        } else {
+            Verdict::Undecided
+        };
+        Ok(done(cert, verdict))
+    }
+}
+
+/// Bisect along the parameter the box's polynomial is most sensitive to (relative coefficient
+/// change per unit of its noise symbol), falling back to the widest dimension relative to Q.
+/// `None` when no dimension can be split in floating point.
+fn split(b: &QBox, widths: &[f64], sensitivity: &[f64]) -> Option<(QBox, QBox)> {
+    let rel = |k: usize| (b.hi[k] - b.lo[k]) / widths[k];
+    let score = |k: usize| {
+        let s = sensitivity.get(k).copied().unwrap_or(0.0);
+        if s.is_finite() { s } else { 0.0 }
+    };
+    let mut order: Vec<usize> = (0..b.lo.len()).filter(|&k| widths[k] > 0.0).collect();
+    order.sort_by(|&i, &j| {
+        score(j)
+            .total_cmp(&score(i))
+            .then(rel(j).total_cmp(&rel(i)))
+            .then(i.cmp(&j))
+    });
+    for k in order {
+        let m = 0.5 * b.lo[k] + 0.5 * b.hi[k];
+        if m > b.lo[k] && m < b.hi[k] {
+            let mut left = b.clone();
+            let mut right = b.clone();
+            left.hi[k] = m;
+            right.lo[k] = m;
+            left.level += 1;
+            right.level += 1;
+            return Some((left, right));
+        }
+    }
+    None
+}
+
+/// Certify gains `f` (in the configured realization) over the problem's Q.
+pub fn certify(
+    problem: &Problem,
+    f: &[f64],
+    settings: &CertifySettings,
+    cancel: Option<&AtomicBool>,
+) -> Result<Certificate> {
+    Certifier::new(problem)?.certify(f, settings, cancel)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::config::Config;
+
+    const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
+
+    #[test]
+    fn point_polynomial_matches_loop_polys_in_both_realizations() {
+        for realization in [Realization::Printed, Realization::Augmented] {
+            let mut cfg = Config::paper();
+            cfg.controller.realization = realization;
+            let problem = Problem::new(cfg).unwrap();
+            let f = crate::core::model::tracking::convert_gains(
+                &PAPER_GAINS,
+                Realization::Printed,
+                realization,
+                &problem.reference,
+            )
+            .unwrap();
+            let c = Certifier::new(&problem).unwrap();
+            let g = c.prepare(&f).unwrap();
+            for q in problem.grid().iter().step_by(7) {
+                // The enclosure is of det E times the monic polynomial; det E is its leading
+                // coefficient.
+                let iv = c.coefficient_ranges(&g, q, q).unwrap();
+                let det_e = iv[0].mid();
+                let lp = problem.polys_at(q).char_poly(&f);
+                for (a, b) in iv.iter().zip(&lp) {
+                    let b = b * det_e;
+                    let tol = 1e-9 * b.abs().max(det_e);
+                    assert!(
+                        a.lo() - tol <= b && b <= a.hi() + tol,
+                        "{realization:?}: {a:?} vs {b}"
+                    );
+                    assert!(a.width() <= tol, "{a:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn routh_counts_signs() {
+        let pts = |p: &[f64]| p.iter().map(|&x| Interval::point(x)).collect::<Vec<_>>();
+        assert_eq!(routh(&pts(&[1.0, 3.0, 3.0, 1.0])), RouthOutcome::Stable);
+        assert_eq!(routh(&pts(&[1.0, 1.0, -2.0])), RouthOutcome::Unstable);
+        assert_eq!(routh(&pts(&[1.0, 0.0, 1.0])), RouthOutcome::Unknown);
+        assert_eq!(routh(&pts(&[-1.0, -3.0, -3.0, -1.0])), RouthOutcome::Stable);
+    }
+
+    #[test]
+    fn paper_design_is_certified_over_papers_q() {
+        let problem = Problem::new(Config::paper()).unwrap();
+        let cert = certify(&problem, &PAPER_GAINS, &CertifySettings::default(), None).unwrap();
+        assert_eq!(cert.verdict, Verdict::Certified, "{cert:?}");
+        assert_eq!(cert.certified_fraction, 1.0);
+        assert!(cert.undecided.is_empty() && cert.counterexample.is_none());
+    }
+}
