@@ -1,4 +1,4 @@
-//! Speed targets of the certificate (issue 5), on 2 cores: certifying the paper's design over
+//! Speed targets of the certificate, on 2 cores: certifying the paper's design over
 //! the paper's Q under 1 s; when a widened Q makes the certificate fail, the time to the
 //! counterexample (found at a corner of Q, and found only inside Q by branch and bound).
 

@@ -1,5 +1,6 @@
 //! The app's state machine without a window: background jobs arrive over the channel, files
-//! round-trip, and the keyboard and slider paths reach the worker.
+//! round-trip, a parameter made uncertain reaches the draws, and the swarm plane gets its
+//! certified stability map.
 
 use hipso::app::{Execution, HipsoApp, View};
 use hipso::core::config::Config;
@@ -52,13 +53,15 @@ fn design_and_config_files_round_trip() {
     let config = dir.join("c.toml").to_string_lossy().into_owned();
     app.gains[1] = 150.0;
     app.save_design(&design).unwrap();
-    app.config.pso.particles = 7;
+    let mut cfg = app.problem.config.clone();
+    cfg.pso.particles = 7;
+    app.set_config(cfg).unwrap();
     app.save_config(&config).unwrap();
     let mut other = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
     other.load_file(&design).unwrap();
     assert_eq!(other.gains[1], 150.0);
     other.load_file(&config).unwrap();
-    assert_eq!(other.config.pso.particles, 7);
+    assert_eq!(other.problem.config.pso.particles, 7);
     assert!(other.load_file("/nonexistent/x.toml").is_err());
     std::fs::write(dir.join("bad.toml"), "[pso]\nparticles = 0\n").unwrap();
     let err = other
@@ -75,7 +78,7 @@ fn design_and_config_files_round_trip() {
 #[test]
 fn another_parameter_can_be_made_uncertain() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-    let mut cfg = app.config.clone();
+    let mut cfg = app.problem.config.clone();
     cfg.uncertainty.insert("m2".into(), vec![0.16, 0.24]);
     app.set_config(cfg).unwrap();
     assert_eq!(app.q.len(), 5);

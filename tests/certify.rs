@@ -1,4 +1,4 @@
-//! The certificate over the continuous box Q (issue 5): the interval and affine arithmetic
+//! The certificate over the continuous box Q: the interval and affine arithmetic
 //! against exact rational evaluation, Kharitonov against brute force, the verdicts on designs
 //! of known answer, the worst-case search, the stability map and the CLI contract.
 

@@ -12,7 +12,7 @@ use crate::core::analysis::explore::{Plane, RobustnessSnapshot};
 use crate::core::analysis::montecarlo::MonteCarloSettings;
 use crate::core::analysis::sim::{SimSettings, Trajectory};
 use crate::core::config::{Config, Sampling};
-use crate::core::design::modes::Design;
+use crate::core::design::modes::{Design, Mode};
 use crate::core::design::pso::IterationRecord;
 use crate::core::design::regions::RegionContext;
 use crate::core::model::problem::Problem;
@@ -95,7 +95,7 @@ pub struct SwarmState {
     pub heat_version: u64,
     pub heat_ms: f64,
     pub resolution: usize,
-    /// Certified stability map of the same plane (issue 5), refined while it computes.
+    /// Certified stability map of the same plane, refined while it computes.
     pub map: Option<Arc<crate::core::analysis::stability_map::StabilityMap>>,
     pub show_map: bool,
     pub map_key: Option<((usize, usize), usize)>,
@@ -130,7 +130,7 @@ pub struct ComparisonState {
 }
 
 pub struct HipsoApp {
-    pub config: Config,
+    /// The configuration lives in `problem.config`, its one copy.
     pub problem: Arc<Problem>,
     pub view: View,
     /// Gains in the configured realization driving the animation and robustness views.
@@ -173,16 +173,10 @@ struct InFlight {
 
 impl HipsoApp {
     pub fn new(config: Config, execution: Execution) -> crate::core::error::Result<Self> {
-        let problem = Arc::new(Problem::new(config.clone())?);
-        let gains = convert_gains(
-            &PAPER_GAINS,
-            Realization::Printed,
-            problem.realization(),
-            &problem.reference,
-        )
-        .unwrap_or_else(|_| PAPER_GAINS.to_vec());
+        let problem = Arc::new(Problem::new(config)?);
+        let gains = paper_gains_for(&problem).unwrap_or_default();
         let q = problem.qbox.nominal_q();
-        let mc = &config.montecarlo;
+        let mc = problem.config.montecarlo.clone();
         let mut app = HipsoApp {
             view: View::All,
             gains,
@@ -222,7 +216,11 @@ impl HipsoApp {
             robustness: RobustnessState {
                 snapshot: None,
                 draws: 100,
-                variation: 20.0,
+                variation: {
+                    // The middle of the configured variations (20 % of the paper's 5, 20, 100).
+                    let v = &problem.config.compare.variations;
+                    v[v.len() / 2]
+                },
                 signal: 0,
                 pole_zoom: 5.0,
                 version: 0,
@@ -247,7 +245,6 @@ impl HipsoApp {
             execution,
             worker: Worker::default(),
             in_flight: InFlight::default(),
-            config,
             problem,
         };
         app.start_design();
@@ -295,7 +292,7 @@ impl HipsoApp {
     }
 
     pub fn mc_settings(&self) -> MonteCarloSettings {
-        let mut s = MonteCarloSettings::from_config(&self.config);
+        let mut s = MonteCarloSettings::from_config(&self.problem.config);
         s.runs = self.robustness.draws.max(1);
         s.variation = self.robustness.variation;
         s.sampling = Sampling::Percent;
@@ -373,13 +370,13 @@ impl HipsoApp {
         self.submit(job);
     }
 
-    /// The comparison table for the chosen variation (100 draws, the paper's sampling).
+    /// The comparison table for the chosen variation (`[montecarlo]`'s draws and sampling).
     pub fn request_comparison_table(&mut self) {
         if self.comparison.table_running {
             return;
         }
         self.comparison.table_running = self.execution == Execution::Background;
-        let mut settings = MonteCarloSettings::from_config(&self.config);
+        let mut settings = MonteCarloSettings::from_config(&self.problem.config);
         settings.variation = self.comparison.variation;
         let job = Job::CompareTable {
             problem: self.problem.clone(),
@@ -557,12 +554,22 @@ impl HipsoApp {
 
     /// Swap in another configuration (loaded, or with one more uncertain parameter).
     pub fn set_config(&mut self, config: Config) -> crate::core::error::Result<()> {
-        let problem = Arc::new(Problem::new(config.clone())?);
+        let problem = Arc::new(Problem::new(config)?);
         self.q = problem.qbox.nominal_q();
         if self.gains.len() != problem.gains_dim() {
-            self.gains = vec![0.0; problem.gains_dim()];
+            // The gains in use do not fit the new loop: fall back to the paper's where they
+            // fit, and otherwise wait for the design rather than run an arbitrary loop.
+            match paper_gains_for(&problem) {
+                Some(f) => {
+                    self.gains = f;
+                    self.gains_source = "the paper's printed gains".into();
+                }
+                None => {
+                    self.gains.clear();
+                    self.gains_source = "none yet: waiting for the design".into();
+                }
+            }
         }
-        self.config = config;
         self.problem = problem;
         self.regions = None;
         self.start_design();
@@ -570,18 +577,33 @@ impl HipsoApp {
         Ok(())
     }
 
-    /// Use the designed gains (robust mode, else paper mode) in the views.
-    pub fn use_design(&mut self, which: &str) {
-        let d = if which == "robust" {
-            self.robust.clone()
-        } else {
-            self.paper.clone()
+    /// Use the designed gains of one mode in the views.
+    pub fn use_design(&mut self, mode: Mode) {
+        let d = match mode {
+            Mode::Robust => self.robust.clone(),
+            Mode::Paper => self.paper.clone(),
         };
         if let Some(d) = d {
             self.gains = d.gains.clone();
-            self.gains_source = format!("the {which}-mode design");
+            self.gains_source = format!("the {}-mode design", mode.as_str());
             self.request_robustness();
             self.request_animation();
+        }
+    }
+
+    /// Use the paper's printed gains (Section 5), where the loop has their size.
+    pub fn use_paper_gains(&mut self) {
+        if let Some(f) = paper_gains_for(&self.problem) {
+            self.gains = f;
+            self.gains_source = "the paper's printed gains".into();
+            self.request_robustness();
+            self.request_animation();
+        } else {
+            self.messages.push(format!(
+                "the paper's gains have {} entries; this loop needs {}",
+                PAPER_GAINS.len(),
+                self.problem.gains_dim()
+            ));
         }
     }
 
@@ -614,7 +636,8 @@ impl HipsoApp {
     }
 
     pub fn save_config(&self, path: &str) -> Result<(), String> {
-        std::fs::write(path, self.config.to_toml()).map_err(|e| format!("cannot write {path}: {e}"))
+        std::fs::write(path, self.problem.config.to_toml())
+            .map_err(|e| format!("cannot write {path}: {e}"))
     }
 
     /// The gains in use as a small TOML file that [`HipsoApp::load_file`] reads back.
@@ -639,13 +662,9 @@ impl HipsoApp {
                 &self.problem.reference,
             )
             .map_err(|e| e.to_string())?;
-            if f.len() != self.problem.gains_dim() {
-                return Err(format!(
-                    "{path}: {} gains, this configuration needs {}",
-                    f.len(),
-                    self.problem.gains_dim()
-                ));
-            }
+            self.problem
+                .check_gains(&f)
+                .map_err(|e| format!("{path}: {e}"))?;
             self.gains = f;
             self.gains_source = format!("{path} ({})", d.source);
             self.request_robustness();
@@ -684,4 +703,18 @@ impl HipsoApp {
         }
         std::fs::write(path, out).map_err(|e| format!("cannot write {path}: {e}"))
     }
+}
+
+/// The paper's printed gains in the problem's realization, when the loop has their size.
+fn paper_gains_for(problem: &Problem) -> Option<Vec<f64>> {
+    if problem.gains_dim() != PAPER_GAINS.len() {
+        return None;
+    }
+    convert_gains(
+        &PAPER_GAINS,
+        Realization::Printed,
+        problem.realization(),
+        &problem.reference,
+    )
+    .ok()
 }

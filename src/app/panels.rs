@@ -5,6 +5,7 @@ use super::HipsoApp;
 use crate::core::analysis::explore::Plane;
 use crate::render::scene::Rgba;
 use crate::render::{Heatmap, Prim, Scene};
+use glam::Vec2;
 
 pub const BG: Rgba = [0.10, 0.10, 0.12, 1.0];
 pub const GRID: Rgba = [0.25, 0.25, 0.28, 1.0];
@@ -127,8 +128,11 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
         s.push(Prim::segment([x, -0.02], [x, -0.06], 1.0, GRID));
     }
     // Ghosts: the Monte Carlo draws' pendulums at the same time, on our cart.
-    let pivot = [cx, 0.12];
+    let pivot = Vec2::new(cx, 0.12);
     let rod = 0.6f32;
+    // The rod's direction at angle φ from upright: φ > 0 leans to −x (the cart accelerating
+    // right tips it back).
+    let rod_tip = |phi: f32| pivot + rod * Vec2::new(-phi.sin(), phi.cos());
     if a.ghosts
         && let Some(snap) = &app.robustness.snapshot
     {
@@ -136,9 +140,13 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
             if let Some(t) = &run.trajectory
                 && let Some(v) = t.signal("phi")
             {
-                let g = sample(&t.t, v, a.time) as f32;
-                let tip = [pivot[0] - rod * g.sin(), pivot[1] + rod * g.cos()];
-                s.push(Prim::segment(pivot, tip, 2.0, [0.6, 0.7, 0.9, 0.10]));
+                let tip = rod_tip(sample(&t.t, v, a.time) as f32);
+                s.push(Prim::segment(
+                    pivot.to_array(),
+                    tip.to_array(),
+                    2.0,
+                    [0.6, 0.7, 0.9, 0.10],
+                ));
             }
         }
     }
@@ -186,12 +194,11 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
     ));
     s.push(Prim::disc([cx - 0.09, 0.015], 5.0, FG));
     s.push(Prim::disc([cx + 0.09, 0.015], 5.0, FG));
-    // Pendulum: φ > 0 leans to −x (the cart accelerating right tips it back).
-    let p = phi as f32;
-    let tip = [pivot[0] - rod * p.sin(), pivot[1] + rod * p.cos()];
-    s.push(Prim::segment(pivot, tip, 5.0, ACCENT));
+    // Pendulum.
+    let tip = rod_tip(phi as f32).to_array();
+    s.push(Prim::segment(pivot.to_array(), tip, 5.0, ACCENT));
     s.push(Prim::disc(tip, 9.0, ACCENT));
-    s.push(Prim::disc(pivot, 4.0, FG));
+    s.push(Prim::disc(pivot.to_array(), 4.0, FG));
     // Pressure gauge at the right edge: −P..+P with the current level.
     let gx = view[1] - 0.08;
     let (g0, g1) = (0.05f32, 0.45f32);

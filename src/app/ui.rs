@@ -3,6 +3,7 @@
 
 use super::panels::{self, animation_scene, poles_scene, swarm_scene, traces_scene};
 use super::{HipsoApp, View};
+use crate::core::design::modes::Mode;
 use crate::render::Scene;
 use crate::render::bridge::panel_shape;
 use egui::{Color32, RichText, Ui};
@@ -259,7 +260,7 @@ fn controls(app: &mut HipsoApp, ui: &mut Ui) {
                 });
             if ui.button("make uncertain ±20 %").clicked() {
                 let name = certain[app.add_param];
-                let mut cfg = app.config.clone();
+                let mut cfg = app.problem.config.clone();
                 if let Some(i) = app.problem.plant.parameter_index(name) {
                     let nom = app.problem.qbox.nominal[i];
                     cfg.uncertainty
@@ -290,13 +291,13 @@ fn controls(app: &mut HipsoApp, ui: &mut Ui) {
             .add_enabled(app.robust.is_some(), egui::Button::new("use robust"))
             .clicked()
         {
-            app.use_design("robust");
+            app.use_design(Mode::Robust);
         }
         if ui
             .add_enabled(app.paper.is_some(), egui::Button::new("use paper"))
             .clicked()
         {
-            app.use_design("paper");
+            app.use_design(Mode::Paper);
         }
     });
     let ms = |d: &crate::core::design::modes::Design| {
@@ -705,13 +706,17 @@ fn comparison_view(app: &mut HipsoApp, ui: &mut Ui) {
     );
     ui.horizontal_wrapped(|ui| {
         ui.label("table at variation:");
-        for v in [5.0, 20.0, 100.0] {
+        let variations = app.problem.config.compare.variations.clone();
+        for v in variations {
             ui.selectable_value(&mut app.comparison.variation, v, format!("{v} %"));
         }
         let label = if app.comparison.table_running {
-            "computing…"
+            "computing…".to_string()
         } else {
-            "compute table (100 draws)"
+            format!(
+                "compute table ({} draws)",
+                app.problem.config.montecarlo.runs
+            )
         };
         if ui
             .add_enabled(!app.comparison.table_running, egui::Button::new(label))

@@ -53,7 +53,7 @@ pub enum Job {
         settings: SimSettings,
         version: u64,
     },
-    /// The certified stability map of a plane of the box, coarse to fine (issue 5's overlay).
+    /// The certified stability map of a plane of the box, coarse to fine.
     StabilityMap {
         problem: Arc<Problem>,
         spec: MapSpec,

@@ -2,7 +2,7 @@
 
 use super::output::{certificate_json, fmt_gains, fmt_q, named, num, nums, print_json};
 use super::{CliResult, Common, load_config, progress_bar};
-use crate::core::config::BoundsSpec;
+use crate::core::config::{BoundsSpec, NamedBounds};
 use crate::core::design::modes::{Hooks, Mode, design};
 use crate::core::model::problem::Problem;
 use crate::core::verify::certify::{CertifySettings, DEFAULT_MAX_BOXES, Verdict};
@@ -34,8 +34,8 @@ pub struct DesignArgs {
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub iterations: Option<u64>,
     /// PSO bounds: paper-modified, paper, algorithm1 or modified.
-    #[arg(long)]
-    pub bounds: Option<String>,
+    #[arg(long, value_parser = parse_bounds)]
+    pub bounds: Option<NamedBounds>,
     /// Certify the design over the whole of Q before reporting it; a candidate that fails is
     /// passed over for the next best, and the report says so.
     #[arg(long)]
@@ -63,10 +63,20 @@ impl Default for DesignArgs {
     }
 }
 
+fn parse_bounds(s: &str) -> Result<NamedBounds, String> {
+    NamedBounds::ALL
+        .into_iter()
+        .find(|b| b.as_str() == s)
+        .ok_or_else(|| {
+            let names: Vec<&str> = NamedBounds::ALL.iter().map(|b| b.as_str()).collect();
+            format!("'{s}' is not one of {}", names.join(", "))
+        })
+}
+
 pub fn run(args: &DesignArgs) -> CliResult<()> {
     let mut cfg = load_config(&args.common.config)?;
     if let Some(s) = args.seed {
-        cfg.pso.seed = s;
+        cfg.seed = s;
     }
     if let Some(p) = args.particles {
         cfg.pso.particles = p as usize;
@@ -75,7 +85,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         cfg.pso.iterations = i as usize;
     }
     if let Some(b) = &args.bounds {
-        cfg.design.bounds = BoundsSpec::Named(b.clone());
+        cfg.design.bounds = BoundsSpec::Named(*b);
     }
     let problem = Problem::new(cfg)?;
     let mode = match args.mode {
@@ -142,7 +152,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
                 "particles": problem.config.pso.particles,
                 "iterations": problem.config.pso.iterations,
                 "w": problem.config.pso.w, "c1": problem.config.pso.c1, "c2": problem.config.pso.c2,
-                "seed": problem.config.pso.seed,
+                "seed": problem.config.seed,
             },
         }));
     }
@@ -158,7 +168,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         problem.config.pso.w,
         problem.config.pso.c1,
         problem.config.pso.c2,
-        problem.config.pso.seed
+        problem.config.seed
     );
     println!("  stability box (eps):");
     for (i, b) in d.bounds.iter().enumerate() {

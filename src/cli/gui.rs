@@ -57,7 +57,7 @@ pub struct RenderArgs {
 pub fn run_render(args: &RenderArgs) -> CliResult<()> {
     let mut cfg = load_config(&args.config)?;
     if let Some(s) = args.seed {
-        cfg.pso.seed = s;
+        cfg.seed = s;
     }
     let report = crate::app::headless::render_to_dir(
         cfg,

@@ -231,13 +231,10 @@ pub fn gains_or_paper(problem: &Problem, gains: &Option<Gains>) -> CliResult<Vec
             )?
         }
     };
-    if f.len() != n {
-        return Err(HipsoError::invalid(
-            "--gains",
-            format!("expected {n} values (n + r), got {}", f.len()),
-        )
-        .into());
-    }
+    problem.check_gains(&f).map_err(|e| match e {
+        HipsoError::Invalid { reason, .. } => HipsoError::invalid("--gains", reason),
+        e => e,
+    })?;
     Ok(f)
 }
 

@@ -97,8 +97,5 @@ pub fn run(args: &RegionsArgs) -> CliResult<()> {
 }
 
 fn bounds_name(problem: &Problem) -> String {
-    match &problem.config.design.bounds {
-        crate::core::config::BoundsSpec::Named(s) => s.clone(),
-        crate::core::config::BoundsSpec::Explicit(_) => "explicit".into(),
-    }
+    problem.config.design.bounds.as_str().to_string()
 }

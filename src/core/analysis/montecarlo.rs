@@ -74,7 +74,7 @@ impl MonteCarloSettings {
             settling_band: mc.settling_band,
             initial_angle_deg: mc.initial_angle_deg,
             nonlinear: mc.nonlinear,
-            seed: config.pso.seed,
+            seed: config.seed,
             keep_trajectories: false,
         }
     }

@@ -23,6 +23,7 @@ use crate::core::design::pso::{PsoSettings, minimize};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::{Problem, rng, stream};
 use crate::core::model::tracking::ClosedLoop;
+use crate::core::numerics::linalg::spectral_abscissa;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -61,7 +62,7 @@ impl WorstCaseSettings {
         WorstCaseSettings {
             particles: 30,
             iterations: 60,
-            seed: problem.config.pso.seed,
+            seed: problem.config.seed,
             polish_evaluations: 2000,
         }
     }
@@ -99,12 +100,7 @@ impl Evaluator<'_> {
     fn max_real_part(&self, q: &[f64]) -> f64 {
         let model = self.problem.plant.linearize(&self.problem.qbox.point(q));
         let cl = ClosedLoop::new(&model, &self.problem.reference, &self.gains_augmented);
-        let m = cl
-            .poles()
-            .iter()
-            .map(|z| z.0)
-            .fold(f64::NEG_INFINITY, f64::max);
-        if m.is_nan() { f64::INFINITY } else { m }
+        spectral_abscissa(&cl.poles())
     }
 
     fn value(&self, q: &[f64]) -> f64 {
@@ -125,16 +121,7 @@ pub fn worst_case(
     cancel: Option<&AtomicBool>,
 ) -> Result<WorstCase> {
     let start = Instant::now();
-    if f.len() != problem.gains_dim() {
-        return Err(HipsoError::invalid(
-            "gains",
-            format!(
-                "expected {} values (n + r), got {}",
-                problem.gains_dim(),
-                f.len()
-            ),
-        ));
-    }
+    problem.check_gains(f)?;
     if problem.qbox.dim() == 0 {
         return Err(HipsoError::invalid(
             "uncertainty",
@@ -153,7 +140,7 @@ pub fn worst_case(
     let mut sampled = problem.grid();
     sampled.extend(problem.random_points(
         problem.config.design.samples,
-        problem.config.pso.seed,
+        problem.config.seed,
         stream::Q_SAMPLES,
     ));
     let values: Vec<f64> = sampled.par_iter().map(|q| ev.value(q)).collect();
@@ -169,7 +156,6 @@ pub fn worst_case(
         w: 0.7298,
         c1: 1.49618,
         c2: 1.49618,
-        seed: settings.seed,
         velocity_clamp: 0.5,
         bound_handling: BoundHandling::Absorb,
     };

@@ -16,6 +16,9 @@ pub const DEFAULT_TOML: &str = include_str!("../../../assets/paper.toml");
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
+    /// The seed of every random draw; each use has its own stream
+    /// ([`crate::core::model::problem::stream`]).
+    pub seed: u64,
     pub plant: BTreeMap<String, toml::Value>,
     pub nominal: BTreeMap<String, f64>,
     pub uncertainty: BTreeMap<String, Vec<f64>>,
@@ -78,22 +81,75 @@ pub struct PsoSection {
     pub w: f64,
     pub c1: f64,
     pub c2: f64,
-    pub seed: u64,
     pub velocity_clamp: f64,
     pub bound_handling: BoundHandling,
 }
 
+/// A PSO box of the design known by name (`design.bounds`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NamedBounds {
+    /// Algorithm 1's intervals, computed here.
+    Algorithm1,
+    /// Section 4.4's recipe (a random ε1 in I1, the rest recomputed), computed here.
+    Modified,
+    /// The box printed in Section 4.3.
+    Paper,
+    /// The box printed in Section 4.4, where the paper's design lies.
+    PaperModified,
+}
+
+impl NamedBounds {
+    pub const ALL: [NamedBounds; 4] = [
+        NamedBounds::Algorithm1,
+        NamedBounds::Modified,
+        NamedBounds::Paper,
+        NamedBounds::PaperModified,
+    ];
+
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            NamedBounds::Algorithm1 => "algorithm1",
+            NamedBounds::Modified => "modified",
+            NamedBounds::Paper => "paper",
+            NamedBounds::PaperModified => "paper-modified",
+        }
+    }
+}
+
+/// `design.bounds`: a named box or an explicit `[[lo, hi], ...]`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(untagged)]
 pub enum BoundsSpec {
-    Named(String),
+    Named(NamedBounds),
     Explicit(Vec<Vec<f64>>),
 }
 
+impl BoundsSpec {
+    /// The name, or "explicit".
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            BoundsSpec::Named(n) => n.as_str(),
+            BoundsSpec::Explicit(_) => "explicit",
+        }
+    }
+}
+
+/// A transform T of Algorithm 1 known by name (`design.transform`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NamedTransform {
+    /// Section 4.2's T for the hydraulic pendulum with r = 2.
+    Paper,
+    /// T = I: the search runs on the gains' own coordinates.
+    Identity,
+}
+
+/// `design.transform`: a named T or an explicit square matrix.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(untagged)]
 pub enum TransformSpec {
-    Named(String),
+    Named(NamedTransform),
     Matrix(Vec<Vec<f64>>),
 }
 
@@ -234,16 +290,7 @@ impl Config {
             return Err(HipsoError::invalid("design.pick", "must lie in (0, 1)"));
         }
         match &d.bounds {
-            BoundsSpec::Named(s)
-                if ["algorithm1", "modified", "paper", "paper-modified"].contains(&s.as_str()) => {}
-            BoundsSpec::Named(s) => {
-                return Err(HipsoError::invalid(
-                    "design.bounds",
-                    format!(
-                        "unknown \"{s}\" (use \"algorithm1\", \"modified\", \"paper\", \"paper-modified\" or [[lo, hi], ...])"
-                    ),
-                ));
-            }
+            BoundsSpec::Named(_) => {}
             BoundsSpec::Explicit(b) => {
                 for (i, iv) in b.iter().enumerate() {
                     let field = format!("design.bounds[{i}]");
@@ -261,13 +308,7 @@ impl Config {
             }
         }
         match &d.transform {
-            TransformSpec::Named(s) if s == "paper" || s == "identity" => {}
-            TransformSpec::Named(s) => {
-                return Err(HipsoError::invalid(
-                    "design.transform",
-                    format!("unknown \"{s}\" (use \"paper\", \"identity\" or a matrix)"),
-                ));
-            }
+            TransformSpec::Named(_) => {}
             TransformSpec::Matrix(m) => {
                 let size = m.len();
                 if m.iter().any(|row| row.len() != size) {

@@ -231,7 +231,7 @@ impl Problem {
         let mut qs = self.grid();
         qs.extend(self.random_points(
             self.config.design.samples,
-            self.config.pso.seed,
+            self.config.seed,
             stream::Q_SAMPLES,
         ));
         self.cases(qs)

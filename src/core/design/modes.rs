@@ -22,6 +22,7 @@ use crate::core::design::regions::{RegionContext, Regions, design_bounds};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::{Problem, rng, stream};
 use crate::core::model::tracking::Realization;
+use crate::core::numerics::linalg::spectral_abscissa;
 use crate::core::verify::certify::{Certificate, Certifier, CertifySettings, Verdict};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -33,6 +34,15 @@ use std::time::Instant;
 pub enum Mode {
     Paper,
     Robust,
+}
+
+impl Mode {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Mode::Paper => "paper",
+            Mode::Robust => "robust",
+        }
+    }
 }
 
 /// Optional hooks: progress (done, total), cancellation, an observer of the PSO
@@ -136,12 +146,7 @@ pub fn verify(problem: &Problem, f: &[f64], cases: &CaseSet) -> Result<Verificat
         .map(|(i, q)| {
             let model = problem.plant.linearize(&problem.qbox.point(q));
             let cl = crate::core::model::tracking::ClosedLoop::new(&model, &problem.reference, &fa);
-            let m = cl
-                .poles()
-                .iter()
-                .map(|p| p.0)
-                .fold(f64::NEG_INFINITY, f64::max);
-            (if m.is_nan() { f64::INFINITY } else { m }, i)
+            (spectral_abscissa(&cl.poles()), i)
         })
         .collect();
     let (max_re, idx) = worst
@@ -198,7 +203,7 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
     let ctx = RegionContext::new(problem, &checks)?;
     let (bounds, regions) = design_bounds(problem, &ctx)?;
     let settings = problem.config.pso.clone();
-    let seed = settings.seed;
+    let seed = problem.config.seed;
     let grid = CaseSet {
         qs: checks.qs[..grid_len].to_vec(),
         costs: checks.costs[..grid_len].to_vec(),
@@ -245,7 +250,8 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
             inner.extend(rest?);
             let case_best_costs: Vec<f64> = inner.iter().map(|r| r.best_cost).collect();
             let mut evaluations: usize = inner.iter().map(|r| r.evaluations).sum();
-            // 81×81 cross-evaluation: each case's best gains averaged over every case.
+            // The grid × grid cross-evaluation (81×81 on the paper's grid): each case's best
+            // gains averaged over every case.
             let candidate_mean_costs: Vec<f64> = inner
                 .par_iter()
                 .map(|r| gains_of(&r.best).map_or(f64::INFINITY, |f| grid.mean_ise(&f)))
@@ -267,9 +273,10 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                 .filter(|&i| gains_of(&inner[i].best).is_some_and(|f| checks.all_stable(&f)))
                 .collect();
             if passing.is_empty() {
-                return Err(HipsoError::NotStabilisable(
-                    "no candidate of the 81 inner runs is stable on the grid and the random samples".into(),
-                ));
+                return Err(HipsoError::NotStabilisable(format!(
+                    "no candidate of the {grid_len} inner runs is stable on the grid and the {} random samples",
+                    checks.len() - grid_len
+                )));
             }
             let chosen = match &certify {
                 None => passing[0],

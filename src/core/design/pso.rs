@@ -1,7 +1,7 @@
 //! Particle Swarm Optimization (Algorithm 2), hand-written: it is small, and the design needs
 //! exact control over seeding, bounds and the streaming of every iteration.
 //!
-//! Variant, named as the brief asks:
+//! Variant:
 //! - **Synchronous** global-best PSO: the whole swarm is evaluated (in parallel, with rayon),
 //!   then personal and global bests are updated, so results do not depend on thread count.
 //! - v ← w v + c1 r1 (p − x) + c2 r2 (g − x), with r1, r2 drawn per particle and dimension.

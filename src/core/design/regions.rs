@@ -12,7 +12,7 @@
 //! The box is *not* a guarantee: each interval was found with the other ε held at one value.
 //! [`stable_fraction`] measures how much of it is robustly stable.
 
-use crate::core::config::{Augmentation, BoundsSpec, TransformSpec};
+use crate::core::config::{Augmentation, BoundsSpec, NamedBounds, NamedTransform, TransformSpec};
 use crate::core::design::cost::CaseSet;
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::idx;
@@ -63,8 +63,8 @@ impl Transform {
     pub fn from_problem(problem: &Problem) -> Result<Self> {
         let size = problem.gains_dim() + 1;
         match &problem.config.design.transform {
-            TransformSpec::Named(s) if s == "identity" => Ok(Self::identity(size)),
-            TransformSpec::Named(_) => {
+            TransformSpec::Named(NamedTransform::Identity) => Ok(Self::identity(size)),
+            TransformSpec::Named(NamedTransform::Paper) => {
                 if problem.plant.name() != "hydraulic-pendulum" || size != 7 {
                     return Err(HipsoError::invalid(
                         "design.transform",
@@ -74,6 +74,16 @@ impl Transform {
                 Ok(Self::paper(&problem.qbox.nominal))
             }
             TransformSpec::Matrix(m) => {
+                if m.len() != size {
+                    return Err(HipsoError::invalid(
+                        "design.transform",
+                        format!(
+                            "must be {size}x{size} (n + r + 1), got {}x{}",
+                            m.len(),
+                            m.len()
+                        ),
+                    ));
+                }
                 let t: Vec<f64> = m.iter().flatten().copied().collect();
                 let tr = Transform { size, t };
                 if tr.t[0] != 1.0 || (1..size).any(|j| tr.t[j] != 0.0) {
@@ -434,17 +444,18 @@ pub fn design_bounds(
             }
             Ok((b.iter().map(|iv| [iv[0], iv[1]]).collect(), None))
         }
-        BoundsSpec::Named(name) if name == "paper" || name == "paper-modified" => {
+        BoundsSpec::Named(name @ (NamedBounds::Paper | NamedBounds::PaperModified)) => {
             if ctx.aug.dim() != 5 {
                 return Err(HipsoError::invalid(
                     "design.bounds",
                     format!(
-                        "\"{name}\" is the paper's 5-interval box; this structure has {}",
+                        "\"{}\" is the paper's 5-interval box; this structure has {}",
+                        name.as_str(),
                         ctx.aug.dim()
                     ),
                 ));
             }
-            let b = if name == "paper" {
+            let b = if *name == NamedBounds::Paper {
                 PAPER_BOX
             } else {
                 PAPER_MODIFIED_BOX
@@ -453,13 +464,13 @@ pub fn design_bounds(
         }
         BoundsSpec::Named(name) => {
             let base = ctx.algorithm1(d.pick, None)?;
-            if name == "algorithm1" {
+            if *name == NamedBounds::Algorithm1 {
                 return Ok((base.bounds(), Some(base)));
             }
             // Section 4.4: a random first particle in I_1, then the remaining regions
             // recalculated from it.
             let i1 = &base.intervals[0];
-            let mut r = rng(problem.config.pso.seed, stream::MODIFIED_BOUNDS, 0);
+            let mut r = rng(problem.config.seed, stream::MODIFIED_BOUNDS, 0);
             let e1 = i1.lo + (i1.hi - i1.lo) * r.random::<f64>();
             let modified = ctx.algorithm1(d.pick, Some(e1))?;
             Ok((modified.bounds(), Some(modified)))
@@ -478,7 +489,7 @@ pub fn stable_fraction(
     if samples == 0 {
         return f64::NAN;
     }
-    let mut r = rng(problem.config.pso.seed, stream::BOX_SAMPLES, 0);
+    let mut r = rng(problem.config.seed, stream::BOX_SAMPLES, 0);
     let points: Vec<Vec<f64>> = (0..samples)
         .map(|_| {
             bounds

@@ -118,6 +118,24 @@ impl Problem {
         }
     }
 
+    /// Error unless `f` has one finite gain per controller parameter (n + r).
+    pub fn check_gains(&self, f: &[f64]) -> Result<()> {
+        let n = self.gains_dim();
+        if f.len() != n {
+            return Err(HipsoError::invalid(
+                "gains",
+                format!("expected {n} values (n + r), got {}", f.len()),
+            ));
+        }
+        if let Some(x) = f.iter().find(|x| !x.is_finite()) {
+            return Err(HipsoError::invalid(
+                "gains",
+                format!("must be finite, got {x}"),
+            ));
+        }
+        Ok(())
+    }
+
     /// Gains in the augmented realization.
     pub fn to_augmented(&self, f: &[f64]) -> Result<Vec<f64>> {
         convert_gains(

@@ -234,6 +234,19 @@ pub fn expm_balanced(a: &SmallMat, t: f64) -> Option<SmallMat> {
 }
 
 /// Eigenvalues as (re, im) pairs, sorted by real part then imaginary part (deterministic).
+/// The largest real part of `eigenvalues` (the spectral abscissa): +∞ when any is NaN, so a
+/// loop whose poles could not be computed never passes for stable; −∞ for none.
+pub fn spectral_abscissa(eigenvalues: &[(f64, f64)]) -> f64 {
+    let mut m = f64::NEG_INFINITY;
+    for &(re, _) in eigenvalues {
+        if re.is_nan() {
+            return f64::INFINITY;
+        }
+        m = m.max(re);
+    }
+    m
+}
+
 pub fn eigenvalues(m: &DMatrix<f64>) -> Vec<(f64, f64)> {
     let mut s = SmallMat::zeros(m.nrows().min(MAX_DIM));
     let balanced = if m.nrows() <= MAX_DIM {

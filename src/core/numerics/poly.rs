@@ -1,7 +1,7 @@
 //! Real polynomials as coefficient slices, highest power first (`p[0] s^n + … + p[n]`), the
 //! same order as the rows of the paper's W*(q) (eq. 12).
 //!
-//! Hand-written, as the brief asks: the Routh–Hurwitz test and Åström's table for the integral
+//! Hand-written: the Routh–Hurwitz test and Åström's table for the integral
 //! of a squared rational signal have no well-kept crate. Both run on one table, so a cost
 //! evaluation checks stability and integrates in the same O(n²) pass.
 

@@ -22,6 +22,7 @@
 //! All inputs should already be scaled to order one (see [`super::Scaling`]).
 
 use crate::core::error::{HipsoError, Result};
+use crate::core::numerics::linalg::spectral_abscissa;
 use nalgebra::DMatrix;
 
 fn numerical(stage: &str, reason: impl Into<String>) -> HipsoError {
@@ -32,10 +33,12 @@ fn numerical(stage: &str, reason: impl Into<String>) -> HipsoError {
 }
 
 fn max_real_part(m: &DMatrix<f64>) -> f64 {
-    m.complex_eigenvalues()
+    let eigs: Vec<(f64, f64)> = m
+        .complex_eigenvalues()
         .iter()
-        .map(|z| z.re)
-        .fold(f64::NEG_INFINITY, f64::max)
+        .map(|z| (z.re, z.im))
+        .collect();
+    spectral_abscissa(&eigs)
 }
 
 /// v < 0 (false for NaN).

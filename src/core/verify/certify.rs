@@ -62,6 +62,7 @@ use crate::core::model::plant::DescriptorModel;
 use crate::core::model::problem::Problem;
 use crate::core::model::tracking::{Realization, ReferenceGenerator};
 use crate::core::numerics::interval::{Affine, Enclosure, Interval, MAX_SYMBOLS};
+use crate::core::numerics::linalg::spectral_abscissa;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -667,19 +668,7 @@ impl<'a> Certifier<'a> {
 
     /// Check the gains (count, finiteness) and build the controller.
     pub fn prepare(&self, f: &[f64]) -> Result<PreparedGains> {
-        let n = self.problem.gains_dim();
-        if f.len() != n {
-            return Err(HipsoError::invalid(
-                "gains",
-                format!("expected {n} values (n + r), got {}", f.len()),
-            ));
-        }
-        if let Some(x) = f.iter().find(|x| !x.is_finite()) {
-            return Err(HipsoError::invalid(
-                "gains",
-                format!("must be finite, got {x}"),
-            ));
-        }
+        self.problem.check_gains(f)?;
         Ok(PreparedGains {
             ctrl: ControllerSs::new(&self.problem.reference, self.problem.realization(), f),
             gains: f.to_vec(),
@@ -773,12 +762,7 @@ impl<'a> Certifier<'a> {
     pub fn max_real_part(&self, g: &PreparedGains, q: &[f64]) -> Result<f64> {
         let p = self.problem.qbox.point(q);
         let cl = self.problem.closed_loop(&p, &g.gains)?;
-        let m = cl
-            .poles()
-            .iter()
-            .map(|z| z.0)
-            .fold(f64::NEG_INFINITY, f64::max);
-        Ok(if m.is_nan() { f64::INFINITY } else { m })
+        Ok(spectral_abscissa(&cl.poles()))
     }
 
     /// A counterexample at q, if the loop is unstable there: the f64 Routh test must fail, the
