@@ -70,7 +70,7 @@ fn realizations_give_the_same_loop() {
         &p.reference,
     )
     .unwrap();
-    // NOTES.md: f_aug = [d1 f1 − d2 f2, f1, f3..f6].
+    // docs/conventions.md: f_aug = [d1 f1 − d2 f2, f1, f3..f6].
     assert!((aug[0] - (2.0 * 0.0 - 1.0 * 192.023)).abs() < 1e-12);
     assert!((aug[1] - 0.0).abs() < 1e-12);
     let back = convert_gains(

@@ -298,7 +298,7 @@ impl Default for Worker {
 }
 
 impl Worker {
-    /// Called after each reply is sent (the window passes `request_repaint`).
+    /// Called after each reply is sent (the window passes winit's `request_redraw`).
     pub fn set_waker(&self, w: Waker) {
         if let Ok(mut g) = self.waker.lock() {
             *g = Some(w);

@@ -2,7 +2,7 @@
 //! certified stable over all of Q, proven unstable somewhere in Q, or undecided.
 //!
 //! Why: the paper's stability box (Algorithm 1, Section 4.2) is a product of intervals found
-//! one parameter at a time, and NOTES.md shows that much of it is unstable somewhere in Q. A
+//! one parameter at a time, and `hipso regions` measures that much of it is unstable somewhere in Q. A
 //! map of the true region on the plane the swarm moves in (the GUI's swarm view draws it over
 //! the cost surface) shows where the box is wrong, with each cell's colour backed by the
 //! certificate of [`crate::core::verify::certify`] at the cell's centre.

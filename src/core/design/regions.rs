@@ -38,7 +38,7 @@ impl Transform {
         Transform { size, t }
     }
 
-    /// Section 4.2's T (NOTES.md reading): f1 = g6, f2 = G(g5 − g4), f3 = H g5, f4 = −g3,
+    /// Section 4.2's T (docs/conventions.md): f1 = g6, f2 = G(g5 − g4), f3 = H g5, f4 = −g3,
     /// f5 = −(g2 + g5), f6 = −g1, with G = g L m2/(I2 + L² m2) and H = L m2/(I2 + L² m2) at the
     /// nominal plant.
     pub fn paper(p: &[f64]) -> Self {

@@ -8,7 +8,7 @@ pub use crate::core::numerics::small_mat::{MAX_DIM, SmallMat};
 
 /// Parlett–Reinsch balancing with powers of two (so it is exact): returns the diagonal `d`
 /// with `D⁻¹ A D` balanced, and applies it to `a` in place. Needed because the hydraulic loop
-/// mixes states of scale 1 with P_L of scale 1e6 (see NOTES.md, "Conditioning").
+/// mixes states of scale 1 with P_L of scale 1e6 (docs/conventions.md, "Conditioning").
 pub fn balance(a: &mut SmallMat) -> [f64; MAX_DIM] {
     let n = a.n;
     balance_strided(&mut a.a, n, MAX_DIM)

@@ -17,9 +17,9 @@
 //!   algorithm (Chu, Fan, Lin 2005), quadratically convergent.
 //! - **Lyapunov** Aᵀ X + X A + Q = 0 by the Kronecker form (n² unknowns, LU), after a
 //!   power-of-two balancing of A, because the hydraulic states mix scales 1 and 1e6
-//!   (NOTES.md, "Conditioning").
+//!   (docs/conventions.md, "Conditioning").
 //!
-//! All inputs should already be scaled to order one (see [`super::Scaling`]).
+//! All inputs should already be scaled to order one (see `analysis::compare::Scaling`).
 
 use crate::core::error::{HipsoError, Result};
 use crate::core::numerics::linalg::spectral_abscissa;

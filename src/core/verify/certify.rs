@@ -5,7 +5,7 @@
 //! parameters that enter the model nonlinearly.
 //!
 //! Why: the paper (Skarpetis et al., Sections 4 and 6) checks stability at 81 grid points and
-//! 100 random draws and calls its stability box a guarantee; NOTES.md shows that much of that
+//! 100 random draws and calls its stability box a guarantee; `hipso regions` measures that much of that
 //! box is unstable somewhere in Q. Sampling can refute robustness but never prove it. This
 //! module proves it, sub-box by sub-box B ⊆ Q:
 //!
