@@ -153,9 +153,9 @@ pub fn render_to_dir(
         } else {
             format!("{}-{k:04}.png", view.name())
         });
-        img.save(&path).map_err(|e| RenderError::Write {
+        super::save_png(&path, &img).map_err(|reason| RenderError::Write {
             path: path.display().to_string(),
-            reason: e.to_string(),
+            reason,
         })?;
         files.push(path);
     }

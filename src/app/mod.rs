@@ -614,7 +614,8 @@ impl HipsoApp {
     }
 
     pub fn save_config(&self, path: &str) -> Result<(), String> {
-        std::fs::write(path, self.config.to_toml()).map_err(|e| format!("cannot write {path}: {e}"))
+        let text = self.config.to_toml().map_err(|e| e.to_string())?;
+        save_file(path, text.as_bytes())
     }
 
     /// The gains in use as a small TOML file that [`HipsoApp::load_file`] reads back.
@@ -625,7 +626,7 @@ impl HipsoApp {
             source: self.gains_source.clone(),
         };
         let text = toml::to_string_pretty(&file).map_err(|e| e.to_string())?;
-        std::fs::write(path, text).map_err(|e| format!("cannot write {path}: {e}"))
+        save_file(path, text.as_bytes())
     }
 
     /// Load a design file (gains) or, failing that, a configuration.
@@ -682,6 +683,23 @@ impl HipsoApp {
                 }
             }
         }
-        std::fs::write(path, out).map_err(|e| format!("cannot write {path}: {e}"))
+        save_file(path, out.as_bytes())
     }
+}
+
+/// Encode a PNG in memory, then write it whole or not at all.
+pub fn save_png(path: &std::path::Path, img: &image::RgbaImage) -> Result<(), String> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| e.to_string())?;
+    crate::core::files::write_atomic(path, &bytes).map_err(|e| e.to_string())
+}
+
+/// Write a file whole or not at all ([`crate::core::files::write_atomic`]).
+pub fn save_file(path: &str, bytes: &[u8]) -> Result<(), String> {
+    crate::core::files::write_atomic(std::path::Path::new(path), bytes)
+        .map_err(|e| format!("cannot write {path}: {e}"))
 }

@@ -132,7 +132,7 @@ impl ApplicationHandler for Shell {
                 if let Some(path) = self.app.screenshot_requested.take() {
                     let msg = match render_offscreen(&r.gpu, &mut r.egui, &ctx, out.clone(), size)
                         .map_err(|e| e.to_string())
-                        .and_then(|img| img.save(&path).map_err(|e| e.to_string()))
+                        .and_then(|img| crate::app::save_png(std::path::Path::new(&path), &img))
                     {
                         Ok(()) => format!("screenshot saved to {path}"),
                         Err(e) => format!("screenshot failed: {e}"),

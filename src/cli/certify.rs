@@ -1,7 +1,11 @@
 //! `hipso certify`: robust stability over the whole continuous box Q, proven or refuted.
 
 use super::output::{certificate_json, fmt_q, nums, print_json};
-use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains};
+use super::output::{emit, outln};
+use super::{
+    CliResult, Common, Gains, gains_or_paper, load_config, parse_gains, parse_max_boxes,
+    warn_problem,
+};
 use crate::core::model::problem::Problem;
 use crate::core::verify::certify::{CertifySettings, DEFAULT_MAX_BOXES, Verdict, certify};
 use clap::Args;
@@ -19,13 +23,14 @@ pub struct CertifyArgs {
     pub gains: Option<Gains>,
     /// Budget: the largest number of sub-boxes of Q to evaluate.
     #[arg(long, default_value_t = DEFAULT_MAX_BOXES as u64,
-          value_parser = clap::value_parser!(u64).range(1..))]
+          value_parser = parse_max_boxes, allow_negative_numbers = true)]
     pub max_boxes: u64,
 }
 
 pub fn run(args: &CertifyArgs) -> CliResult<()> {
     let cfg = load_config(&args.common.config)?;
     let problem = Problem::new(cfg)?;
+    warn_problem(&problem);
     let f = gains_or_paper(&problem, &args.gains)?;
     let settings = CertifySettings {
         max_boxes: usize::try_from(args.max_boxes).unwrap_or(usize::MAX),
@@ -66,23 +71,29 @@ pub fn run(args: &CertifyArgs) -> CliResult<()> {
         }
         return print_json(&v);
     }
-    println!(
+    let mut o = String::new();
+    outln!(
+        o,
         "hipso certify — gains ({}): {:?}",
         problem.realization().as_str(),
         f
     );
     for u in &problem.qbox.params {
-        println!("  {} in [{:e}, {:e}]", u.name, u.lo, u.hi);
+        outln!(o, "  {} in [{:e}, {:e}]", u.name, u.lo, u.hi);
     }
     match c.verdict {
-        Verdict::Certified => println!(
+        Verdict::Certified => outln!(
+            o,
             "  verdict: CERTIFIED: the closed loop is Hurwitz for every q in Q \
              ({} sub-boxes, {} proven, depth {})",
-            c.boxes, c.certified_boxes, c.max_level
+            c.boxes,
+            c.certified_boxes,
+            c.max_level
         ),
         Verdict::Unstable => {
             if let Some(x) = &c.counterexample {
-                println!(
+                outln!(
+                    o,
                     "  verdict: UNSTABLE at {}: a pole with Re = {:.6e} (eigenvalues; {})",
                     fmt_q(&names, &x.q),
                     x.max_real_part,
@@ -94,25 +105,43 @@ pub fn run(args: &CertifyArgs) -> CliResult<()> {
                 );
             }
             if c.boxes == 0 {
-                println!("  found at a corner of Q, before any sub-box was examined");
+                outln!(
+                    o,
+                    "  found at a corner of Q, before any sub-box was examined"
+                );
             } else {
-                println!(
+                outln!(
+                    o,
                     "  found after {} sub-boxes; {:.6} of Q's volume had been certified",
-                    c.boxes, c.certified_fraction
+                    c.boxes,
+                    c.certified_fraction
                 );
             }
         }
-        Verdict::Undecided => println!(
-            "  verdict: UNDECIDED: {:.6} of Q's volume certified; the budget of {} sub-boxes \
-             ran out with {} left (raise --max-boxes)",
-            c.certified_fraction,
-            settings.max_boxes,
-            c.undecided.len()
-        ),
+        Verdict::Undecided => {
+            outln!(
+                o,
+                "  verdict: UNDECIDED: {:.6} of Q's volume certified; the budget of {} sub-boxes \
+                 ran out with {} left (raise --max-boxes)",
+                c.certified_fraction,
+                settings.max_boxes,
+                c.undecided.len()
+            );
+            if let Some(x) = &c.counterexample {
+                outln!(
+                    o,
+                    "  a pole with Re = {:.6e} at {} is not proven (marginal within rounding)",
+                    x.max_real_part,
+                    fmt_q(&names, &x.q)
+                );
+            }
+        }
     }
-    println!(
+    outln!(
+        o,
         "  {} points checked for a counterexample, {:.3} s",
-        c.points_checked, c.elapsed_s
+        c.points_checked,
+        c.elapsed_s
     );
-    Ok(())
+    emit(&o)
 }

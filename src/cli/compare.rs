@@ -2,13 +2,16 @@
 //! controllers at nominal ([`crate::core::analysis::compare::design_all`]), draws the Monte Carlo points
 //! once per variation and runs every controller on them.
 
+use super::output::{emit, outln};
 use super::output::{num, print_json};
 use super::{
-    CliResult, Common, Gains, SamplingArg, gains_or_paper, load_config, parse_gains,
-    parse_non_negative, progress_bar,
+    CliResult, Common, Gains, SamplingArg, check_horizon, gains_or_paper, load_config, parse_band,
+    parse_gains, parse_horizon, parse_non_negative, parse_runs, parse_seed, progress_bar,
+    warn_problem,
 };
 use crate::core::analysis::compare::{ControllerSummary, VariationTable, design_all, run_study};
 use crate::core::analysis::montecarlo::{MonteCarloOverrides, MonteCarloSettings};
+use crate::core::config::limits;
 use crate::core::model::problem::Problem;
 use clap::Args;
 use serde_json::{Value, json};
@@ -18,20 +21,20 @@ pub struct CompareArgs {
     #[command(flatten)]
     pub common: Common,
     /// Variations in percent, comma-separated (default: compare.variations, 5,20,100).
-    #[arg(long, value_delimiter = ',', value_parser = parse_non_negative, allow_hyphen_values = true)]
+    #[arg(long, value_delimiter = ',', value_parser = parse_non_negative, allow_negative_numbers = true)]
     pub variation: Option<Vec<f64>>,
     /// Draws per variation (the same draws for every controller).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = parse_runs, allow_negative_numbers = true)]
     pub runs: Option<u64>,
     #[arg(long, value_enum)]
     pub sampling: Option<SamplingArg>,
-    #[arg(long)]
+    #[arg(long, value_parser = parse_seed, allow_negative_numbers = true)]
     pub seed: Option<u64>,
     /// Settling band as a fraction of the peak (default montecarlo.settling_band).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_band, allow_negative_numbers = true)]
     pub band: Option<f64>,
     /// Simulated time, seconds (default montecarlo.horizon).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_horizon, allow_negative_numbers = true)]
     pub horizon: Option<f64>,
     /// Gains of the proposed controller in the configured realization (default: the paper's).
     #[arg(long, value_parser = parse_gains, allow_hyphen_values = true)]
@@ -103,7 +106,9 @@ pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings) -> String {
 pub fn run(args: &CompareArgs) -> CliResult<()> {
     let cfg = load_config(&args.common.config)?;
     let problem = Problem::new(cfg)?;
+    warn_problem(&problem);
     let f = gains_or_paper(&problem, &args.gains)?;
+    check_horizon(args.horizon, problem.config.montecarlo.dt)?;
     let mut settings = problem.config.compare.clone();
     if let Some(v) = &args.variation {
         settings.variations = v.clone();
@@ -120,6 +125,15 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
             ..Default::default()
         });
     mc.validate()?;
+    limits::check_count(
+        "--runs",
+        "samples over the study (variations × 5 controllers × runs × horizon / dt)",
+        settings.variations.len() as f64
+            * 5.0
+            * mc.runs as f64
+            * limits::sim_samples(mc.horizon, mc.dt),
+        limits::MAX_TOTAL_SAMPLES,
+    )?;
     let controllers = design_all(&problem, &settings, &f)?;
     let total = (settings.variations.len() * controllers.len() * mc.runs) as u64;
     let pb = progress_bar(total, "compare");
@@ -150,16 +164,18 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
             .collect();
         return print_json(&Value::Array(rows));
     }
-    println!(
+    let mut o = String::new();
+    outln!(
+        o,
         "hipso compare — every controller designed at nominal, tested unchanged on the same \
          seeded draws (linear plant)"
     );
     for c in &controllers {
-        println!("  {}", c.summary());
+        outln!(o, "  {}", c.summary());
     }
     for t in &tables {
-        println!();
-        print!("{}", format_table(t, &mc));
+        outln!(o);
+        o.push_str(&format_table(t, &mc));
     }
-    Ok(())
+    emit(&o)
 }

@@ -1,7 +1,11 @@
 //! `hipso design`.
 
 use super::output::{certificate_json, fmt_gains, fmt_q, named, num, nums, print_json};
-use super::{CliResult, Common, load_config, progress_bar};
+use super::output::{emit, outln};
+use super::{
+    CliResult, Common, load_config, parse_max_boxes, parse_pso_size, parse_seed, progress_bar,
+    warn_problem,
+};
 use crate::core::config::BoundsSpec;
 use crate::core::design::modes::{Hooks, Mode, design};
 use crate::core::model::problem::Problem;
@@ -25,13 +29,13 @@ pub struct DesignArgs {
     #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
     pub mode: ModeArg,
     /// PSO seed (ChaCha); default from the configuration.
-    #[arg(long)]
+    #[arg(long, value_parser = parse_seed, allow_negative_numbers = true)]
     pub seed: Option<u64>,
     /// Number of particles.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = parse_pso_size, allow_negative_numbers = true)]
     pub particles: Option<u64>,
     /// Number of PSO iterations.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = parse_pso_size, allow_negative_numbers = true)]
     pub iterations: Option<u64>,
     /// PSO bounds: paper-modified, paper, algorithm1 or modified.
     #[arg(long)]
@@ -41,7 +45,7 @@ pub struct DesignArgs {
     #[arg(long)]
     pub certify: bool,
     /// With --certify: the box budget of each candidate's certificate.
-    #[arg(long, requires = "certify", value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, requires = "certify", value_parser = parse_max_boxes, allow_negative_numbers = true)]
     pub max_boxes: Option<u64>,
 }
 
@@ -78,6 +82,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         cfg.design.bounds = BoundsSpec::Named(b.clone());
     }
     let problem = Problem::new(cfg)?;
+    warn_problem(&problem);
     let mode = match args.mode {
         ModeArg::Paper => Mode::Paper,
         ModeArg::Robust => Mode::Robust,
@@ -150,8 +155,10 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         Mode::Paper => "paper (eq. 16: inner PSO per grid case, then cross-evaluation)",
         Mode::Robust => "robust (one PSO on the grid's mean ISE)",
     };
-    println!("hipso design — mode {mode_name}");
-    println!(
+    let mut o = String::new();
+    outln!(o, "hipso design — mode {mode_name}");
+    outln!(
+        o,
         "  PSO: {} particles × {} iterations, w = {}, c1 = {}, c2 = {}, seed {}",
         problem.config.pso.particles,
         problem.config.pso.iterations,
@@ -160,9 +167,10 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         problem.config.pso.c2,
         problem.config.pso.seed
     );
-    println!("  stability box (eps):");
+    outln!(o, "  stability box (eps):");
     for (i, b) in d.bounds.iter().enumerate() {
-        println!(
+        outln!(
+            o,
             "    I{} = [{:.6e}, {:.6e}]   eps{} = {:.6e}",
             i + 1,
             b[0],
@@ -171,27 +179,31 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             d.eps[i]
         );
     }
-    println!("  gains ({} realization):", d.realization.as_str());
+    outln!(o, "  gains ({} realization):", d.realization.as_str());
     for (i, g) in d.gains.iter().enumerate() {
-        println!("    f{} = {:+.9e}", i + 1, g);
+        outln!(o, "    f{} = {:+.9e}", i + 1, g);
     }
-    println!("  as a flag: --gains {}", fmt_gains(&d.gains));
+    outln!(o, "  as a flag: --gains {}", fmt_gains(&d.gains));
     let horizon = if problem.t0().is_finite() {
         format!("[0, {} s]", problem.t0())
     } else {
         "[0, inf)".into()
     };
-    println!(
+    outln!(
+        o,
         "  ISE over {horizon}: mean over the grid {:.9e}, nominal {:.9e}",
-        d.mean_ise, d.nominal_ise
+        d.mean_ise,
+        d.nominal_ise
     );
     if let Some(c) = d.chosen_case {
-        println!(
+        outln!(
+            o,
             "  chosen candidate: the best of grid case {c} ({})",
             fmt_q(&names, &problem.grid()[c])
         );
     }
-    println!(
+    outln!(
+        o,
         "  verified: robustly stable on {} points (grid + samples), worst pole real part {:.6e} at {}",
         d.verification.checked_points,
         d.verification.max_real_part,
@@ -210,13 +222,15 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
                 s.certified_fraction
             ),
         };
-        println!(
+        outln!(
+            o,
             "  skipped {which}, mean ISE {:.6e}: certificate {why}",
             s.mean_ise
         );
     }
     if let Some(c) = &d.certificate {
-        println!(
+        outln!(
+            o,
             "  certified: Hurwitz for every q in Q ({} sub-boxes, {:.3} s){}",
             c.boxes,
             c.elapsed_s,
@@ -227,9 +241,11 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             }
         );
     }
-    println!(
+    outln!(
+        o,
         "  {} cost evaluations in {:.3} s",
-        d.evaluations, d.elapsed_s
+        d.evaluations,
+        d.elapsed_s
     );
-    Ok(())
+    emit(&o)
 }

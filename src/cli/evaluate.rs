@@ -1,13 +1,14 @@
 //! `hipso evaluate`.
 
-use super::output::{fmt_q, named, num, nums, print_json};
-use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains};
+use super::output::{emit, fmt_q, named, num, nums, outln, print_json};
+use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains, warn_problem};
 use crate::core::analysis::metrics::StepMetrics;
 use crate::core::analysis::sim::{SimSettings, simulate};
 use crate::core::design::modes::verify;
 use crate::core::model::problem::Problem;
+use crate::core::verify::point::combine;
 use clap::Args;
-use serde_json::json;
+use serde_json::{Value, json};
 
 #[derive(Args, Debug, Clone)]
 pub struct EvaluateArgs {
@@ -21,13 +22,16 @@ pub struct EvaluateArgs {
 pub fn run(args: &EvaluateArgs) -> CliResult<()> {
     let cfg = load_config(&args.common.config)?;
     let problem = Problem::new(cfg)?;
+    warn_problem(&problem);
     let f = gains_or_paper(&problem, &args.gains)?;
     let checks = problem.check_set();
     let v = verify(&problem, &f, &checks)?;
     let qn = problem.qbox.nominal_q();
     let pn = problem.qbox.point(&qn);
     let poles = problem.closed_loop(&pn, &f)?.poles();
-    let ise = problem.cost_at(&qn).ise(&f);
+    let cost = problem.cost_at(&qn);
+    let nominal = combine(cost.is_stable(&f), &poles);
+    let ise = cost.ise(&f);
     let mc = &problem.config.montecarlo;
     let sim = SimSettings {
         horizon: mc.horizon,
@@ -35,15 +39,34 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
         initial_angle_rad: 0.0,
         nonlinear: false,
     };
-    let traj = simulate(&problem, &pn, &f, &sim)?;
-    let m = if traj.diverged {
-        None
+    // Step metrics of an unstable loop mean nothing: they are absent, with the reason.
+    let (m, why_absent) = if nominal.marginal {
+        (
+            None,
+            Some("the nominal loop is marginal (the Routh test fails)".to_string()),
+        )
+    } else if !nominal.stable {
+        (
+            None,
+            Some(format!(
+                "the nominal loop is unstable (max Re = {:e})",
+                nominal.max_real_part
+            )),
+        )
     } else {
-        StepMetrics::from_trajectory(&traj, mc.settling_band)
+        let traj = simulate(&problem, &pn, &f, &sim)?;
+        if traj.diverged {
+            (None, Some("the simulated response diverged".to_string()))
+        } else {
+            match StepMetrics::from_trajectory(&traj, mc.settling_band) {
+                Some(m) => (Some(m), None),
+                None => (None, Some("the simulation has no samples".to_string())),
+            }
+        }
     };
-    let m = m.unwrap_or_else(StepMetrics::nan);
     let names = problem.qbox.names();
     if args.common.json {
+        let metric = |g: fn(&StepMetrics) -> f64| m.as_ref().map_or(Value::Null, |m| num(g(m)));
         return print_json(&json!({
             "gains": nums(&f),
             "realization": problem.realization().as_str(),
@@ -53,45 +76,66 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
             "checked_points": v.checked_points,
             "nominal_poles": poles.iter().map(|p| nums(&[p.0, p.1])).collect::<Vec<_>>(),
             "nominal": {
+                "stable": nominal.stable,
+                "max_real_part": num(nominal.max_real_part),
                 "ise": num(ise),
                 "t0": num(problem.t0()),
-                "time_to_peak": num(m.time_to_peak),
-                "rise_time": num(m.rise_time),
-                "settling_time": num(m.settling_time),
-                "steady_state_error": num(m.steady_state_error),
+                "time_to_peak": metric(|m| m.time_to_peak),
+                "rise_time": metric(|m| m.rise_time),
+                "settling_time": metric(|m| m.settling_time),
+                "steady_state_error": metric(|m| m.steady_state_error),
+                "metrics_absent": why_absent,
                 "settling_band": mc.settling_band,
                 "horizon": mc.horizon,
             },
         }));
     }
-    println!(
+    let mut o = String::new();
+    outln!(
+        o,
         "hipso evaluate — gains ({}): {:?}",
         problem.realization().as_str(),
         f
     );
-    println!(
+    outln!(
+        o,
         "  robustly stable on {} points (grid + samples): {}",
         v.checked_points,
         if v.robust_stable { "yes" } else { "NO" }
     );
-    println!(
+    outln!(
+        o,
         "  worst pole real part {:.6e} at {}",
         v.max_real_part,
         fmt_q(&names, &v.worst_q)
     );
-    println!("  nominal closed-loop poles:");
+    outln!(o, "  nominal closed-loop poles:");
     for p in &poles {
-        println!("    {:+.6e} {:+.6e}i", p.0, p.1);
+        outln!(o, "    {:+.6e} {:+.6e}i", p.0, p.1);
     }
-    println!(
+    outln!(
+        o,
         "  nominal response (linear, {} s, settling band {} %):",
         mc.horizon,
         mc.settling_band * 100.0
     );
-    println!("    ISE over [0, {}]    {:.9e}", problem.t0(), ise);
-    println!("    time to peak        {:.4} s", m.time_to_peak);
-    println!("    rise time (10-90%)  {:.4} s", m.rise_time);
-    println!("    settling time       {:.4} s", m.settling_time);
-    println!("    steady-state error  {:.3e} rad", m.steady_state_error);
-    Ok(())
+    outln!(o, "    ISE over [0, {}]    {:.9e}", problem.t0(), ise);
+    match (&m, &why_absent) {
+        (Some(m), _) => {
+            outln!(o, "    time to peak        {:.4} s", m.time_to_peak);
+            outln!(o, "    rise time (10-90%)  {:.4} s", m.rise_time);
+            outln!(o, "    settling time       {:.4} s", m.settling_time);
+            outln!(
+                o,
+                "    steady-state error  {:.3e} rad",
+                m.steady_state_error
+            );
+        }
+        (None, why) => outln!(
+            o,
+            "    no step metrics: {}",
+            why.as_deref().unwrap_or("unavailable")
+        ),
+    }
+    emit(&o)
 }

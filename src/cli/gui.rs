@@ -1,6 +1,7 @@
 //! `hipso gui` (also the default with no subcommand) and `hipso render`.
 
-use super::{CliError, CliResult, load_config};
+use super::output::{emit, outln};
+use super::{CliError, CliResult, load_config, parse_seed};
 use crate::app::View;
 use clap::Args;
 
@@ -20,6 +21,15 @@ fn parse_view(s: &str) -> Result<View, String> {
     View::parse(s).ok_or_else(|| {
         format!("'{s}' is not one of animation, swarm, robustness, convergence, comparison, all")
     })
+}
+
+/// `--out`: a directory name, not empty (an empty one would mean the working directory).
+fn parse_out_dir(s: &str) -> Result<String, String> {
+    if s.trim().is_empty() {
+        Err("must name a directory".to_string())
+    } else {
+        Ok(s.to_string())
+    }
 }
 
 fn parse_size(s: &str) -> Result<[u32; 2], String> {
@@ -47,10 +57,10 @@ pub struct RenderArgs {
     #[arg(long, default_value = "1280x800", value_parser = parse_size)]
     pub size: [u32; 2],
     /// PSO and Monte Carlo seed.
-    #[arg(long)]
+    #[arg(long, value_parser = parse_seed, allow_negative_numbers = true)]
     pub seed: Option<u64>,
     /// Output directory for the PNG files.
-    #[arg(long, value_name = "DIR")]
+    #[arg(long, value_name = "DIR", value_parser = parse_out_dir)]
     pub out: String,
 }
 
@@ -67,8 +77,10 @@ pub fn run_render(args: &RenderArgs) -> CliResult<()> {
         std::path::Path::new(&args.out),
     )
     .map_err(CliError::App)?;
-    println!("adapter: {}", report.adapter);
-    println!(
+    let mut o = String::new();
+    outln!(o, "adapter: {}", report.adapter);
+    outln!(
+        o,
         "rendered {} frame(s) of {}x{} in {:.1} ms per frame",
         report.files.len(),
         args.size[0],
@@ -76,7 +88,7 @@ pub fn run_render(args: &RenderArgs) -> CliResult<()> {
         report.ms_per_frame
     );
     for f in &report.files {
-        println!("  {}", f.display());
+        outln!(o, "  {}", f.display());
     }
-    Ok(())
+    emit(&o)
 }

@@ -15,6 +15,7 @@ mod output;
 mod regions;
 mod worstcase;
 
+use crate::core::config::limits::{self, short_text};
 use crate::core::config::{Config, Sampling};
 use crate::core::error::HipsoError;
 use crate::core::model::problem::Problem;
@@ -106,6 +107,11 @@ pub enum CliError {
         #[source]
         source: std::io::Error,
     },
+    /// stdout was closed by its reader (`| head`): the program ends quietly, with exit 0.
+    #[error("stdout was closed")]
+    ClosedPipe,
+    #[error("cannot write the results to stdout: {0}")]
+    Stdout(std::io::Error),
 }
 
 impl CliError {
@@ -123,6 +129,8 @@ impl CliError {
             CliError::App(_) => 1,
             CliError::NoGui => 2,
             CliError::Core(_) => 1,
+            CliError::ClosedPipe => 0,
+            CliError::Stdout(_) => 1,
         }
     }
 }
@@ -136,13 +144,14 @@ pub fn main() -> ExitCode {
         Err(e) => {
             use clap::error::ErrorKind;
             if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+                // A closed stdout here is no error either.
                 let _ = e.print();
                 return ExitCode::SUCCESS;
             }
             // One line: clap's first line names the flag and the problem.
             let text = e.render().to_string();
             let first = text.lines().next().unwrap_or("error: bad arguments");
-            eprintln!("hipso: {}", first.trim_start_matches("error: "));
+            report_error(&shorten_quoted(first.trim_start_matches("error: ")));
             return ExitCode::from(2);
         }
     };
@@ -164,12 +173,59 @@ pub fn main() -> ExitCode {
         Some(Command::Worstcase(a)) => worstcase::run(&a),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) | Err(CliError::ClosedPipe) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("hipso: {e}");
+            report_error(&e.to_string());
             ExitCode::from(e.exit_code())
         }
     }
+}
+
+/// Longest error line printed; the parts that echo input are shortened before this.
+const MAX_MESSAGE: usize = 400;
+
+/// `hipso: message` on stderr as one line of bounded length. A failed write to stderr is
+/// ignored: there is nowhere left to report it.
+fn report_error(message: &str) {
+    use std::io::Write;
+    let one: String = message.split_whitespace().collect::<Vec<_>>().join(" ");
+    let line = if one.chars().count() > MAX_MESSAGE {
+        let cut: String = one.chars().take(MAX_MESSAGE - 1).collect();
+        format!("{cut}…")
+    } else {
+        one
+    };
+    let _ = writeln!(std::io::stderr(), "hipso: {line}");
+}
+
+/// A warning about accepted input, one line on stderr.
+pub fn warn(message: &str) {
+    report_error(&format!("warning: {message}"));
+}
+
+/// Print the problem's warnings (a nominal point outside Q).
+pub fn warn_problem(problem: &Problem) {
+    for w in problem.warnings() {
+        warn(&w);
+    }
+}
+
+/// Every '…'-quoted part of clap's message cut to about 60 characters (clap echoes the value
+/// it refused, whatever its size).
+fn shorten_quoted(s: &str) -> String {
+    let parts: Vec<&str> = s.split('\'').collect();
+    parts
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            if i % 2 == 1 && i + 1 < parts.len() {
+                short_text(p)
+            } else {
+                (*p).to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("'")
 }
 
 pub fn load_config(path: &Option<String>) -> CliResult<Config> {
@@ -183,30 +239,134 @@ pub fn load_config(path: &Option<String>) -> CliResult<Config> {
 #[derive(Debug, Clone)]
 pub struct Gains(pub Vec<f64>);
 
+/// Most values `--gains` takes (the loop has at most this many gains).
+const MAX_GAINS: usize = 64;
+
 /// `--gains` parsed as comma-separated finite numbers.
 pub fn parse_gains(s: &str) -> Result<Gains, String> {
+    if s.split(',').count() > MAX_GAINS {
+        return Err(format!("more than {MAX_GAINS} values"));
+    }
     s.split(',')
         .map(|t| {
             let t = t.trim();
-            let v: f64 = t.parse().map_err(|_| format!("'{t}' is not a number"))?;
+            let v: f64 = number(t)?;
             if v.is_finite() {
                 Ok(v)
             } else {
-                Err(format!("'{t}' is not finite"))
+                Err(format!("'{}' is not finite", short_text(t)))
             }
         })
         .collect::<Result<Vec<f64>, String>>()
         .map(Gains)
 }
 
-/// A non-negative finite number (percentages).
+fn number(s: &str) -> Result<f64, String> {
+    s.trim()
+        .parse()
+        .map_err(|_| format!("'{}' is not a number", short_text(s)))
+}
+
+/// A whole number in `min..=max`, with a message in plain words.
+fn count(s: &str, min: u64, max: u64) -> Result<u64, String> {
+    let v: u64 = match s.trim().parse() {
+        Ok(v) => v,
+        Err(_) => {
+            return Err(match s.trim().parse::<f64>() {
+                Ok(x) if x < min as f64 => format!("must be at least {min}"),
+                Ok(_) => "must be a whole number".to_string(),
+                Err(_) => format!("'{}' is not a whole number", short_text(s)),
+            });
+        }
+    };
+    if v < min {
+        Err(format!("must be at least {min}"))
+    } else if v > max {
+        Err(format!(
+            "asks for {v}, the limit is {max} (see the README, \"Limits\")"
+        ))
+    } else {
+        Ok(v)
+    }
+}
+
+/// `--runs`: 1 to [`limits::MAX_RUNS`].
+pub fn parse_runs(s: &str) -> Result<u64, String> {
+    count(s, 1, limits::MAX_RUNS as u64)
+}
+
+/// `--particles`, `--iterations`: 1 to [`limits::MAX_PSO_SIZE`].
+pub fn parse_pso_size(s: &str) -> Result<u64, String> {
+    count(s, 1, limits::MAX_PSO_SIZE as u64)
+}
+
+/// `--max-boxes`: 1 to [`limits::MAX_CERTIFY_BOXES`].
+pub fn parse_max_boxes(s: &str) -> Result<u64, String> {
+    count(s, 1, limits::MAX_CERTIFY_BOXES)
+}
+
+/// `--seed`: any whole number ≥ 0 that fits 64 bits.
+pub fn parse_seed(s: &str) -> Result<u64, String> {
+    count(s, 0, u64::MAX)
+}
+
+/// A non-negative finite number (percentages), at most [`limits::MAX_VARIATION`].
 pub fn parse_non_negative(s: &str) -> Result<f64, String> {
-    let v: f64 = s.parse().map_err(|_| format!("'{s}' is not a number"))?;
-    if v.is_finite() && v >= 0.0 {
+    let v = number(s)?;
+    if !(v.is_finite() && v >= 0.0) {
+        Err("must be a non-negative number".to_string())
+    } else if v > limits::MAX_VARIATION {
+        Err(format!(
+            "asks for {} %, the limit is {} %",
+            limits::short_num(v),
+            limits::MAX_VARIATION
+        ))
+    } else {
+        Ok(v)
+    }
+}
+
+/// `--band`: a fraction of the peak in (0, 1).
+pub fn parse_band(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if v > 0.0 && v < 1.0 {
         Ok(v)
     } else {
-        Err(format!("{s} must be a non-negative number"))
+        Err("must lie in (0, 1) (a fraction of the peak)".to_string())
     }
+}
+
+/// `--horizon`: a positive finite time [s] (the sample count is checked with dt later).
+pub fn parse_horizon(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if v > 0.0 && v.is_finite() {
+        Ok(v)
+    } else {
+        Err("must be a positive number of seconds".to_string())
+    }
+}
+
+/// `--initial-angle`: degrees in (−90, 90).
+pub fn parse_angle(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if v.abs() < limits::MAX_INITIAL_ANGLE_DEG {
+        Ok(v)
+    } else {
+        Err("must lie in (-90, 90) degrees (the pendulum above the horizontal)".to_string())
+    }
+}
+
+/// A check of the sample count for `--horizon` against the configured dt, naming the flag.
+pub fn check_horizon(horizon: Option<f64>, dt: f64) -> CliResult<()> {
+    if let Some(h) = horizon {
+        limits::check_count(
+            "--horizon",
+            "samples (horizon / montecarlo.dt)",
+            limits::sim_samples(h, dt),
+            limits::MAX_SIM_SAMPLES,
+        )?;
+    }
+    Ok(())
 }
 
 /// Gains from `--gains` (in the configured realization) or, if omitted, the paper's printed

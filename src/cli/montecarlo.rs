@@ -1,13 +1,16 @@
 //! `hipso montecarlo`.
 
+use super::output::{emit, outln};
 use super::output::{named, num, print_json};
 use super::{
-    CliError, CliResult, Common, Gains, SamplingArg, gains_or_paper, load_config, parse_gains,
-    parse_non_negative, progress_bar,
+    CliError, CliResult, Common, Gains, SamplingArg, check_horizon, gains_or_paper, load_config,
+    parse_angle, parse_band, parse_gains, parse_horizon, parse_non_negative, parse_runs,
+    parse_seed, progress_bar, warn_problem,
 };
 use crate::core::analysis::montecarlo::{
     MonteCarloOverrides, MonteCarloSettings, run as run_mc, write_csv,
 };
+use crate::core::error::HipsoError;
 use crate::core::model::problem::Problem;
 use clap::Args;
 use serde_json::json;
@@ -20,10 +23,10 @@ pub struct MonteCarloArgs {
     #[arg(long, value_parser = parse_gains, allow_hyphen_values = true)]
     pub gains: Option<Gains>,
     /// Number of draws.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = parse_runs, allow_negative_numbers = true)]
     pub runs: Option<u64>,
     /// Variation in percent (paper and percent sampling).
-    #[arg(long, value_parser = parse_non_negative, allow_hyphen_values = true)]
+    #[arg(long, value_parser = parse_non_negative, allow_negative_numbers = true)]
     pub variation: Option<f64>,
     #[arg(long, value_enum)]
     pub sampling: Option<SamplingArg>,
@@ -31,15 +34,15 @@ pub struct MonteCarloArgs {
     #[arg(long)]
     pub nonlinear: bool,
     /// Initial pendulum offset from upright, degrees.
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, value_parser = parse_angle, allow_negative_numbers = true)]
     pub initial_angle: Option<f64>,
     /// Settling band as a fraction of the peak (default 0.02).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_band, allow_negative_numbers = true)]
     pub band: Option<f64>,
     /// Simulated time, seconds.
-    #[arg(long)]
+    #[arg(long, value_parser = parse_horizon, allow_negative_numbers = true)]
     pub horizon: Option<f64>,
-    #[arg(long)]
+    #[arg(long, value_parser = parse_seed, allow_negative_numbers = true)]
     pub seed: Option<u64>,
     /// Write per-run results as CSV.
     #[arg(long, value_name = "FILE")]
@@ -47,9 +50,14 @@ pub struct MonteCarloArgs {
 }
 
 pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
+    if args.csv.as_deref() == Some("") {
+        return Err(HipsoError::invalid("--csv", "must name a file").into());
+    }
     let cfg = load_config(&args.common.config)?;
     let problem = Problem::new(cfg)?;
+    warn_problem(&problem);
     let f = gains_or_paper(&problem, &args.gains)?;
+    check_horizon(args.horizon, problem.config.montecarlo.dt)?;
     let settings =
         MonteCarloSettings::from_config(&problem.config).with_overrides(&MonteCarloOverrides {
             runs: args.runs.map(|r| r as usize),
@@ -69,14 +77,13 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
     pb.finish_and_clear();
     let report = report?;
     if let Some(path) = &args.csv {
-        let file = std::fs::File::create(path).map_err(|source| CliError::Write {
-            path: path.clone(),
-            source,
-        })?;
-        write_csv(&report, std::io::BufWriter::new(file)).map_err(|source| CliError::Write {
-            path: path.clone(),
-            source,
-        })?;
+        let mut bytes = Vec::new();
+        write_csv(&report, &mut bytes)
+            .and_then(|()| crate::core::files::write_atomic(std::path::Path::new(path), &bytes))
+            .map_err(|source| CliError::Write {
+                path: path.clone(),
+                source,
+            })?;
     }
     let names = problem.qbox.names();
     let a = &report.average;
@@ -88,6 +95,7 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
                 json!({
                     "q": named(&names, &r.q),
                     "stable": r.stable,
+                    "diverged": r.diverged,
                     "max_real_part": num(r.max_real_part),
                     "metrics": r.metrics.as_ref().map(|m| json!({
                         "steady_state_error": num(m.steady_state_error),
@@ -120,7 +128,9 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
             "per_run": runs,
         }));
     }
-    println!(
+    let mut o = String::new();
+    outln!(
+        o,
         "hipso montecarlo — {} runs, {:?} sampling at {} %, {} plant, initial angle {}°, seed {}",
         settings.runs,
         settings.sampling,
@@ -133,22 +143,29 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
         settings.initial_angle_deg,
         settings.seed
     );
-    println!(
+    outln!(
+        o,
         "  unstable or diverging runs: {} of {}",
-        report.unstable_runs, settings.runs
+        report.unstable_runs,
+        settings.runs
     );
-    println!(
+    outln!(
+        o,
         "  averages over the stable runs (horizon {} s, settling band {} %):",
         settings.horizon,
         settings.settling_band * 100.0
     );
-    println!("    steady-state error  {:.3e} rad", a.steady_state_error);
-    println!("    time to peak        {:.4} s", a.time_to_peak);
-    println!("    settling time       {:.4} s", a.settling_time);
-    println!("    rise time (10-90%)  {:.4} s", a.rise_time);
-    println!("    ISE (sampled)       {:.6e}", a.ise);
+    outln!(
+        o,
+        "    steady-state error  {:.3e} rad",
+        a.steady_state_error
+    );
+    outln!(o, "    time to peak        {:.4} s", a.time_to_peak);
+    outln!(o, "    settling time       {:.4} s", a.settling_time);
+    outln!(o, "    rise time (10-90%)  {:.4} s", a.rise_time);
+    outln!(o, "    ISE (sampled)       {:.6e}", a.ise);
     if let Some(p) = &args.csv {
-        println!("  per-run results written to {p}");
+        outln!(o, "  per-run results written to {p}");
     }
-    Ok(())
+    emit(&o)
 }

@@ -3,14 +3,47 @@
 use super::{CliError, CliResult};
 use crate::core::verify::certify::Certificate;
 use serde_json::{Map, Value, json};
+use std::io::Write;
 
+/// Append a line to a text report (a `String`); the report goes to stdout through [`emit`].
+macro_rules! outln {
+    ($o:expr) => {
+        $o.push('\n')
+    };
+    ($o:expr, $($arg:tt)*) => {{
+        use std::fmt::Write as _;
+        // Writing to a String cannot fail.
+        let _ = writeln!($o, $($arg)*);
+    }};
+}
+pub(crate) use outln;
+
+/// A failed write to stdout: a closed pipe ends the program quietly (exit 0), any other
+/// error is reported (exit 1).
+fn stdout_error(e: std::io::Error) -> CliError {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        CliError::ClosedPipe
+    } else {
+        CliError::Stdout(e)
+    }
+}
+
+/// Write a text report to stdout, flushed and checked.
+pub fn emit(text: &str) -> CliResult<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .map_err(stdout_error)
+}
+
+/// Write a JSON value to stdout (pretty, one trailing newline), streamed, flushed and checked.
 pub fn print_json(v: &Value) -> CliResult<()> {
-    let s = serde_json::to_string_pretty(v).map_err(|e| CliError::Write {
-        path: "stdout".into(),
-        source: std::io::Error::other(e),
-    })?;
-    println!("{s}");
-    Ok(())
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    serde_json::to_writer_pretty(&mut out, v)
+        .map_err(std::io::Error::from)
+        .and_then(|()| out.write_all(b"\n"))
+        .and_then(|()| out.flush())
+        .map_err(stdout_error)
 }
 
 /// A JSON number, or null for NaN/±∞ (JSON has no such numbers).

@@ -1,7 +1,8 @@
 //! `hipso regions`.
 
+use super::output::{emit, outln};
 use super::output::{num, nums, print_json};
-use super::{CliResult, Common, load_config};
+use super::{CliResult, Common, load_config, warn_problem};
 use crate::core::design::regions::{
     PAPER_BOX, PAPER_MODIFIED_BOX, RegionContext, design_bounds, stable_fraction,
 };
@@ -18,6 +19,7 @@ pub struct RegionsArgs {
 pub fn run(args: &RegionsArgs) -> CliResult<()> {
     let cfg = load_config(&args.common.config)?;
     let problem = Problem::new(cfg)?;
+    warn_problem(&problem);
     let checks = problem.check_set();
     let ctx = RegionContext::new(&problem, &checks)?;
     let d = &problem.config.design;
@@ -49,13 +51,16 @@ pub fn run(args: &RegionsArgs) -> CliResult<()> {
             "checked_points": checks.len(),
         }));
     }
-    println!(
+    let mut o = String::new();
+    outln!(
+        o,
         "hipso regions — Algorithm 1 in the {} realization, robust Hurwitz checks on {} points of Q (grid + samples)",
         problem.realization().as_str(),
         checks.len()
     );
     for i in &computed.intervals {
-        println!(
+        outln!(
+            o,
             "  I{} = [{:.6e}, {:.6e}]{}   fixed at eps{} = {:.6e}",
             i.step,
             i.lo,
@@ -69,7 +74,8 @@ pub fn run(args: &RegionsArgs) -> CliResult<()> {
             i.chosen
         );
     }
-    println!(
+    outln!(
+        o,
         "  W** zero pattern: largest relative entry where the augmentations need a zero = {:.2e}{}",
         computed.zero_pattern_residual,
         if computed.zero_pattern_residual < 1e-9 {
@@ -78,22 +84,30 @@ pub fn run(args: &RegionsArgs) -> CliResult<()> {
             " (does NOT hold in this realization)"
         }
     );
-    println!("  robustly stable fraction, by {samples} uniform samples of each box:");
-    println!(
+    outln!(
+        o,
+        "  robustly stable fraction, by {samples} uniform samples of each box:"
+    );
+    outln!(
+        o,
         "    Algorithm 1's box (above)      {:6.2} %",
         100.0 * computed_fraction
     );
-    println!(
+    outln!(
+        o,
         "    the design's bounds ({})  {:6.2} %",
         bounds_name(&problem),
         100.0 * design_fraction
     );
     if let Some((a, b)) = paper {
-        println!("    the paper's printed box         {:6.2} %", 100.0 * a);
-        println!("    the paper's modified box        {:6.2} %", 100.0 * b);
+        outln!(o, "    the paper's printed box         {:6.2} %", 100.0 * a);
+        outln!(o, "    the paper's modified box        {:6.2} %", 100.0 * b);
     }
-    println!("  (a box is not a guarantee: each interval holds with the other eps fixed)");
-    Ok(())
+    outln!(
+        o,
+        "  (a box is not a guarantee: each interval holds with the other eps fixed)"
+    );
+    emit(&o)
 }
 
 fn bounds_name(problem: &Problem) -> String {

@@ -1,8 +1,13 @@
 //! `hipso worstcase`: the worst q in the continuous box Q for given gains.
 
+use super::output::{emit, outln};
 use super::output::{fmt_q, named, num, nums, print_json};
-use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains};
+use super::{
+    CliResult, Common, Gains, gains_or_paper, load_config, parse_gains, parse_pso_size, parse_seed,
+    warn_problem,
+};
 use crate::core::analysis::worstcase::{Objective, WorstCaseSettings, worst_case};
+use crate::core::config::limits;
 use crate::core::model::problem::Problem;
 use clap::{Args, ValueEnum};
 use serde_json::json;
@@ -27,20 +32,27 @@ pub struct WorstcaseArgs {
     #[arg(long, value_enum, default_value_t = ObjectiveArg::Pole)]
     pub objective: ObjectiveArg,
     /// Seed of the search (ChaCha); default from the configuration.
-    #[arg(long)]
+    #[arg(long, value_parser = parse_seed, allow_negative_numbers = true)]
     pub seed: Option<u64>,
     /// Particles of the search's PSO.
-    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 30, value_parser = parse_pso_size, allow_negative_numbers = true)]
     pub particles: u64,
     /// Iterations of the search's PSO.
-    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 60, value_parser = parse_pso_size, allow_negative_numbers = true)]
     pub iterations: u64,
 }
 
 pub fn run(args: &WorstcaseArgs) -> CliResult<()> {
     let cfg = load_config(&args.common.config)?;
     let problem = Problem::new(cfg)?;
+    warn_problem(&problem);
     let f = gains_or_paper(&problem, &args.gains)?;
+    limits::check_count(
+        "--particles",
+        "particle evaluations (particles × iterations)",
+        args.particles as f64 * args.iterations as f64,
+        limits::MAX_PSO_EVALUATIONS as f64,
+    )?;
     let mut settings = WorstCaseSettings::from_problem(&problem);
     settings.particles = args.particles as usize;
     settings.iterations = args.iterations as usize;
@@ -77,17 +89,21 @@ pub fn run(args: &WorstcaseArgs) -> CliResult<()> {
         Objective::Pole => "largest real part of the closed-loop poles",
         Objective::Ise => "ISE of the tracking error",
     };
-    println!(
+    let mut o = String::new();
+    outln!(
+        o,
         "hipso worstcase — {what}, gains ({}): {:?}",
         problem.realization().as_str(),
         f
     );
-    println!(
+    outln!(
+        o,
         "  worst found:   {:.9e} at {}",
         w.value,
         fmt_q(&names, &w.q)
     );
-    println!(
+    outln!(
+        o,
         "  grid + samples ({} points): {:.9e} at {}",
         w.sampled_points,
         w.sampled_value,
@@ -95,23 +111,32 @@ pub fn run(args: &WorstcaseArgs) -> CliResult<()> {
     );
     let gain = w.value - w.sampled_value;
     if gain <= 1e-9 * w.value.abs().max(1.0) {
-        println!(
+        outln!(
+            o,
             "  PSO alone {:.9e}; the search ties with the sampled check (difference {:.3e}, \
              rounding): the worst case is a sampled point",
-            w.pso_value, gain
+            w.pso_value,
+            gain
         );
     } else {
-        println!(
+        outln!(
+            o,
             "  PSO alone {:.9e}; the search exceeds the sampled check by {:.3e}",
-            w.pso_value, gain
+            w.pso_value,
+            gain
         );
     }
     if w.unstable_at_q {
-        println!("  the loop is UNSTABLE at the worst point");
+        outln!(o, "  the loop is UNSTABLE at the worst point");
     }
-    println!(
+    outln!(
+        o,
         "  {} evaluations in {:.3} s (seed {}, {} particles × {} iterations)",
-        w.evaluations, w.elapsed_s, settings.seed, settings.particles, settings.iterations
+        w.evaluations,
+        w.elapsed_s,
+        settings.seed,
+        settings.particles,
+        settings.iterations
     );
-    Ok(())
+    emit(&o)
 }

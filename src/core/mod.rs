@@ -2,7 +2,8 @@
 //! functions, usable from the CLI, the GUI's worker pool and the tests alike.
 //!
 //! The groups, from the bottom up (each imports only from groups listed before it):
-//! - [`error`] and [`config`]: leaves; the error enum and the typed configuration sections.
+//! - [`error`], [`config`] and [`files`]: leaves; the error enum, the typed configuration
+//!   sections with the limits on the work they may ask for, and atomic file writes.
 //! - [`numerics`]: small dense linear algebra, one exponential, polynomials (Routh/Hurwitz,
 //!   Åström), sound interval/affine arithmetic, Riccati and Lyapunov solvers.
 //! - [`model`]: the plant, the reference generator and tracking loop, the uncertainty box, and
@@ -17,6 +18,7 @@ pub mod analysis;
 pub mod config;
 pub mod design;
 pub mod error;
+pub mod files;
 pub mod model;
 pub mod numerics;
 pub mod verify;

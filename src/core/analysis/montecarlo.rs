@@ -15,10 +15,11 @@
 
 use crate::core::analysis::metrics::{StepMetrics, average};
 use crate::core::analysis::sim::{SimSettings, Trajectory, simulate};
-use crate::core::config::{Config, Sampling};
+use crate::core::config::{Config, Sampling, limits};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::Domain;
 use crate::core::model::problem::{self, Problem, stream};
+use crate::core::verify::point::combine;
 use rand::RngExt;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -105,16 +106,41 @@ impl MonteCarloSettings {
         if !(self.variation >= 0.0 && self.variation.is_finite()) {
             return Err(HipsoError::invalid(
                 "variation",
-                format!("must be a non-negative percentage, got {}", self.variation),
+                format!(
+                    "must be a non-negative percentage, got {}",
+                    limits::short_num(self.variation)
+                ),
             ));
         }
         if !(self.settling_band > 0.0 && self.settling_band < 1.0) {
             return Err(HipsoError::invalid(
                 "settling_band",
-                format!("must lie in (0, 1), got {}", self.settling_band),
+                format!(
+                    "must lie in (0, 1), got {}",
+                    limits::short_num(self.settling_band)
+                ),
             ));
         }
-        self.sim().validate()
+        limits::check_count("runs", "runs", self.runs as f64, limits::MAX_RUNS as f64)?;
+        limits::check_count(
+            "variation",
+            "percent",
+            self.variation,
+            limits::MAX_VARIATION,
+        )?;
+        if self.initial_angle_deg.abs() >= limits::MAX_INITIAL_ANGLE_DEG {
+            return Err(HipsoError::invalid(
+                "initial_angle_deg",
+                "must lie in (-90, 90) degrees",
+            ));
+        }
+        self.sim().validate()?;
+        limits::check_count(
+            "runs",
+            "samples over all runs (runs × horizon / dt)",
+            self.runs as f64 * limits::sim_samples(self.horizon, self.dt),
+            limits::MAX_TOTAL_SAMPLES,
+        )
     }
 
     pub fn sim(&self) -> SimSettings {
@@ -260,14 +286,11 @@ fn run_one(
     sim: &SimSettings,
 ) -> Result<RunResult> {
     let p = problem.qbox.point(&q);
-    let routh = problem.cost_at(&q).is_stable(f);
-    let max_real_part = problem
-        .closed_loop(&p, f)?
-        .poles()
-        .iter()
-        .map(|z| z.0)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let linear_stable = routh && max_real_part < 0.0;
+    let point = combine(
+        problem.cost_at(&q).is_stable(f),
+        &problem.closed_loop(&p, f)?.poles(),
+    );
+    let (linear_stable, max_real_part) = (point.stable, point.max_real_part);
     if !linear_stable && !settings.keep_trajectories {
         // Metrics of an unstable loop mean nothing: skip the simulation.
         return Ok(RunResult {

@@ -16,6 +16,7 @@
 //! [`DIVERGENCE_BOUND`]; the nonlinear one also when the output (φ) leaves ±π/2 (the pendulum
 //! has fallen over). The sample that first exceeds a bound is kept if it is finite.
 
+use crate::core::config::limits;
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::{NonlinearPlant, SignalSource};
 use crate::core::model::problem::Problem;
@@ -27,6 +28,8 @@ use serde::Serialize;
 pub const DIVERGENCE_BOUND: f64 = 1e12;
 /// |output| above which the nonlinear simulation counts as diverged (φ: fallen over).
 pub const NONLINEAR_OUTPUT_LIMIT: f64 = std::f64::consts::FRAC_PI_2;
+/// Most RK4 steps of one nonlinear simulation (a stiff loop needs h = 0.5/ρ).
+pub const MAX_RK4_STEPS: f64 = 2e8;
 
 /// Sampled time response.
 #[derive(Debug, Clone, Serialize)]
@@ -117,7 +120,12 @@ impl SimSettings {
         if !self.initial_angle_rad.is_finite() {
             return Err(HipsoError::invalid("initial_angle_deg", "must be finite"));
         }
-        Ok(())
+        limits::check_count(
+            "horizon",
+            "samples (horizon / dt)",
+            limits::sim_samples(self.horizon, self.dt),
+            limits::MAX_SIM_SAMPLES,
+        )
     }
 }
 
@@ -235,10 +243,15 @@ pub fn simulate_linear(
     let cl = problem.closed_loop(p, f)?;
     let n = cl.n;
     let dim = cl.a.n;
-    let times = sample_times(horizon, dt);
-    let phi = expm_or_err(&cl.a, dt)?;
     let specs = problem.plant.signals();
     let names = specs.iter().map(|s| s.name.to_string()).collect();
+    // A loop whose matrix or exponential overflows has diverged before the first step.
+    let Some(phi) = expm_balanced(&cl.a, dt).filter(|_| cl.a.is_finite()) else {
+        let mut traj = Trajectory::with_capacity(names, 0);
+        traj.diverged = true;
+        return Ok(traj);
+    };
+    let times = sample_times(horizon, dt);
     let mut traj = Trajectory::with_capacity(names, times.len());
     let mut x = cl.initial_state(x0_plant, &problem.reference);
     let mut next = vec![0.0; dim];
@@ -316,6 +329,12 @@ pub fn simulate_nonlinear(
     } else {
         dt
     };
+    limits::check_count(
+        "montecarlo.nonlinear",
+        "RK4 steps (horizon × 2ρ, ρ the loop's spectral radius)",
+        (horizon / h_max).ceil(),
+        MAX_RK4_STEPS,
+    )?;
     let f_aug = problem.to_augmented(f)?;
     let r = problem.reference.order();
     let (fe, fx) = f_aug.split_at(r);

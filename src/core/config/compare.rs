@@ -36,11 +36,21 @@ impl CompareSettings {
                 "needs at least one",
             ));
         }
+        super::limits::check_count(
+            "compare.variations",
+            "variations",
+            self.variations.len() as f64,
+            super::limits::MAX_VARIATIONS as f64,
+        )?;
         for v in &self.variations {
-            if !(v.is_finite() && *v >= 0.0) {
+            if !(v.is_finite() && *v >= 0.0 && *v <= super::limits::MAX_VARIATION) {
                 return Err(HipsoError::invalid(
                     "compare.variations",
-                    format!("{v} is not a non-negative percentage"),
+                    format!(
+                        "{} is not a percentage in [0, {}]",
+                        super::limits::short_num(*v),
+                        super::limits::MAX_VARIATION
+                    ),
                 ));
             }
         }

@@ -3,8 +3,10 @@
 //! every value is validated before any computation starts.
 
 pub mod compare;
+pub mod limits;
 
 use crate::core::error::{HipsoError, Result};
+use limits::{short_num, short_text};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -26,6 +28,51 @@ pub struct Config {
     pub montecarlo: MonteCarloSection,
     /// The comparison study of Section 6 (`hipso compare`).
     pub compare: CompareSettings,
+    /// Where the configuration came from, for messages that give a key's line.
+    #[serde(skip)]
+    pub source: ConfigSource,
+}
+
+/// The file a configuration was read from and the line of each key it set.
+#[derive(Debug, Clone, Default)]
+pub struct ConfigSource {
+    pub origin: String,
+    /// Dotted key (`pso.particles`) to its 1-based line in the user's text.
+    pub lines: BTreeMap<String, usize>,
+}
+
+impl ConfigSource {
+    /// `" (in F, line N)"` for a field the user's text set, `""` otherwise.
+    pub fn location(&self, field: &str) -> String {
+        let mut key = field
+            .split('[')
+            .next()
+            .unwrap_or(field)
+            .trim_start_matches('[');
+        loop {
+            if let Some(line) = self.lines.get(key) {
+                return format!(" (in {}, line {line})", short_text(&self.origin));
+            }
+            match key.rsplit_once('.') {
+                Some((head, _)) => key = head,
+                None => return String::new(),
+            }
+        }
+    }
+
+    /// The error with the line of its key appended, when the user's text set that key.
+    pub fn locate(&self, e: HipsoError) -> HipsoError {
+        match e {
+            HipsoError::Invalid { field, reason } => {
+                let at = self.location(&field);
+                HipsoError::Invalid {
+                    reason: format!("{reason}{at}"),
+                    field,
+                }
+            }
+            e => e,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -158,25 +205,58 @@ impl Config {
             .parse()
             .map_err(|e| toml_error(DEFAULT_TOML, "the embedded default", e))?;
         let user: toml::Table = text.parse().map_err(|e| toml_error(text, origin, e))?;
-        check_known_keys(&user, &base)?;
+        let source = ConfigSource {
+            origin: origin.to_string(),
+            lines: key_lines(text),
+        };
+        check_known_keys(&user, &base).map_err(|e| source.locate(e))?;
         let mut merged = base;
         merge(&mut merged, user);
-        let cfg: Config = toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e: toml::de::Error| HipsoError::Toml {
-                origin: origin.to_string(),
-                message: one_line(e.message()),
+        let mut cfg: Config = serde_path_to_error::deserialize(toml::Value::Table(merged))
+            .map_err(|e| {
+                let field = e.path().to_string();
+                let reason = plain_serde_message(e.inner().message());
+                source.locate(HipsoError::invalid(field, reason))
             })?;
-        cfg.validate()?;
+        cfg.source = source;
+        cfg.validate().map_err(|e| cfg.source.locate(e))?;
         Ok(cfg)
     }
 
-    pub fn from_file(path: &str) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| HipsoError::Io {
-            path: path.to_string(),
-            source,
+    /// A configuration file's bytes: UTF-8 TOML, at most [`limits::MAX_CONFIG_BYTES`].
+    pub fn from_toml_bytes(bytes: &[u8], origin: &str) -> Result<Self> {
+        let text = std::str::from_utf8(bytes).map_err(|e| {
+            let at = e.valid_up_to();
+            let line = bytes[..at].iter().filter(|&&b| b == b'\n').count() + 1;
+            HipsoError::Io {
+                path: short_text(origin),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    format!("not UTF-8 text (byte {at}, line {line})"),
+                ),
+            }
         })?;
-        Self::from_toml_str(&text, path)
+        Self::from_toml_str(text, origin)
+    }
+
+    pub fn from_file(path: &str) -> Result<Self> {
+        use std::io::Read;
+        let io = |source| HipsoError::Io {
+            path: short_text(path),
+            source,
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
+        let mut bytes = Vec::new();
+        file.take(limits::MAX_CONFIG_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(io)?;
+        if bytes.len() as u64 > limits::MAX_CONFIG_BYTES {
+            return Err(io(std::io::Error::other(format!(
+                "larger than the limit of {} bytes",
+                limits::MAX_CONFIG_BYTES
+            ))));
+        }
+        Self::from_toml_bytes(&bytes, path)
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -205,6 +285,24 @@ impl Config {
         if p.iterations == 0 {
             return Err(HipsoError::invalid("pso.iterations", "must be at least 1"));
         }
+        limits::check_count(
+            "pso.particles",
+            "particles",
+            p.particles as f64,
+            limits::MAX_PSO_SIZE as f64,
+        )?;
+        limits::check_count(
+            "pso.iterations",
+            "iterations",
+            p.iterations as f64,
+            limits::MAX_PSO_SIZE as f64,
+        )?;
+        limits::check_count(
+            "pso.particles",
+            "particle evaluations (particles × iterations)",
+            p.particles as f64 * p.iterations as f64,
+            limits::MAX_PSO_EVALUATIONS as f64,
+        )?;
         for (name, v) in [("pso.w", p.w), ("pso.c1", p.c1), ("pso.c2", p.c2)] {
             finite(name, v)?;
         }
@@ -230,6 +328,24 @@ impl Config {
                 "must be at least 1",
             ));
         }
+        limits::check_count(
+            "design.grid_levels",
+            "levels per parameter",
+            d.grid_levels as f64,
+            limits::MAX_GRID_POINTS as f64,
+        )?;
+        limits::check_count(
+            "design.samples",
+            "random points of Q",
+            d.samples as f64,
+            limits::MAX_SAMPLES as f64,
+        )?;
+        limits::check_count(
+            "design.box_samples",
+            "points of the box",
+            d.box_samples as f64,
+            limits::MAX_BOX_SAMPLES as f64,
+        )?;
         if !(d.pick > 0.0 && d.pick < 1.0) {
             return Err(HipsoError::invalid("design.pick", "must lie in (0, 1)"));
         }
@@ -240,7 +356,8 @@ impl Config {
                 return Err(HipsoError::invalid(
                     "design.bounds",
                     format!(
-                        "unknown \"{s}\" (use \"algorithm1\", \"modified\", \"paper\", \"paper-modified\" or [[lo, hi], ...])"
+                        "unknown \"{}\" (use \"algorithm1\", \"modified\", \"paper\", \"paper-modified\" or [[lo, hi], ...])",
+                        short_text(s)
                     ),
                 ));
             }
@@ -254,7 +371,7 @@ impl Config {
                     if iv[0] > iv[1] {
                         return Err(HipsoError::invalid(
                             field,
-                            format!("lo = {} > hi = {}", iv[0], iv[1]),
+                            format!("lo = {} > hi = {}", short_num(iv[0]), short_num(iv[1])),
                         ));
                     }
                 }
@@ -265,7 +382,10 @@ impl Config {
             TransformSpec::Named(s) => {
                 return Err(HipsoError::invalid(
                     "design.transform",
-                    format!("unknown \"{s}\" (use \"paper\", \"identity\" or a matrix)"),
+                    format!(
+                        "unknown \"{}\" (use \"paper\", \"identity\" or a matrix)",
+                        short_text(s)
+                    ),
                 ));
             }
             TransformSpec::Matrix(m) => {
@@ -282,12 +402,24 @@ impl Config {
         if mc.runs == 0 {
             return Err(HipsoError::invalid("montecarlo.runs", "must be at least 1"));
         }
+        limits::check_count(
+            "montecarlo.runs",
+            "runs",
+            mc.runs as f64,
+            limits::MAX_RUNS as f64,
+        )?;
         if mc.variation.is_nan() || mc.variation < 0.0 || !mc.variation.is_finite() {
             return Err(HipsoError::invalid(
                 "montecarlo.variation",
                 "must be a non-negative percentage",
             ));
         }
+        limits::check_count(
+            "montecarlo.variation",
+            "percent",
+            mc.variation,
+            limits::MAX_VARIATION,
+        )?;
         if !(mc.horizon > 0.0 && mc.horizon.is_finite()) {
             return Err(HipsoError::invalid(
                 "montecarlo.horizon",
@@ -306,14 +438,131 @@ impl Config {
                 "must lie in (0, 1)",
             ));
         }
+        let samples = limits::sim_samples(mc.horizon, mc.dt);
+        limits::check_count(
+            "montecarlo.horizon",
+            "samples (horizon / dt)",
+            samples,
+            limits::MAX_SIM_SAMPLES,
+        )?;
+        limits::check_count(
+            "montecarlo.runs",
+            "samples over all runs (runs × horizon / dt)",
+            samples * mc.runs as f64,
+            limits::MAX_TOTAL_SAMPLES,
+        )?;
         finite("montecarlo.initial_angle_deg", mc.initial_angle_deg)?;
+        if mc.initial_angle_deg.abs() >= limits::MAX_INITIAL_ANGLE_DEG {
+            return Err(HipsoError::invalid(
+                "montecarlo.initial_angle_deg",
+                format!(
+                    "must lie in (-90, 90) degrees (the pendulum above the horizontal), got {}",
+                    short_num(mc.initial_angle_deg)
+                ),
+            ));
+        }
         self.compare.validate()?;
         Ok(())
     }
 
     /// The configuration as TOML (for saving a design's settings alongside it).
-    pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).unwrap_or_default()
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string_pretty(self).map_err(|e| HipsoError::Numerical {
+            stage: "saving the configuration".into(),
+            reason: one_line(&e.to_string()),
+        })
+    }
+
+    /// The error with the line of its key in the user's file, when the file set that key.
+    pub fn locate(&self, e: HipsoError) -> HipsoError {
+        self.source.locate(e)
+    }
+
+    /// Checks that need the plant's order n and the reference order r: the shape of
+    /// Algorithm 1's structure (`design.core_rows`, `design.augmentations`, explicit
+    /// `design.bounds`, a `design.transform` matrix) and `compare.state_max`. Returns the
+    /// core's rows (top, bottom) of W**.
+    pub fn validate_for_order(&self, n: usize, r: usize) -> Result<(usize, usize)> {
+        let d = &self.design;
+        let size = n + r + 1;
+        let rows = &d.core_rows;
+        if rows.is_empty() || rows.windows(2).any(|w| w[0].checked_add(1) != Some(w[1])) {
+            return Err(HipsoError::invalid(
+                "design.core_rows",
+                "must be consecutive row indices",
+            ));
+        }
+        let (top, bottom) = (rows[0], rows[rows.len() - 1]);
+        if bottom >= size {
+            return Err(HipsoError::invalid(
+                "design.core_rows",
+                format!("rows run from 0 to {} (n + r = {})", size - 1, size - 1),
+            ));
+        }
+        let expected = size - rows.len();
+        if d.augmentations.len() != expected {
+            return Err(HipsoError::invalid(
+                "design.augmentations",
+                format!(
+                    "needs n + r + 1 - (core size) = {expected} steps, got {}",
+                    d.augmentations.len()
+                ),
+            ));
+        }
+        let ups = d
+            .augmentations
+            .iter()
+            .filter(|a| **a == Augmentation::Up)
+            .count();
+        let downs = d.augmentations.len() - ups;
+        if ups != top || downs != size - 1 - bottom {
+            return Err(HipsoError::invalid(
+                "design.augmentations",
+                format!(
+                    "from core rows {top}..{bottom} the steps must add {top} rows above (up) and {} below (down)",
+                    size - 1 - bottom
+                ),
+            ));
+        }
+        match &d.bounds {
+            BoundsSpec::Explicit(b) if b.len() != expected => {
+                return Err(HipsoError::invalid(
+                    "design.bounds",
+                    format!("needs {expected} intervals, got {}", b.len()),
+                ));
+            }
+            BoundsSpec::Named(s) if (s == "paper" || s == "paper-modified") && expected != 5 => {
+                return Err(HipsoError::invalid(
+                    "design.bounds",
+                    format!("\"{s}\" is the paper's 5-interval box; this structure has {expected}"),
+                ));
+            }
+            _ => {}
+        }
+        if let TransformSpec::Matrix(m) = &d.transform {
+            if m.len() != size {
+                return Err(HipsoError::invalid(
+                    "design.transform",
+                    format!("must be {size} × {size} (n + r + 1), got {} rows", m.len()),
+                ));
+            }
+            if m[0][0] != 1.0 || m[0][1..].iter().any(|&x| x != 0.0) {
+                return Err(HipsoError::invalid(
+                    "design.transform",
+                    "first row must be [1, 0, ..., 0] so that [1; f] = T [1; g]",
+                ));
+            }
+        }
+        if self.compare.state_max.len() != n {
+            return Err(HipsoError::invalid(
+                "compare.state_max",
+                format!(
+                    "needs one scale per plant state ({n}), got {}",
+                    self.compare.state_max.len()
+                ),
+            ));
+        }
+        Ok((top, bottom))
     }
 }
 
@@ -323,7 +572,7 @@ pub(crate) fn finite(field: &str, v: f64) -> Result<()> {
     } else {
         Err(HipsoError::invalid(
             field,
-            format!("must be finite, got {v}"),
+            format!("must be finite, got {}", short_num(v)),
         ))
     }
 }
@@ -338,7 +587,7 @@ pub(crate) fn positive(field: &str, v: f64) -> Result<()> {
     } else {
         Err(HipsoError::invalid(
             field,
-            format!("must be positive, got {v}"),
+            format!("must be positive, got {}", short_num(v)),
         ))
     }
 }
@@ -349,7 +598,7 @@ pub(crate) fn non_negative(field: &str, v: f64) -> Result<()> {
     } else {
         Err(HipsoError::invalid(
             field,
-            format!("must be non-negative, got {v}"),
+            format!("must be non-negative, got {}", short_num(v)),
         ))
     }
 }
@@ -360,7 +609,7 @@ const FREE_TABLES: [&str; 3] = ["plant", "nominal", "uncertainty"];
 fn check_known_keys(user: &toml::Table, base: &toml::Table) -> Result<()> {
     for (key, value) in user {
         let Some(bv) = base.get(key) else {
-            return Err(HipsoError::invalid(key.clone(), "unknown key"));
+            return Err(HipsoError::invalid(short_text(key), "unknown key"));
         };
         if FREE_TABLES.contains(&key.as_str()) {
             continue;
@@ -370,13 +619,13 @@ fn check_known_keys(user: &toml::Table, base: &toml::Table) -> Result<()> {
                 if !bt.contains_key(k) {
                     let known: Vec<&str> = bt.keys().map(|s| s.as_str()).collect();
                     return Err(HipsoError::invalid(
-                        format!("{key}.{k}"),
+                        format!("{key}.{}", short_text(k)),
                         format!("unknown key (known: {})", known.join(", ")),
                     ));
                 }
             }
         } else if value.is_table() != bv.is_table() {
-            return Err(HipsoError::invalid(key.clone(), "must be a table"));
+            return Err(HipsoError::invalid(short_text(key), "must be a table"));
         }
     }
     Ok(())
@@ -397,16 +646,129 @@ fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
+/// The line of every key in `text` (dotted paths), from the TOML parser's spans.
+fn key_lines(text: &str) -> BTreeMap<String, usize> {
+    let mut out = BTreeMap::new();
+    let Ok(doc) = toml::de::DeTable::parse(text) else {
+        return out;
+    };
+    let starts: Vec<usize> = std::iter::once(0)
+        .chain(text.match_indices('\n').map(|(i, _)| i + 1))
+        .collect();
+    let line_of = |offset: usize| starts.partition_point(|&s| s <= offset);
+    fn walk(
+        table: &toml::de::DeTable<'_>,
+        prefix: &str,
+        line_of: &dyn Fn(usize) -> usize,
+        out: &mut BTreeMap<String, usize>,
+    ) {
+        for (k, v) in table {
+            let path = if prefix.is_empty() {
+                k.get_ref().to_string()
+            } else {
+                format!("{prefix}.{}", k.get_ref())
+            };
+            out.entry(path.clone())
+                .or_insert_with(|| line_of(k.span().start));
+            if let toml::de::DeValue::Table(t) = v.get_ref() {
+                walk(t, &path, line_of, out);
+            }
+        }
+    }
+    walk(doc.get_ref(), "", &line_of, &mut out);
+    out
+}
+
+/// serde's message for a value of the wrong type or shape, in plain words: "invalid type:
+/// sequence, expected f64" becomes "expected a number, found an array".
+fn plain_serde_message(msg: &str) -> String {
+    let msg = one_line(msg);
+    for prefix in ["invalid type: ", "invalid value: "] {
+        if let Some(rest) = msg.strip_prefix(prefix)
+            && let Some((found, expected)) = rest.split_once(", expected ")
+        {
+            return format!(
+                "expected {}, found {}",
+                plain_kind(expected),
+                plain_kind(found)
+            );
+        }
+    }
+    if let Some(rest) = msg.strip_prefix("unknown variant ")
+        && let Some((found, expected)) = rest.split_once(", expected ")
+    {
+        let expected = expected.trim_start_matches("one of ").replace('`', "\"");
+        return format!(
+            "unknown value {} (use {})",
+            short_text(&found.replace('`', "\"")),
+            short_text(&expected)
+        );
+    }
+    if msg.starts_with("data did not match any variant of untagged enum BoundsSpec") {
+        return "expected a name (\"paper-modified\", \"paper\", \"algorithm1\", \"modified\") or [[lo, hi], ...]".into();
+    }
+    if msg.starts_with("data did not match any variant of untagged enum TransformSpec") {
+        return "expected a name (\"paper\", \"identity\") or a square matrix [[...], ...]".into();
+    }
+    if let Some(rest) = msg.strip_prefix("unknown field ") {
+        let known = rest
+            .split_once(", expected ")
+            .map_or(String::new(), |(_, k)| {
+                k.trim_start_matches("one of ").replace('`', "")
+            });
+        return format!("unknown key (known: {})", short_text(&known));
+    }
+    if let Some(rest) = msg.strip_prefix("missing field ") {
+        return format!("missing key {}", rest.replace('`', ""));
+    }
+    short_text(&msg)
+}
+
+/// One side of serde's "invalid type" message in plain words.
+fn plain_kind(s: &str) -> String {
+    let s = s.trim();
+    let inner = |p: &str| s.strip_prefix(p).map(|r| short_text(r.trim_matches('`')));
+    if let Some(v) = inner("integer ") {
+        return format!("the integer {v}");
+    }
+    if let Some(v) = inner("floating point ") {
+        return format!("the number {v}");
+    }
+    if let Some(v) = inner("boolean ") {
+        return v;
+    }
+    if let Some(v) = s.strip_prefix("string ") {
+        return format!("the string {}", short_text(v));
+    }
+    match s {
+        "f64" | "f32" | "a float" => "a number".into(),
+        "usize" | "u64" | "u32" | "u16" | "u8" => "a whole number ≥ 0".into(),
+        "isize" | "i64" | "i32" | "i16" | "i8" => "a whole number".into(),
+        "sequence" | "a sequence" => "an array".into(),
+        "map" | "a map" => "a table".into(),
+        "a boolean" | "bool" => "true or false".into(),
+        "a borrowed string" | "a string" | "string" => "a string".into(),
+        _ if s.starts_with("struct ") => "a table".into(),
+        _ => short_text(s),
+    }
+}
+
 fn toml_error(text: &str, origin: &str, e: toml::de::Error) -> HipsoError {
-    let line = e
-        .span()
-        .map(|sp| text[..sp.start.min(text.len())].matches('\n').count() + 1);
+    let line = e.span().map(|sp| {
+        let end = sp.start.min(text.len());
+        text.as_bytes()[..end]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1
+    });
+    let message = short_text(&one_line(e.message()));
     let message = match line {
-        Some(l) => format!("line {l}: {}", one_line(e.message())),
-        None => one_line(e.message()),
+        Some(l) => format!("line {l}: {message}"),
+        None => message,
     };
     HipsoError::Toml {
-        origin: origin.to_string(),
+        origin: short_text(origin),
         message,
     }
 }

@@ -16,6 +16,7 @@
 //! and the first with a `certified` verdict is reported. Every candidate passed over is listed
 //! in `Design::skipped`, with its verdict, so the report says what the certificate changed.
 
+use crate::core::config::limits;
 use crate::core::design::cost::CaseSet;
 use crate::core::design::pso::{IterationRecord, Observer, minimize};
 use crate::core::design::regions::{RegionContext, Regions, design_bounds};
@@ -23,6 +24,7 @@ use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::{Problem, rng, stream};
 use crate::core::model::tracking::Realization;
 use crate::core::verify::certify::{Certificate, Certifier, CertifySettings, Verdict};
+use crate::core::verify::point::combine;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::AtomicBool;
@@ -126,31 +128,28 @@ pub struct Verification {
     pub checked_points: usize,
 }
 
-/// Eigenvalue check at every point of `cases` (independent of the Routh test used in search).
+/// Eigenvalue and Routh check at every point of `cases`, combined per point
+/// ([`combine`]): `robust_stable` holds exactly when `max_real_part < 0`, and `worst_q` is
+/// where `max_real_part` occurs.
 pub fn verify(problem: &Problem, f: &[f64], cases: &CaseSet) -> Result<Verification> {
     let fa = problem.to_augmented(f)?;
     let worst: Vec<(f64, usize)> = cases
         .qs
         .par_iter()
+        .zip(&cases.costs)
         .enumerate()
-        .map(|(i, q)| {
+        .map(|(i, (q, cost))| {
             let model = problem.plant.linearize(&problem.qbox.point(q));
             let cl = crate::core::model::tracking::ClosedLoop::new(&model, &problem.reference, &fa);
-            let m = cl
-                .poles()
-                .iter()
-                .map(|p| p.0)
-                .fold(f64::NEG_INFINITY, f64::max);
-            (if m.is_nan() { f64::INFINITY } else { m }, i)
+            (combine(cost.is_stable(f), &cl.poles()).max_real_part, i)
         })
         .collect();
     let (max_re, idx) = worst
         .iter()
         .copied()
         .fold((f64::NEG_INFINITY, 0), |a, b| if b.0 > a.0 { b } else { a });
-    let routh_ok = cases.all_stable(f);
     Ok(Verification {
-        robust_stable: routh_ok && max_re < 0.0,
+        robust_stable: max_re < 0.0,
         max_real_part: max_re,
         worst_q: cases.qs.get(idx).cloned().unwrap_or_default(),
         checked_points: cases.len(),
@@ -193,8 +192,33 @@ pub struct Design {
 /// Run a design in the given mode with the problem's configuration.
 pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
     let start = Instant::now();
-    let checks = problem.check_set();
     let grid_len = problem.grid().len();
+    let pso = &problem.config.pso;
+    let swarm = pso.particles as f64 * pso.iterations as f64;
+    let g = grid_len as f64;
+    let evaluations = match mode {
+        Mode::Paper => g * swarm + g * g,
+        Mode::Robust => swarm * (g + problem.config.design.samples as f64),
+    };
+    limits::check_count(
+        "pso.particles",
+        &format!(
+            "cost evaluations in {} mode (particles × iterations × grid points{})",
+            if mode == Mode::Paper {
+                "paper"
+            } else {
+                "robust"
+            },
+            if mode == Mode::Paper {
+                " + grid points²"
+            } else {
+                ""
+            }
+        ),
+        evaluations,
+        limits::MAX_DESIGN_EVALUATIONS,
+    )?;
+    let checks = problem.check_set();
     let ctx = RegionContext::new(problem, &checks)?;
     let (bounds, regions) = design_bounds(problem, &ctx)?;
     let settings = problem.config.pso.clone();

@@ -130,45 +130,9 @@ impl Augmentations {
     pub fn from_problem(problem: &Problem) -> Result<Self> {
         let d = &problem.config.design;
         let size = problem.gains_dim() + 1;
-        let rows = &d.core_rows;
-        if rows.is_empty() || rows.windows(2).any(|w| w[1] != w[0] + 1) {
-            return Err(HipsoError::invalid(
-                "design.core_rows",
-                "must be consecutive row indices",
-            ));
-        }
-        let (top, bottom) = (rows[0], rows[rows.len() - 1]);
-        if bottom >= size {
-            return Err(HipsoError::invalid(
-                "design.core_rows",
-                format!("rows run from 0 to {}", size - 1),
-            ));
-        }
-        let expected = size - rows.len();
-        if d.augmentations.len() != expected {
-            return Err(HipsoError::invalid(
-                "design.augmentations",
-                format!(
-                    "needs n + r + 1 - (core size) = {expected} steps, got {}",
-                    d.augmentations.len()
-                ),
-            ));
-        }
-        let ups = d
-            .augmentations
-            .iter()
-            .filter(|a| **a == Augmentation::Up)
-            .count();
-        let downs = d.augmentations.len() - ups;
-        if ups != top || downs != size - 1 - bottom {
-            return Err(HipsoError::invalid(
-                "design.augmentations",
-                format!(
-                    "from core rows {top}..{bottom} the steps must add {top} rows above (up) and {} below (down)",
-                    size - 1 - bottom
-                ),
-            ));
-        }
+        let (top, bottom) = problem
+            .config
+            .validate_for_order(problem.plant.order(), problem.reference.order())?;
         Ok(Augmentations {
             size,
             core_top: top,

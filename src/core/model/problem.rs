@@ -2,7 +2,7 @@
 //! (plant, uncertainty box Q, reference, realization) and the sets of uncertainty points on
 //! which robustness is checked.
 
-use crate::core::config::{Config, Realization};
+use crate::core::config::{Config, Realization, limits};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::Plant;
 use crate::core::model::tracking::{ClosedLoop, LoopPolys, ReferenceGenerator, convert_gains};
@@ -38,7 +38,15 @@ pub struct Problem {
 }
 
 impl Problem {
+    /// The configuration checked whole, the plant built, Q and the reference read from it.
+    /// Every check that needs the plant (its parameters, its order, the grid's size over Q,
+    /// a finite linear model over Q) is made here, so a command that does not use a section
+    /// still refuses a bad one. Errors give the key's line when the user's file set it.
     pub fn new(config: Config) -> Result<Self> {
+        Self::build(config.clone()).map_err(|e| config.locate(e))
+    }
+
+    fn build(config: Config) -> Result<Self> {
         config.validate()?;
         let plant = plant_for(&config)?;
         let qbox = UncertainBox::from_config(&config, plant.as_ref())?;
@@ -56,12 +64,118 @@ impl Problem {
                 ),
             ));
         }
-        Ok(Problem {
+        config.validate_for_order(plant.order(), reference.order())?;
+        let grid = qbox
+            .grid_len(config.design.grid_levels)
+            .map_or(f64::INFINITY, |n| n as f64);
+        limits::check_count(
+            "design.grid_levels",
+            &format!("grid points (levels ^ {} parameters)", qbox.dim()),
+            grid,
+            limits::MAX_GRID_POINTS as f64,
+        )?;
+        let problem = Problem {
             config,
             plant,
             qbox,
             reference,
-        })
+        };
+        problem.check_finite_model()?;
+        Ok(problem)
+    }
+
+    /// Error unless the linear model and the loop polynomials are finite at the nominal point
+    /// and at every corner of Q (values that overflow, like a volume of 1e-300, would
+    /// otherwise reach the eigenvalue solver and the simulator as inf and NaN). The message
+    /// names the parameter whose value makes the difference.
+    fn check_finite_model(&self) -> Result<()> {
+        let finite_at = |p: &[f64]| {
+            let m = self.plant.linearize(p);
+            if !m.a.iter().chain(&m.b).chain(&m.c).all(|x| x.is_finite()) {
+                return false;
+            }
+            let polys = LoopPolys::new(&m, &self.reference, self.realization());
+            polys.w.iter().chain(&polys.wb).all(|x| x.is_finite())
+        };
+        let specs = self.plant.parameters();
+        let nominal = &self.qbox.nominal;
+        if !finite_at(nominal) {
+            // The parameter that, set to 1, makes the model finite.
+            let culprit = (0..nominal.len()).find(|&k| {
+                let mut p = nominal.clone();
+                p[k] = 1.0;
+                finite_at(&p)
+            });
+            let field = match culprit {
+                Some(k) if self.config.nominal.contains_key(specs[k].name) => {
+                    format!("nominal.{}", specs[k].name)
+                }
+                Some(k) => format!("plant.{}", specs[k].name),
+                None => "plant".to_string(),
+            };
+            let value = culprit.map_or(String::new(), |k| {
+                format!(" = {}", limits::short_num(nominal[k]))
+            });
+            return Err(HipsoError::invalid(
+                field,
+                format!(
+                    "the linear model overflows at the nominal point{value} (non-finite entries); use a value of a physical size"
+                ),
+            ));
+        }
+        let d = self.qbox.dim();
+        if d > 16 {
+            return Ok(());
+        }
+        for mask in 0..1usize << d {
+            let corner: Vec<f64> = (0..d)
+                .map(|k| {
+                    let u = &self.qbox.params[k];
+                    if mask >> k & 1 == 1 { u.hi } else { u.lo }
+                })
+                .collect();
+            if finite_at(&self.qbox.point(&corner)) {
+                continue;
+            }
+            let nominal_q = self.qbox.nominal_q();
+            let culprit = (0..d).find(|&k| {
+                let mut q = corner.clone();
+                q[k] = nominal_q[k];
+                finite_at(&self.qbox.point(&q))
+            });
+            let u = &self.qbox.params[culprit.unwrap_or(0)];
+            return Err(HipsoError::invalid(
+                format!("uncertainty.{}", u.name),
+                format!(
+                    "the linear model overflows at a corner of Q ({} = {}); use a range of a physical size",
+                    u.name,
+                    limits::short_num(corner[culprit.unwrap_or(0)])
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Warnings about an accepted configuration (printed on stderr by the command line): the
+    /// nominal point outside Q.
+    pub fn warnings(&self) -> Vec<String> {
+        let nominal_q = self.qbox.nominal_q();
+        self.qbox
+            .params
+            .iter()
+            .zip(&nominal_q)
+            .filter(|(u, v)| !(u.lo..=u.hi).contains(*v))
+            .map(|(u, v)| {
+                format!(
+                    "the nominal {} = {} lies outside Q's range [{}, {}] (uncertainty.{}); the nominal results are computed there all the same",
+                    u.name,
+                    limits::short_num(*v),
+                    limits::short_num(u.lo),
+                    limits::short_num(u.hi),
+                    u.name
+                )
+            })
+            .collect()
     }
 
     /// The realization the gains are written in (`controller.realization`).

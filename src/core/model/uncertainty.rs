@@ -2,6 +2,7 @@
 //! parameter vector, read from `[plant]`, `[nominal]` and `[uncertainty]` and checked against
 //! the plant's parameter list and domains.
 
+use crate::core::config::limits::{short_num, short_text};
 use crate::core::config::{Config, finite};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::{Domain, HydraulicPendulum, Plant};
@@ -36,9 +37,12 @@ impl UncertainBox {
     }
     /// The grid of `levels` values per parameter (lo..hi evenly; 1 level is the midpoint),
     /// first parameter slowest. levels = 3 over the paper's 4 parameters gives its 81 cases.
+    /// The callers keep levels ^ dim within [`crate::core::config::limits::MAX_GRID_POINTS`]
+    /// ([`crate::core::model::problem::Problem::new`] checks it); a count that overflows gives
+    /// an empty grid.
     pub fn grid(&self, levels: usize) -> Vec<Vec<f64>> {
         let d = self.dim();
-        let count = levels.pow(d as u32);
+        let count = self.grid_len(levels).unwrap_or(0);
         let mut out = Vec::with_capacity(count);
         for mut k in 0..count {
             let mut q = vec![0.0; d];
@@ -55,6 +59,12 @@ impl UncertainBox {
             out.push(q);
         }
         out
+    }
+    /// levels ^ dim, the number of grid points, or None when it overflows.
+    pub fn grid_len(&self, levels: usize) -> Option<usize> {
+        u32::try_from(self.dim())
+            .ok()
+            .and_then(|d| levels.checked_pow(d))
     }
     /// Box coordinates of the nominal point.
     pub fn nominal_q(&self) -> Vec<f64> {
@@ -151,7 +161,7 @@ fn validate_parameters(config: &Config, plant: &dyn Plant) -> Result<()> {
         if r[0] > r[1] {
             return Err(HipsoError::invalid(
                 field,
-                format!("lo = {} > hi = {}", r[0], r[1]),
+                format!("lo = {} > hi = {}", short_num(r[0]), short_num(r[1])),
             ));
         }
     }
@@ -161,7 +171,7 @@ fn validate_parameters(config: &Config, plant: &dyn Plant) -> Result<()> {
 fn unknown_param(table: &str, key: &str, plant: &dyn Plant) -> HipsoError {
     let names: Vec<&str> = plant.parameters().iter().map(|s| s.name).collect();
     HipsoError::invalid(
-        format!("{table}.{key}"),
+        format!("{table}.{}", short_text(key)),
         format!("unknown parameter (known: {})", names.join(", ")),
     )
 }
@@ -179,11 +189,11 @@ fn check_domain(field: &str, v: f64, domain: Domain) -> Result<()> {
     match domain {
         Domain::Positive if v <= 0.0 => Err(HipsoError::invalid(
             field,
-            format!("must be positive, got {v}"),
+            format!("must be positive, got {}", short_num(v)),
         )),
         Domain::NonNegative if v < 0.0 => Err(HipsoError::invalid(
             field,
-            format!("must be non-negative, got {v}"),
+            format!("must be non-negative, got {}", short_num(v)),
         )),
         _ => Ok(()),
     }

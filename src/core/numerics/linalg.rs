@@ -233,19 +233,55 @@ pub fn expm_balanced(a: &SmallMat, t: f64) -> Option<SmallMat> {
     Some(e)
 }
 
+/// Most iterations of the Schur decomposition in [`eigenvalues`]; a 12×12 loop matrix needs a
+/// few dozen.
+const EIGEN_MAX_ITERATIONS: usize = 10_000;
+
 /// Eigenvalues as (re, im) pairs, sorted by real part then imaginary part (deterministic).
+///
+/// The matrix is scaled by a power of two so that its largest entry is about 1 (exact, and
+/// undone on the eigenvalues), balanced, and reduced by a Schur decomposition with a bounded
+/// number of iterations. A matrix with a non-finite entry, a decomposition that does not
+/// converge, or an eigenvalue that is NaN gives real parts of +∞: such a loop is never
+/// reported stable, and no input can make this loop forever.
 pub fn eigenvalues(m: &DMatrix<f64>) -> Vec<(f64, f64)> {
-    let mut s = SmallMat::zeros(m.nrows().min(MAX_DIM));
-    let balanced = if m.nrows() <= MAX_DIM {
-        s = SmallMat::from_dmatrix(m);
+    let n = m.nrows();
+    let undetermined = || vec![(f64::INFINITY, 0.0); n];
+    if m.ncols() != n || m.iter().any(|x| !x.is_finite()) {
+        return undetermined();
+    }
+    let largest = m.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    if largest == 0.0 {
+        return vec![(0.0, 0.0); n];
+    }
+    // Two power-of-two factors, each well inside the exponent range.
+    let k = largest.log2().round() as i32;
+    let (s1, s2) = (2f64.powi(-(k / 2)), 2f64.powi(-(k - k / 2)));
+    let scaled = m.map(|x| x * s1 * s2);
+    let balanced = if n <= MAX_DIM {
+        let mut s = SmallMat::from_dmatrix(&scaled);
         balance(&mut s);
         s.to_dmatrix()
     } else {
-        let _ = &mut s;
-        m.clone()
+        scaled
     };
-    let ev = balanced.complex_eigenvalues();
-    let mut out: Vec<(f64, f64)> = ev.iter().map(|c| (c.re, c.im)).collect();
+    let Some(schur) =
+        nalgebra::linalg::Schur::try_new(balanced, f64::EPSILON, EIGEN_MAX_ITERATIONS)
+    else {
+        return undetermined();
+    };
+    let ev = schur.complex_eigenvalues();
+    let mut out: Vec<(f64, f64)> = ev
+        .iter()
+        .map(|c| {
+            let (re, im) = (c.re / s1 / s2, c.im / s1 / s2);
+            if re.is_nan() {
+                (f64::INFINITY, 0.0)
+            } else {
+                (re, if im.is_nan() { 0.0 } else { im })
+            }
+        })
+        .collect();
     out.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
     out
 }
@@ -285,5 +321,18 @@ mod tests {
         let e = expm(&d).unwrap();
         assert!((e.get(0, 0) / (-40f64).exp() - 1.0).abs() < 1e-12);
         assert!((e.get(1, 1) / 3f64.exp() - 1.0).abs() < 1e-13);
+    }
+
+    #[test]
+    fn eigenvalues_of_non_finite_or_extreme_matrices_end() {
+        let m = DMatrix::from_row_slice(2, 2, &[f64::INFINITY, 1.0, f64::NAN, 0.0]);
+        assert!(eigenvalues(&m).iter().all(|e| e.0 == f64::INFINITY));
+        let m = DMatrix::from_row_slice(2, 2, &[-1e308, 1e308, -1e308, -1e308]);
+        let ev = eigenvalues(&m);
+        assert!(ev.iter().all(|e| e.0 < 0.0), "{ev:?}");
+        let m = DMatrix::from_row_slice(2, 2, &[-1.0, 0.0, 0.0, -2.0]);
+        let ev = eigenvalues(&m);
+        assert!((ev[0].0 + 2.0).abs() < 1e-15 && (ev[1].0 + 1.0).abs() < 1e-15);
+        assert_eq!(eigenvalues(&DMatrix::zeros(3, 3)), vec![(0.0, 0.0); 3]);
     }
 }

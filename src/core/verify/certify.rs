@@ -92,7 +92,9 @@ impl Default for CertifySettings {
 pub enum Verdict {
     /// Hurwitz for every q in Q (the certified volume fraction is 1).
     Certified,
-    /// A point of Q where a closed-loop pole has Re ≥ 0.
+    /// A point of Q where a closed-loop pole is proven to have Re > 0 (an interval Routh
+    /// table). A pole with Re ≥ 0 in floating point alone, marginal within rounding, leaves the
+    /// verdict `undecided`, with that point as an unproven counterexample.
     Unstable,
     /// The budget ran out first.
     Undecided,
@@ -840,6 +842,9 @@ impl<'a> Certifier<'a> {
             c
         };
 
+        // A point whose eigenvalues say unstable but whose instability is not proven (marginal
+        // within rounding): it makes the verdict `undecided` unless the search proves Q stable.
+        let mut suspect: Option<Counterexample> = None;
         // The corners of Q first: where a sampled check would look too.
         if d <= MAX_CORNER_DIM {
             let corners: Vec<Vec<f64>> = (0..1usize << d)
@@ -860,9 +865,12 @@ impl<'a> Certifier<'a> {
                 .par_iter()
                 .map(|q| self.check_point(&g, q))
                 .collect();
-            if let Some(c) = found.into_iter().flatten().next() {
-                cert.counterexample = Some(c);
-                return Ok(done(cert, Verdict::Unstable));
+            for c in found.into_iter().flatten() {
+                if c.proven {
+                    cert.counterexample = Some(c);
+                    return Ok(done(cert, Verdict::Unstable));
+                }
+                suspect.get_or_insert(c);
             }
         }
 
@@ -906,9 +914,15 @@ impl<'a> Certifier<'a> {
                     continue;
                 }
                 cert.points_checked += 1;
-                if let Some(c) = cex {
-                    cert.counterexample = Some(c);
-                    return Ok(done(cert, Verdict::Unstable));
+                match cex {
+                    Some(c) if c.proven => {
+                        cert.counterexample = Some(c);
+                        return Ok(done(cert, Verdict::Unstable));
+                    }
+                    Some(c) => {
+                        suspect.get_or_insert(c);
+                    }
+                    None => {}
                 }
                 match split(&b, &widths, &e.sensitivity) {
                     Some((l, r)) => {
@@ -927,6 +941,7 @@ impl<'a> Certifier<'a> {
         let verdict = if cert.undecided.is_empty() {
             Verdict::Certified
         } else {
+            cert.counterexample = suspect;
             Verdict::Undecided
         };
         Ok(done(cert, verdict))

@@ -1,0 +1,108 @@
+//! Limits on the work a configuration or a flag may ask for, checked before anything is
+//! allocated or computed. Each keeps one command within a few GB of memory and within minutes
+//! on two cores; the README lists them with the reasons.
+
+use crate::core::error::{HipsoError, Result};
+
+/// Largest configuration file read, in bytes.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+/// Samples of one simulated response (horizon / dt + 1): about 72 bytes each, so at most
+/// about 150 MB per trajectory.
+pub const MAX_SIM_SAMPLES: f64 = 2e6;
+/// Samples over all the runs of a Monte Carlo study or a comparison (runs × samples): about
+/// ten minutes of linear propagation on one core.
+pub const MAX_TOTAL_SAMPLES: f64 = 5e9;
+/// Monte Carlo draws (each keeps its result, and `--json` lists every one).
+pub const MAX_RUNS: usize = 100_000;
+/// Points of the grid over Q (grid_levels ^ uncertain parameters): the paper mode runs one PSO
+/// per point and then a grid × grid cross-evaluation.
+pub const MAX_GRID_POINTS: usize = 10_000;
+/// Random points of Q added to the grid (`design.samples`), each with its loop polynomials.
+pub const MAX_SAMPLES: usize = 100_000;
+/// Points of a stability box sampled by `regions` (`design.box_samples`).
+pub const MAX_BOX_SAMPLES: usize = 1_000_000;
+/// PSO particles and iterations, each.
+pub const MAX_PSO_SIZE: usize = 100_000;
+/// PSO particles × iterations (the app keeps every iteration's swarm).
+pub const MAX_PSO_EVALUATIONS: usize = 10_000_000;
+/// Exact ISE evaluations of one design (about 2 µs each): a few minutes on two cores.
+pub const MAX_DESIGN_EVALUATIONS: f64 = 2e8;
+/// Sub-boxes one certificate may examine.
+pub const MAX_CERTIFY_BOXES: u64 = 10_000_000;
+/// Variations of one comparison study.
+pub const MAX_VARIATIONS: usize = 100;
+/// Largest variation [%]: beyond it the draws leave any physical range.
+pub const MAX_VARIATION: f64 = 10_000.0;
+/// |initial angle| [deg]: the pendulum starts above the horizontal.
+pub const MAX_INITIAL_ANGLE_DEG: f64 = 90.0;
+
+/// Error unless `asked <= limit`, with a message that gives both.
+pub fn check_count(field: &str, what: &str, asked: f64, limit: f64) -> Result<()> {
+    if asked <= limit {
+        Ok(())
+    } else {
+        Err(HipsoError::invalid(
+            field,
+            format!(
+                "asks for {} {what}, the limit is {} (see the README, \"Limits\")",
+                short_num(asked),
+                short_num(limit)
+            ),
+        ))
+    }
+}
+
+/// Samples of a response over `horizon` at step `dt` (infinite when it does not fit a float).
+pub fn sim_samples(horizon: f64, dt: f64) -> f64 {
+    let n = horizon / dt + 1.0;
+    if n.is_finite() {
+        n.floor()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// A number for a message: plain when short, in scientific notation otherwise, so that 1e308
+/// does not print 309 digits.
+pub fn short_num(x: f64) -> String {
+    let a = x.abs();
+    if x == 0.0 || (1e-4..1e9).contains(&a) {
+        let s = format!("{x}");
+        if s.len() <= 16 { s } else { format!("{x:.6e}") }
+    } else if !x.is_finite() {
+        format!("{x}")
+    } else {
+        let s = format!("{x:e}");
+        if s.len() <= 16 { s } else { format!("{x:.6e}") }
+    }
+}
+
+/// Text from the input, cut to about 60 characters for a message.
+pub fn short_text(s: &str) -> String {
+    const MAX: usize = 60;
+    let one: String = s
+        .chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect();
+    if one.chars().count() <= MAX {
+        one
+    } else {
+        let cut: String = one.chars().take(MAX - 1).collect();
+        format!("{cut}… ({} characters)", s.chars().count())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_and_text_are_short() {
+        assert_eq!(short_num(1e308), "1e308");
+        assert_eq!(short_num(0.02), "0.02");
+        assert_eq!(short_num(-0.0), "-0");
+        assert!(short_num(1.0 / 3.0).len() <= 16);
+        assert!(short_text(&"x".repeat(10_000_000)).len() < 100);
+        assert_eq!(short_text("a\nb"), "a b");
+    }
+}
