@@ -439,8 +439,15 @@ impl Config {
             ));
         }
         let samples = limits::sim_samples(mc.horizon, mc.dt);
+        let step_key = if self.source.lines.contains_key("montecarlo.dt")
+            && !self.source.lines.contains_key("montecarlo.horizon")
+        {
+            "montecarlo.dt"
+        } else {
+            "montecarlo.horizon"
+        };
         limits::check_count(
-            "montecarlo.horizon",
+            step_key,
             "samples (horizon / dt)",
             samples,
             limits::MAX_SIM_SAMPLES,

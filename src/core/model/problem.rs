@@ -113,13 +113,13 @@ impl Problem {
                 Some(k) => format!("plant.{}", specs[k].name),
                 None => "plant".to_string(),
             };
-            let value = culprit.map_or(String::new(), |k| {
-                format!(" = {}", limits::short_num(nominal[k]))
+            let at = culprit.map_or("the nominal point".to_string(), |k| {
+                format!("{} = {}", specs[k].name, limits::short_num(nominal[k]))
             });
             return Err(HipsoError::invalid(
                 field,
                 format!(
-                    "the linear model overflows at the nominal point{value} (non-finite entries); use a value of a physical size"
+                    "the linear model overflows at {at} (non-finite entries); use a value of a physical size"
                 ),
             ));
         }
