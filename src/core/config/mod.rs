@@ -610,13 +610,25 @@ pub(crate) fn non_negative(field: &str, v: f64) -> Result<()> {
     }
 }
 
+/// A key as TOML writes it: bare when it can be, quoted (and shortened) otherwise.
+pub fn key_name(k: &str) -> String {
+    let bare = !k.is_empty()
+        && k.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if bare && k.len() <= 60 {
+        k.to_string()
+    } else {
+        format!("\"{}\"", short_text(k).replace('"', "\\\""))
+    }
+}
+
 /// Tables whose keys are free (parameter names), checked against the plant later.
 const FREE_TABLES: [&str; 3] = ["plant", "nominal", "uncertainty"];
 
 fn check_known_keys(user: &toml::Table, base: &toml::Table) -> Result<()> {
     for (key, value) in user {
         let Some(bv) = base.get(key) else {
-            return Err(HipsoError::invalid(short_text(key), "unknown key"));
+            return Err(HipsoError::invalid(key_name(key), "unknown key"));
         };
         if FREE_TABLES.contains(&key.as_str()) {
             continue;
@@ -626,13 +638,13 @@ fn check_known_keys(user: &toml::Table, base: &toml::Table) -> Result<()> {
                 if !bt.contains_key(k) {
                     let known: Vec<&str> = bt.keys().map(|s| s.as_str()).collect();
                     return Err(HipsoError::invalid(
-                        format!("{key}.{}", short_text(k)),
+                        format!("{key}.{}", key_name(k)),
                         format!("unknown key (known: {})", known.join(", ")),
                     ));
                 }
             }
         } else if value.is_table() != bv.is_table() {
-            return Err(HipsoError::invalid(short_text(key), "must be a table"));
+            return Err(HipsoError::invalid(key_name(key), "must be a table"));
         }
     }
     Ok(())
@@ -769,7 +781,15 @@ fn toml_error(text: &str, origin: &str, e: toml::de::Error) -> HipsoError {
             .count()
             + 1
     });
-    let message = short_text(&one_line(e.message()));
+    let raw = one_line(e.message());
+    let message = if raw.contains(" as i128") {
+        "an integer beyond 64 bits (the largest is 9223372036854775807; write a float such as 1e22)"
+            .to_string()
+    } else if raw.starts_with("invalid type") || raw.starts_with("invalid value") {
+        plain_serde_message(&raw)
+    } else {
+        short_text(&raw)
+    };
     let message = match line {
         Some(l) => format!("line {l}: {message}"),
         None => message,

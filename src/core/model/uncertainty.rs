@@ -2,8 +2,8 @@
 //! parameter vector, read from `[plant]`, `[nominal]` and `[uncertainty]` and checked against
 //! the plant's parameter list and domains.
 
-use crate::core::config::limits::{short_num, short_text};
-use crate::core::config::{Config, finite};
+use crate::core::config::limits::short_num;
+use crate::core::config::{Config, finite, key_name};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::{Domain, HydraulicPendulum, Plant};
 
@@ -171,7 +171,7 @@ fn validate_parameters(config: &Config, plant: &dyn Plant) -> Result<()> {
 fn unknown_param(table: &str, key: &str, plant: &dyn Plant) -> HipsoError {
     let names: Vec<&str> = plant.parameters().iter().map(|s| s.name).collect();
     HipsoError::invalid(
-        format!("{table}.{}", short_text(key)),
+        format!("{table}.{}", key_name(key)),
         format!("unknown parameter (known: {})", names.join(", ")),
     )
 }
