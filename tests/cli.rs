@@ -1,7 +1,7 @@
 //! The binary's contract for bad input: one line on stderr naming the field or flag, exit code
 //! 2, never a panic; an unstabilisable design exits with 1.
 
-use std::process::Command;
+use std::process::{Command, Stdio};
 
 fn hipso(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_hipso"))
@@ -188,4 +188,222 @@ fn montecarlo_csv_and_json() {
         ]),
         "/nonexistent/dir/x.csv",
     );
+}
+
+/// Runs the binary with a time limit; a hang fails the test instead of stalling it.
+fn hipso_timed(args: &[&str]) -> (i32, String, String) {
+    use std::io::Read;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_hipso"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the hipso binary runs");
+    let mut out = child.stdout.take().unwrap();
+    let mut err = child.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut s = Vec::new();
+        let _ = out.read_to_end(&mut s);
+        s
+    });
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if start.elapsed() > std::time::Duration::from_secs(120) {
+            let _ = child.kill();
+            panic!("hipso {args:?} did not end within 120 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut e = Vec::new();
+    let _ = err.read_to_end(&mut e);
+    let o = reader.join().unwrap();
+    (
+        status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o).into_owned(),
+        String::from_utf8_lossy(&e).into_owned(),
+    )
+}
+
+fn assert_no_panic(err: &str) {
+    assert!(
+        !err.contains("panicked") && !err.contains("backtrace"),
+        "{err}"
+    );
+    assert!(err.lines().count() <= 2, "short stderr expected: {err}");
+}
+
+#[test]
+fn extreme_gains_end_with_an_unstable_answer() {
+    let g = "1e308,1e308,1e308,1e308,1e308,1e308";
+    for cmd in ["evaluate", "montecarlo", "worstcase"] {
+        let (code, out, err) = hipso_timed(&[cmd, "--gains", g, "--json"]);
+        assert_eq!(code, 0, "{cmd}: {err}");
+        assert_no_panic(&err);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        match cmd {
+            "evaluate" => {
+                assert_eq!(v["robust_stable"], false);
+                assert!(v["nominal"]["rise_time"].is_null());
+            }
+            "montecarlo" => assert_eq!(v["unstable_runs"], v["runs"]),
+            _ => assert_eq!(v["unstable_at_q"], true),
+        }
+    }
+    let (code, out, err) = hipso_timed(&["certify", "--gains", g, "--max-boxes", "50", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_ne!(v["verdict"], "certified");
+}
+
+#[test]
+fn an_unstable_loop_has_no_step_metrics() {
+    let (code, out, err) = hipso_timed(&["evaluate", "--gains", "0,0,0,0,0,0", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["robust_stable"], false);
+    assert!(v["max_real_part"].as_f64().unwrap() > 0.0);
+    let n = &v["nominal"];
+    assert_eq!(n["stable"], false);
+    for k in [
+        "rise_time",
+        "settling_time",
+        "time_to_peak",
+        "steady_state_error",
+    ] {
+        assert!(n[k].is_null(), "{k}: {n}");
+    }
+    assert!(n["metrics_absent"].as_str().unwrap().contains("unstable"));
+}
+
+#[test]
+fn negative_numbers_reach_the_flags_and_are_refused_by_name() {
+    for (args, flag) in [
+        (&["montecarlo", "--band", "-0.5"][..], "--band"),
+        (&["montecarlo", "--seed", "-1"][..], "--seed"),
+        (&["montecarlo", "--runs", "-1"][..], "--runs"),
+        (&["montecarlo", "--variation", "-5"][..], "--variation"),
+        (&["compare", "--horizon", "-3"][..], "--horizon"),
+        (&["design", "--particles", "-2"][..], "--particles"),
+    ] {
+        assert_bad_input(hipso(args), flag);
+    }
+    let (code, _, err) = hipso_timed(&["montecarlo", "--runs", "3", "--initial-angle", "-5"]);
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn work_beyond_the_limits_is_refused_before_it_starts() {
+    for (args, flag) in [
+        (
+            &["montecarlo", "--runs", "18446744073709551615"][..],
+            "--runs",
+        ),
+        (&["montecarlo", "--variation", "1e308"][..], "--variation"),
+        (&["montecarlo", "--horizon", "1e9"][..], "--horizon"),
+        (&["montecarlo", "--horizon", "294038"][..], "--horizon"),
+        (&["compare", "--horizon", "1e9"][..], "--horizon"),
+        (
+            &["montecarlo", "--initial-angle", "1e308"][..],
+            "--initial-angle",
+        ),
+        (&["design", "--particles", "100000000"][..], "--particles"),
+        (
+            &["certify", "--max-boxes", "18446744073709551615"][..],
+            "--max-boxes",
+        ),
+    ] {
+        assert_bad_input(hipso(args), flag);
+    }
+    assert_bad_input(
+        with_config("[design]\ngrid_levels = 65536\n", &["evaluate"]),
+        "design.grid_levels",
+    );
+    assert_bad_input(
+        with_config("[montecarlo]\ndt = 1e-320\n", &["montecarlo"]),
+        "montecarlo.dt",
+    );
+}
+
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    use std::io::Read;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_hipso"))
+        .args(["montecarlo", "--runs", "2000", "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = [0u8; 10];
+    child.stdout.take().unwrap().read_exact(&mut first).unwrap();
+    // stdout is now closed (dropped) with most of the output unread.
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(err.trim().is_empty(), "{err}");
+}
+
+#[test]
+fn a_full_stdout_or_file_is_an_error_not_a_panic() {
+    if !std::path::Path::new("/dev/full").exists() {
+        return;
+    }
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_hipso"))
+        .args(["evaluate"])
+        .stdout(full)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_no_panic(&err);
+    assert!(err.contains("stdout"), "{err}");
+    let (code, out, err) = hipso_timed(&["montecarlo", "--runs", "3", "--csv", "/dev/full"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(!out.contains("written"), "{out}");
+    assert!(err.contains("/dev/full"), "{err}");
+    assert_bad_input(hipso(&["montecarlo", "--runs", "3", "--csv", ""]), "--csv");
+}
+
+#[cfg(feature = "gui")]
+#[test]
+fn render_refuses_an_empty_output_directory() {
+    assert_bad_input(hipso(&["render", "--view", "swarm", "--out", ""]), "--out");
+}
+
+#[test]
+fn long_values_are_shortened_in_messages() {
+    let long = "7".repeat(100_000);
+    let (code, _, err) = hipso(&["montecarlo", "--runs", &long]);
+    assert_eq!(code, 2);
+    assert!(err.len() < 500, "{} characters", err.len());
+    assert!(err.contains("--runs"), "{err}");
+    let (code, _, err) = hipso(&["montecarlo", &format!("--{long}")]);
+    assert_eq!(code, 2);
+    assert!(err.len() < 500, "{} characters", err.len());
+}
+
+#[test]
+fn a_type_error_names_the_key_and_its_line() {
+    let (code, _, err) = with_config("[nominal]\nKq = [1.02, 1.02]\n", &["evaluate"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("nominal.Kq") && err.contains("line 2"),
+        "{err}"
+    );
+    assert!(!err.contains("sequence") && !err.contains("f64"), "{err}");
+}
+
+#[test]
+fn a_nominal_point_outside_q_is_warned_about() {
+    let (code, out, err) = with_config("[nominal]\nKq = 1.0\n", &["evaluate", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("warning") && err.contains("Kq"), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["nominal"]["ise"].as_f64().is_some(), "{v}");
 }

@@ -437,3 +437,163 @@ fn mutated_configurations_keep_the_contract() {
         );
     }
 }
+
+// Named regression tests, one per class of input the fuzzer and hand tests found.
+
+fn load(text: &str) -> Result<Problem, HipsoError> {
+    Config::from_toml_str(text, "t.toml").and_then(Problem::new)
+}
+
+fn refused(text: &str, key: &str) -> String {
+    let e = match load(text) {
+        Ok(_) => panic!("accepted: {text}"),
+        Err(e) => e,
+    };
+    let msg = e.to_string();
+    assert!(e.is_bad_input(), "{msg}");
+    assert!(msg.contains(key), "'{key}' not named in: {msg}");
+    check_message(&e).unwrap_or_else(|why| panic!("{why}"));
+    msg
+}
+
+#[test]
+fn values_that_overflow_the_linear_model_are_refused_by_name() {
+    refused("[plant]\nm2 = 1e308\n", "plant.m2");
+    refused("[plant]\nL = 1e308\n", "plant.L");
+    refused("[plant]\ng = 1e308\n", "plant.g");
+    refused("[plant]\nAp = 1e308\n", "plant.Ap");
+    refused("[plant]\nVt = 1e-300\n", "plant.Vt");
+    refused("[nominal]\nKq = 1e308\n", "nominal.Kq");
+    refused("[nominal]\nbeta = 1e308\n", "nominal.beta");
+    refused("[uncertainty]\nKq = [1.02, 1e308]\n", "uncertainty.Kq");
+    refused("[uncertainty]\nCleak = [0.0, 1e308]\n", "uncertainty.Cleak");
+}
+
+#[test]
+fn extreme_gains_give_an_unstable_verdict_that_agrees() {
+    let p = load("").unwrap();
+    let checks = p.check_set();
+    for f in [[1e308; 6], [0.0; 6], [1e200; 6], [-1e308; 6]] {
+        let v = verify(&p, &f, &checks).unwrap();
+        assert!(!v.robust_stable, "{f:?}");
+        assert!(v.max_real_part >= 0.0, "{f:?}: {}", v.max_real_part);
+        assert_eq!(v.worst_q.len(), 4);
+    }
+}
+
+#[test]
+fn work_beyond_the_limits_is_refused_with_size_and_limit() {
+    let m = refused("[design]\ngrid_levels = 65536\n", "design.grid_levels");
+    assert!(m.contains("limit"), "{m}");
+    refused("[design]\ngrid_levels = 1000\n", "design.grid_levels");
+    refused(
+        "[design]\ngrid_levels = 9223372036854775807\n",
+        "design.grid_levels",
+    );
+    refused(
+        "[design]\nsamples = 9223372036854775807\n",
+        "design.samples",
+    );
+    refused("[design]\nsamples = 100000000\n", "design.samples");
+    refused(
+        "[design]\nbox_samples = 9223372036854775807\n",
+        "design.box_samples",
+    );
+    refused("[montecarlo]\nhorizon = 1e308\n", "montecarlo.horizon");
+    refused("[montecarlo]\nhorizon = 1e9\n", "montecarlo.horizon");
+    refused("[montecarlo]\nhorizon = 294038.0\n", "montecarlo.horizon");
+    refused("[montecarlo]\ndt = 1e-320\n", "montecarlo.dt");
+    refused("[montecarlo]\ndt = 1e-9\n", "montecarlo.dt");
+    refused(
+        "[montecarlo]\nruns = 9223372036854775807\n",
+        "montecarlo.runs",
+    );
+    refused("[pso]\nparticles = 100000000\n", "pso.particles");
+    refused(
+        "[montecarlo]\ninitial_angle_deg = 1e308\n",
+        "montecarlo.initial_angle_deg",
+    );
+    refused("[montecarlo]\nvariation = 1e9\n", "montecarlo.variation");
+}
+
+#[test]
+fn type_errors_name_the_key_and_line_in_plain_words() {
+    let m = refused("[nominal]\nKq = [1.02, 1.02]\n", "nominal.Kq");
+    assert!(
+        m.contains("line 2") && m.contains("expected a number"),
+        "{m}"
+    );
+    let m = refused("[pso]\nparticles = -1\n", "pso.particles");
+    assert!(m.contains("line 2"), "{m}");
+    refused("[compare]\npi = 3\n", "compare.pi");
+    refused("[uncertainty]\nbogus = 1\n", "uncertainty.bogus");
+    refused("[compare.pi]\nbogus = 1\n", "compare.pi.bogus");
+    refused("\"\" = 1\n", "\"\"");
+    let m = refused(
+        "[montecarlo]\nsettling_band = 100000000000000000000000\n",
+        "line 2",
+    );
+    assert!(m.contains("64 bits"), "{m}");
+}
+
+#[test]
+fn echoed_values_are_shortened() {
+    let long = format!("[design]\nbounds = \"{}\"\n", "x".repeat(10_000_000));
+    let m = refused(&long, "design.bounds");
+    assert!(m.len() < 300, "{} characters", m.len());
+    let m = refused("[plant]\nm1 = -1e308\n", "plant.m1");
+    assert!(!m.contains("000000000000"), "{m}");
+}
+
+#[test]
+fn non_utf8_and_oversized_files_are_refused() {
+    let e = Config::from_toml_bytes(b"[pso]\nparticles = \xff\n", "bad.toml").unwrap_err();
+    let m = e.to_string();
+    assert!(m.contains("bad.toml") && m.contains("line 2"), "{m}");
+    let dir = std::env::temp_dir().join(format!("hipso-fuzz-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let big = dir.join("big.toml");
+    std::fs::write(&big, vec![b'#'; 2 << 20]).unwrap();
+    let m = Config::from_file(big.to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(m.contains("limit"), "{m}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn settings_that_depend_on_the_plant_are_checked_at_load() {
+    refused("[design]\ncore_rows = [5, 9]\n", "design.core_rows");
+    refused(
+        "[design]\naugmentations = [\"up\", \"up\"]\n",
+        "design.augmentations",
+    );
+    refused("[design]\nbounds = [[0.0, 1.0]]\n", "design.bounds");
+    refused("[compare]\nstate_max = [1.0]\n", "compare.state_max");
+    refused("[design]\ntransform = [[1.0]]\n", "design.transform");
+}
+
+#[test]
+fn a_nominal_point_outside_q_is_warned_about_and_its_ise_computed() {
+    let p = load("[nominal]\nKq = 1.0\n").unwrap();
+    let w = p.warnings();
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(w[0].contains("Kq"), "{w:?}");
+    let qn = p.qbox.nominal_q();
+    let ise = p.cost_at(&qn).ise(&PAPER_GAINS);
+    assert!(ise.is_finite(), "{ise}");
+    assert!(load("").unwrap().warnings().is_empty());
+}
+
+#[test]
+fn an_unproven_counterexample_leaves_the_certificate_undecided() {
+    use hipso::core::verify::certify::{CertifySettings, Verdict, certify};
+    // At g = 1e-320 the eigenvalues show a pole at about +3.5e-12 that no interval Routh
+    // table proves: the verdict must not be `unstable`.
+    let p = load("[plant]\ng = 1e-320\n").unwrap();
+    let c = certify(&p, &PAPER_GAINS, &CertifySettings { max_boxes: 300 }, None).unwrap();
+    assert_ne!(c.verdict, Verdict::Unstable, "{:?}", c.counterexample);
+    if let Some(x) = &c.counterexample {
+        assert!(!x.proven);
+    }
+}
