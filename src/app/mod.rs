@@ -636,8 +636,8 @@ impl HipsoApp {
     }
 
     pub fn save_config(&self, path: &str) -> Result<(), String> {
-        std::fs::write(path, self.problem.config.to_toml())
-            .map_err(|e| format!("cannot write {path}: {e}"))
+        let text = self.problem.config.to_toml().map_err(|e| e.to_string())?;
+        save_file(path, text.as_bytes())
     }
 
     /// The gains in use as a small TOML file that [`HipsoApp::load_file`] reads back.
@@ -648,7 +648,7 @@ impl HipsoApp {
             source: self.gains_source.clone(),
         };
         let text = toml::to_string_pretty(&file).map_err(|e| e.to_string())?;
-        std::fs::write(path, text).map_err(|e| format!("cannot write {path}: {e}"))
+        save_file(path, text.as_bytes())
     }
 
     /// Load a design file (gains) or, failing that, a configuration.
@@ -701,7 +701,7 @@ impl HipsoApp {
                 }
             }
         }
-        std::fs::write(path, out).map_err(|e| format!("cannot write {path}: {e}"))
+        save_file(path, out.as_bytes())
     }
 }
 
@@ -717,4 +717,21 @@ fn paper_gains_for(problem: &Problem) -> Option<Vec<f64>> {
         &problem.reference,
     )
     .ok()
+}
+
+/// Encode a PNG in memory, then write it whole or not at all.
+pub fn save_png(path: &std::path::Path, img: &image::RgbaImage) -> Result<(), String> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| e.to_string())?;
+    crate::core::files::write_atomic(path, &bytes).map_err(|e| e.to_string())
+}
+
+/// Write a file whole or not at all ([`crate::core::files::write_atomic`]).
+pub fn save_file(path: &str, bytes: &[u8]) -> Result<(), String> {
+    crate::core::files::write_atomic(std::path::Path::new(path), bytes)
+        .map_err(|e| format!("cannot write {path}: {e}"))
 }
