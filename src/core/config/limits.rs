@@ -9,9 +9,9 @@ pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 /// Samples of one simulated response (horizon / dt + 1): about 72 bytes each, so at most
 /// about 150 MB per trajectory.
 pub const MAX_SIM_SAMPLES: f64 = 2e6;
-/// Samples over all the runs of a Monte Carlo study or a comparison (runs × samples): about
-/// ten minutes of linear propagation on one core.
-pub const MAX_TOTAL_SAMPLES: f64 = 5e9;
+/// Samples over all the runs of a Monte Carlo study or a comparison (runs × samples): a few
+/// minutes of linear propagation.
+pub const MAX_TOTAL_SAMPLES: f64 = 2e9;
 /// Monte Carlo draws (each keeps its result, and `--json` lists every one).
 pub const MAX_RUNS: usize = 100_000;
 /// Points of the grid over Q (grid_levels ^ uncertain parameters): the paper mode runs one PSO
