@@ -1,8 +1,8 @@
 //! The comparison study (Section 6, Tables 2–4): the Riccati, LMI and QP designs, their
 //! equations and inequalities, infeasibility, nominal stability, and the study's draws.
 
-use hipso::core::analysis::compare::hinf::HinfController;
 use hipso::core::analysis::compare::LmiVertices;
+use hipso::core::analysis::compare::hinf::HinfController;
 use hipso::core::analysis::compare::lmi::{LmiController, vertex_models};
 use hipso::core::analysis::compare::mpc::{Mpc, discretize};
 use hipso::core::analysis::compare::pi::{PiController, exact_ise};
