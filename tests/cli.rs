@@ -287,6 +287,9 @@ fn negative_numbers_reach_the_flags_and_are_refused_by_name() {
         (&["montecarlo", "--variation", "-5"][..], "--variation"),
         (&["compare", "--horizon", "-3"][..], "--horizon"),
         (&["design", "--particles", "-2"][..], "--particles"),
+        (&["compare", "--variation", "-5,5"][..], "--variation"),
+        (&["montecarlo", "--horizon", "1e-320"][..], "--horizon"),
+        (&["design", "--seed", "18446744073709551616"][..], "--seed"),
     ] {
         assert_bad_input(hipso(args), flag);
     }

@@ -21,7 +21,7 @@ pub struct CompareArgs {
     #[command(flatten)]
     pub common: Common,
     /// Variations in percent, comma-separated (default: compare.variations, 5,20,100).
-    #[arg(long, value_delimiter = ',', value_parser = parse_non_negative, allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', value_parser = parse_non_negative, allow_hyphen_values = true)]
     pub variation: Option<Vec<f64>>,
     /// Draws per variation (the same draws for every controller).
     #[arg(long, value_parser = parse_runs, allow_negative_numbers = true)]

@@ -269,11 +269,20 @@ fn number(s: &str) -> Result<f64, String> {
 
 /// A whole number in `min..=max`, with a message in plain words.
 fn count(s: &str, min: u64, max: u64) -> Result<u64, String> {
-    let v: u64 = match s.trim().parse() {
+    let v: u64 = match s.trim().parse::<u64>() {
         Ok(v) => v,
+        Err(e) if *e.kind() == std::num::IntErrorKind::PosOverflow => {
+            return Err(format!(
+                "asks for more than {}, the limit is {max}",
+                u64::MAX
+            ));
+        }
         Err(_) => {
             return Err(match s.trim().parse::<f64>() {
                 Ok(x) if x < min as f64 => format!("must be at least {min}"),
+                Ok(x) if x > max as f64 => {
+                    format!("asks for {}, the limit is {max}", limits::short_num(x))
+                }
                 Ok(_) => "must be a whole number".to_string(),
                 Err(_) => format!("'{}' is not a whole number", short_text(s)),
             });
@@ -359,6 +368,16 @@ pub fn parse_angle(s: &str) -> Result<f64, String> {
 /// A check of the sample count for `--horizon` against the configured dt, naming the flag.
 pub fn check_horizon(horizon: Option<f64>, dt: f64) -> CliResult<()> {
     if let Some(h) = horizon {
+        if h < dt {
+            return Err(HipsoError::invalid(
+                "--horizon",
+                format!(
+                    "must be at least one sample step (montecarlo.dt = {} s)",
+                    limits::short_num(dt)
+                ),
+            )
+            .into());
+        }
         limits::check_count(
             "--horizon",
             "samples (horizon / montecarlo.dt)",
