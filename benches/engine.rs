@@ -1,6 +1,6 @@
-//! Speed targets of the design engine (issue "The design engine and CLI"), on 2 cores:
-//! one exact ISE evaluation under 2 µs, the full `paper` pipeline (10 particles × 50
-//! iterations: 81 × 510 + 6561 ≈ 48k evaluations) under 100 ms.
+//! Speed targets of the design engine, on 2 cores: one exact ISE evaluation under 2 µs, the
+//! full `paper` pipeline (10 particles × 50 iterations: 81 × 510 + 6561 ≈ 48k evaluations)
+//! under 100 ms, and under 10 ms with `design.tail_tolerance = 1e-6`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hipso::core::config::Config;
@@ -56,6 +56,13 @@ fn benches(c: &mut Criterion) {
     g.sample_size(20);
     g.bench_function("paper_10x50_81_cases", |b| {
         b.iter(|| design(&p, Mode::Paper, Hooks::default()).expect("design"))
+    });
+    // The same pipeline with the ISE's tail dropped where its bound is below 1e-6 of the total.
+    let mut cfg = Config::paper();
+    cfg.design.tail_tolerance = 1e-6;
+    let p_tol = Problem::new(cfg).expect("paper config with tail tolerance");
+    g.bench_function("paper_10x50_81_cases_tail_tolerance_1e-6", |b| {
+        b.iter(|| design(&p_tol, Mode::Paper, Hooks::default()).expect("design"))
     });
     g.bench_function("robust_10x50", |b| {
         b.iter(|| design(&p, Mode::Robust, Hooks::default()).expect("design"))

@@ -10,6 +10,7 @@ mod design;
 mod evaluate;
 #[cfg(feature = "gui")]
 mod gui;
+mod margins;
 mod montecarlo;
 mod output;
 mod regions;
@@ -52,6 +53,8 @@ pub enum Command {
     Certify(certify::CertifyArgs),
     /// Search Q for the worst case (largest pole real part, or ISE) of given gains.
     Worstcase(worstcase::WorstcaseArgs),
+    /// Gain, phase, delay and disk margins, at the nominal q and the worst over Q.
+    Margins(margins::MarginsArgs),
     /// Open the interactive window (the default with no subcommand).
     #[cfg(feature = "gui")]
     Gui(gui::GuiArgs),
@@ -162,6 +165,7 @@ pub fn main() -> ExitCode {
         Some(Command::Regions(a)) => regions::run(&a),
         Some(Command::Certify(a)) => certify::run(&a),
         Some(Command::Worstcase(a)) => worstcase::run(&a),
+        Some(Command::Margins(a)) => margins::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

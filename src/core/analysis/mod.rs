@@ -1,9 +1,10 @@
 //! What is done with a design: simulation, step metrics (Table 2), Monte Carlo, the
-//! certified stability map, the worst-case search, the comparison
+//! certified stability map, the worst-case search, stability margins, the comparison
 //! study (Section 6) and the app's computations.
 
 pub mod compare;
 pub mod explore;
+pub mod margins;
 pub mod metrics;
 pub mod montecarlo;
 pub mod sim;

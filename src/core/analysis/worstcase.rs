@@ -134,7 +134,6 @@ pub fn worst_case(
         gains: f.to_vec(),
         gains_augmented: problem.to_augmented(f)?,
     };
-    let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
 
     // 1. The paper's check: grid plus random samples.
     let mut sampled = problem.grid();
@@ -173,22 +172,60 @@ pub fn worst_case(
     let pso_value = -r.best_cost;
 
     // 3. Compass search from the better start.
-    let (mut q, mut v) = if pso_value >= sv {
+    let (q, v) = if pso_value >= sv {
         (r.best.clone(), pso_value)
     } else {
         (sampled_q.clone(), sv)
     };
+    let (q, v, used) = compass_search(
+        &|q: &[f64]| ev.value(q),
+        &bounds,
+        q,
+        v,
+        settings.polish_evaluations,
+        cancel,
+    )?;
+    evaluations += used;
+    let unstable_at_q = ev.max_real_part(&q) >= 0.0;
+    Ok(WorstCase {
+        objective,
+        q,
+        value: v,
+        pso_value,
+        sampled_value: sv,
+        sampled_q,
+        sampled_points: sampled.len(),
+        unstable_at_q,
+        evaluations,
+        elapsed_s: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Torczon's compass search, maximising `value` inside `bounds` from the point `q` of value
+/// `v`: ± a step along each axis (first gain taken), the steps halved after a sweep with no
+/// gain, from 1/8 of each width down to 1e-9 of it, for at most `budget` evaluations. Stops at
+/// once when `v` is not finite (+∞ is already the worst). Returns the point, its value and
+/// the evaluations used.
+pub fn compass_search(
+    value: &(dyn Fn(&[f64]) -> f64 + Sync),
+    bounds: &[[f64; 2]],
+    mut q: Vec<f64>,
+    mut v: f64,
+    budget: usize,
+    cancel: Option<&AtomicBool>,
+) -> Result<(Vec<f64>, f64, usize)> {
+    let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
     let widths: Vec<f64> = bounds.iter().map(|b| b[1] - b[0]).collect();
     let mut step: Vec<f64> = widths.iter().map(|w| 0.125 * w).collect();
     let mut used = 0;
-    while used < settings.polish_evaluations && v.is_finite() {
+    while used < budget && v.is_finite() {
         if cancelled() {
             return Err(HipsoError::Cancelled);
         }
         let mut improved = false;
         for k in 0..q.len() {
             for dir in [1.0, -1.0] {
-                if used >= settings.polish_evaluations {
+                if used >= budget {
                     break;
                 }
                 let mut t = q.clone();
@@ -196,7 +233,7 @@ pub fn worst_case(
                 if t[k] == q[k] {
                     continue;
                 }
-                let tv = ev.value(&t);
+                let tv = value(&t);
                 used += 1;
                 if tv > v {
                     q = t;
@@ -213,20 +250,7 @@ pub fn worst_case(
             }
         }
     }
-    evaluations += used;
-    let unstable_at_q = ev.max_real_part(&q) >= 0.0;
-    Ok(WorstCase {
-        objective,
-        q,
-        value: v,
-        pso_value,
-        sampled_value: sv,
-        sampled_q,
-        sampled_points: sampled.len(),
-        unstable_at_q,
-        evaluations,
-        elapsed_s: start.elapsed().as_secs_f64(),
-    })
+    Ok((q, v, used))
 }
 
 /// Index and value of the largest entry (the first on ties; +∞ counts as largest).

@@ -172,6 +172,9 @@ pub struct DesignSection {
     pub augmentations: Vec<Augmentation>,
     pub pick: f64,
     pub box_samples: usize,
+    /// Relative tolerance on the ISE's [t0, ∞) tail, in [0, 1): the tail is skipped where a
+    /// rigorous bound puts it below this fraction of the [0, ∞) integral (0: exact).
+    pub tail_tolerance: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -284,6 +287,12 @@ impl Config {
             return Err(HipsoError::invalid(
                 "design.grid_levels",
                 "must be at least 1",
+            ));
+        }
+        if !(d.tail_tolerance >= 0.0 && d.tail_tolerance < 1.0) {
+            return Err(HipsoError::invalid(
+                "design.tail_tolerance",
+                format!("must lie in [0, 1), got {}", d.tail_tolerance),
             ));
         }
         if !(d.pick > 0.0 && d.pick < 1.0) {

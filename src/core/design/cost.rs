@@ -10,6 +10,14 @@
 //! - The tail is skipped only when a rigorous bound says it is below 1e-15 of the total:
 //!   ∫_{t0}^∞ ε² ≤ e^{−2σ t0} ∫₀^∞ (e^{σt} ε)² dt, and the last integral is Åström's table on
 //!   the shifted pair (B(s−σ), A(s−σ)), valid when A(s−σ) is Hurwitz.
+//! - `design.tail_tolerance` (τ, relative, default 0) trades that exactness for speed: the tail
+//!   is also skipped when the same bound is below τ times the [0, ∞) integral, so the reported
+//!   cost exceeds the exact one by at most τ of itself. The bound is tried at a short ladder
+//!   of shifts: it can only pass for σ > ln(1/τ)/(2 t0) (since the shifted integral is at
+//!   least the unshifted one) and only while σ is below the decay rate of the slowest pole,
+//!   so the ladder starts just above that floor and climbs until A(s−σ) stops being Hurwitz.
+//!   For a dominant real pole −α the best bound is about 2e·α·t0 times the true tail, so a
+//!   loop whose tail is a little below τ still pays for the exact tail.
 //!
 //! An unstable or marginal loop costs +∞, never NaN.
 
@@ -22,31 +30,58 @@ use rayon::prelude::*;
 /// Relative size under which the [t0, ∞) tail is dropped (it cannot change the f64 sum).
 const TAIL_NEGLIGIBLE: f64 = 1e-15;
 
+/// Ratio between the rungs of the shift ladder of [`ise_with_tolerance`].
+const SHIFT_LADDER_RATIO: f64 = 1.4;
+
 /// ISE of E = B/A over [0, t0] (`t0 = ∞` allowed). +∞ when A is not Hurwitz.
 pub fn ise_of(b: &[f64], a: &[f64], t0: f64) -> f64 {
+    ise_with_tolerance(b, a, t0, 0.0)
+}
+
+/// [`ise_of`], with the [t0, ∞) tail dropped wherever its rigorous bound is below
+/// `tail_tolerance` times the [0, ∞) integral (see the module doc). `tail_tolerance = 0` is
+/// [`ise_of`] exactly.
+pub fn ise_with_tolerance(b: &[f64], a: &[f64], t0: f64, tail_tolerance: f64) -> f64 {
     let Some(total) = poly::ise(b, a) else {
         return f64::INFINITY;
     };
     if t0.is_infinite() {
         return total;
     }
-    let n = a.len() - 1;
     // Rigorous skip: shift by σ = 20/t0 (e^{−2σ t0} = e^{−40} ≈ 4e-18).
-    let sigma = 20.0 / t0;
-    let mut ash = [0.0f64; MAX_DIM + 1];
-    let mut bsh = [0.0f64; MAX_DIM];
-    poly::shift_into(a, sigma, &mut ash[..=n]);
-    let bl = b.len();
-    poly::shift_into(b, sigma, &mut bsh[..bl]);
-    if let Some(shifted) = poly::ise(&bsh[..bl], &ash[..=n])
-        && (-2.0 * sigma * t0).exp() * shifted <= TAIL_NEGLIGIBLE * total
-    {
+    let sigma_fast = 20.0 / t0;
+    let threshold = tail_tolerance.max(TAIL_NEGLIGIBLE);
+    if tail_bound(b, a, t0, sigma_fast).is_some_and(|bound| bound <= threshold * total) {
         return total;
+    }
+    if tail_tolerance > TAIL_NEGLIGIBLE {
+        // The ladder σ_k = σ_min·r^k, σ_min = ln(1/τ)/(2 t0), below the fast shift.
+        let floor = (1.0 / threshold).ln() / (2.0 * t0);
+        let mut sigma = floor * SHIFT_LADDER_RATIO;
+        while sigma < sigma_fast {
+            match tail_bound(b, a, t0, sigma) {
+                Some(bound) if bound <= threshold * total => return total,
+                Some(_) => sigma *= SHIFT_LADDER_RATIO,
+                // The slowest pole decays slower than σ: no larger shift is valid.
+                None => break,
+            }
+        }
     }
     match tail(b, a, t0) {
         Some(t) => (total - t).max(0.0),
         None => f64::INFINITY,
     }
+}
+
+/// e^{−2σ t0} ∫₀^∞ (e^{σt} ε)² dt ≥ ∫_{t0}^∞ ε² dt, or `None` when A(s − σ) is not Hurwitz.
+fn tail_bound(b: &[f64], a: &[f64], t0: f64, sigma: f64) -> Option<f64> {
+    let n = a.len() - 1;
+    let mut ash = [0.0f64; MAX_DIM + 1];
+    let mut bsh = [0.0f64; MAX_DIM];
+    poly::shift_into(a, sigma, &mut ash[..=n]);
+    let bl = b.len();
+    poly::shift_into(b, sigma, &mut bsh[..bl]);
+    poly::ise(&bsh[..bl], &ash[..=n]).map(|shifted| (-2.0 * sigma * t0).exp() * shifted)
 }
 
 /// ∫_{t0}^∞ ε² dt through the observer canonical realization of B/A.
@@ -155,11 +190,24 @@ fn newton_root(p: &[f64], mut x: f64) -> Option<f64> {
 pub struct IseCost {
     pub polys: LoopPolys,
     pub t0: f64,
+    /// Relative tolerance on the [t0, ∞) tail (`design.tail_tolerance`; 0: exact).
+    pub tail_tolerance: f64,
 }
 
 impl IseCost {
+    /// The exact cost (no tail tolerance).
     pub fn new(polys: LoopPolys, t0: f64) -> Self {
-        IseCost { polys, t0 }
+        IseCost {
+            polys,
+            t0,
+            tail_tolerance: 0.0,
+        }
+    }
+
+    /// The same cost with the tail dropped where its bound is below `tol` of the total.
+    pub fn with_tail_tolerance(mut self, tol: f64) -> Self {
+        self.tail_tolerance = tol;
+        self
     }
 
     /// ISE for gains `f` (in the realization the polynomials were built for).
@@ -169,7 +217,7 @@ impl IseCost {
         let mut b = [0.0f64; MAX_DIM];
         self.polys.char_poly_into(f, &mut a[..=n]);
         self.polys.err_numerator_into(f, &mut b[..n]);
-        ise_of(&b[..n], &a[..=n], self.t0)
+        ise_with_tolerance(&b[..n], &a[..=n], self.t0, self.tail_tolerance)
     }
 
     /// Routh–Hurwitz test of the closed loop for gains `f`.
@@ -219,6 +267,7 @@ impl CaseSet {
 impl Problem {
     pub fn cost_at(&self, q: &[f64]) -> IseCost {
         IseCost::new(self.polys_at(q), self.t0())
+            .with_tail_tolerance(self.config.design.tail_tolerance)
     }
 
     pub fn cases(&self, qs: Vec<Vec<f64>>) -> CaseSet {

@@ -1,0 +1,270 @@
+//! `hipso margins`: gain, phase, delay and disk margins of the tracking loop, at the nominal q
+//! and as the worst case over Q.
+
+use super::output::{named, num, nums, print_json};
+use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains};
+use crate::core::analysis::margins::{
+    Attained, DiskMargin, GainMargin, LoopBreak, Margins, WorstMarginSettings, WorstMargins,
+    margins_at, worst_margins,
+};
+use crate::core::model::problem::Problem;
+use clap::{Args, ValueEnum};
+use serde_json::{Value, json};
+
+#[derive(Debug, Clone, Copy, ValueEnum, Default)]
+pub enum BreakArg {
+    /// At the plant input u (the spool x_v).
+    #[default]
+    Input,
+    /// At the plant output y (φ).
+    Output,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct MarginsArgs {
+    #[command(flatten)]
+    pub common: Common,
+    /// Gains f1,…,f(n+r) in the configured realization (default: the paper's).
+    #[arg(long, value_parser = parse_gains, allow_hyphen_values = true)]
+    pub gains: Option<Gains>,
+    /// Where the loop is broken.
+    #[arg(long, value_enum, default_value_t = BreakArg::Input)]
+    pub at: BreakArg,
+    /// Compass-search evaluations per figure in the worst case over Q.
+    #[arg(long, default_value_t = 150)]
+    pub polish: usize,
+}
+
+fn disk_json(d: &DiskMargin) -> Value {
+    json!({
+        "alpha": num(d.alpha),
+        "gain_range": nums(&d.gain_range),
+        "phase_deg": num(d.phase_deg),
+        "frequency": num(d.frequency),
+    })
+}
+
+fn gm_json(g: &GainMargin) -> Value {
+    json!({ "factor": num(g.factor), "frequency": num(g.frequency), "db": num(g.db()) })
+}
+
+fn nominal_json(m: &Margins) -> Value {
+    json!({
+        "stable": m.stable,
+        "closed_loop_max_real_part": num(m.closed_loop_max_real_part),
+        "open_loop_unstable_poles": m.open_loop_unstable_poles,
+        "gain_margins": m.gain_margins.iter().map(gm_json).collect::<Vec<_>>(),
+        "phase_margin_deg": m.phase_margin.map(|p| num(p.degrees)),
+        "phase_crossover_frequency": m.phase_margin.map(|p| num(p.frequency)),
+        "phase_margins": m.phase_margins.iter().map(|p| json!({
+            "degrees": num(p.degrees), "frequency": num(p.frequency),
+        })).collect::<Vec<_>>(),
+        "delay_margin_s": m.delay_margin.map(|d| num(d.seconds)),
+        "delay_margin_frequency": m.delay_margin.map(|d| num(d.frequency)),
+        "disk_margin": m.disk_margin.as_ref().map(disk_json),
+        "frequency_evaluations": m.evaluations,
+    })
+}
+
+fn worst_json(names: &[&str], w: &WorstMargins) -> Value {
+    let q = |a: Option<&[f64]>| a.map(|q| named(names, q));
+    let with_q = |v: Value, at: &[f64]| {
+        let mut v = v;
+        if let Value::Object(m) = &mut v {
+            m.insert("q".into(), named(names, at));
+        }
+        v
+    };
+    let gms: Vec<Value> = [
+        ("lower", &w.gain_margin_lower),
+        ("upper", &w.gain_margin_upper),
+    ]
+    .into_iter()
+    .filter_map(|(kind, a)| {
+        a.as_ref().map(|a: &Attained<GainMargin>| {
+            let mut v = with_q(gm_json(&a.margin), &a.q);
+            if let Value::Object(m) = &mut v {
+                m.insert("kind".into(), json!(kind));
+            }
+            v
+        })
+    })
+    .collect();
+    json!({
+        "stable": w.stable,
+        "unstable_q": q(w.unstable_q.as_deref()),
+        "unstable_max_real_part": w.unstable_max_real_part.map(num),
+        "gain_margins": gms,
+        "phase_margin_deg": w.phase_margin.as_ref().map(|p| num(p.margin.degrees)),
+        "phase_crossover_frequency": w.phase_margin.as_ref().map(|p| num(p.margin.frequency)),
+        "delay_margin_s": w.delay_margin.as_ref().map(|d| num(d.margin.seconds)),
+        "delay_margin_frequency": w.delay_margin.as_ref().map(|d| num(d.margin.frequency)),
+        "disk_margin": w.disk_margin.as_ref().map(|d| with_q(disk_json(&d.margin), &d.q)),
+        "q": {
+            "gain_margin_lower": q(w.gain_margin_lower.as_ref().map(|a| &a.q[..])),
+            "gain_margin_upper": q(w.gain_margin_upper.as_ref().map(|a| &a.q[..])),
+            "phase_margin": q(w.phase_margin.as_ref().map(|a| &a.q[..])),
+            "delay_margin": q(w.delay_margin.as_ref().map(|a| &a.q[..])),
+            "disk_margin": q(w.disk_margin.as_ref().map(|a| &a.q[..])),
+        },
+        "sampled_points": w.sampled_points,
+        "analyses": w.analyses,
+        "elapsed_s": w.elapsed_s,
+    })
+}
+
+fn gm_text(g: &GainMargin) -> String {
+    let kind = if g.factor < 1.0 { "lower" } else { "upper" };
+    format!(
+        "{kind} {:.6} ({:+.3} dB) at {}",
+        g.factor,
+        g.db(),
+        freq(g.frequency)
+    )
+}
+
+fn freq(w: f64) -> String {
+    if w.is_infinite() {
+        "ω = ∞".into()
+    } else {
+        format!("ω = {w:.6} rad/s")
+    }
+}
+
+fn disk_text(d: &DiskMargin) -> String {
+    format!(
+        "α = {:.6}: gain in [{:.6}, {:.6}] with phase ±{:.3}° (peak of |S − T| at {})",
+        d.alpha,
+        d.gain_range[0],
+        d.gain_range[1],
+        d.phase_deg,
+        freq(d.frequency)
+    )
+}
+
+pub fn run(args: &MarginsArgs) -> CliResult<()> {
+    let cfg = load_config(&args.common.config)?;
+    let problem = Problem::new(cfg)?;
+    let f = gains_or_paper(&problem, &args.gains)?;
+    let at = match args.at {
+        BreakArg::Input => LoopBreak::Input,
+        BreakArg::Output => LoopBreak::Output,
+    };
+    let settings = WorstMarginSettings {
+        polish_evaluations: args.polish,
+        ..WorstMarginSettings::default()
+    };
+    let q0 = problem.qbox.nominal_q();
+    let nominal = margins_at(&problem, &q0, &f, at, &settings.grid)?;
+    let worst = worst_margins(&problem, &f, at, &settings, None)?;
+    let names = problem.qbox.names();
+    if args.common.json {
+        return print_json(&json!({
+            "at": at.as_str(),
+            "gains": nums(&f),
+            "realization": problem.realization().as_str(),
+            "nominal_q": named(&names, &q0),
+            "nominal": nominal_json(&nominal),
+            "worst": worst_json(&names, &worst),
+        }));
+    }
+    println!(
+        "hipso margins — loop broken at the plant {} ({}), gains ({}): {:?}",
+        at.as_str(),
+        match at {
+            LoopBreak::Input => "u = x_v",
+            LoopBreak::Output => "y = φ",
+        },
+        problem.realization().as_str(),
+        f
+    );
+    println!("  nominal q:");
+    if !nominal.stable {
+        println!(
+            "    closed loop UNSTABLE (max Re = {:.6e}): no margins",
+            nominal.closed_loop_max_real_part
+        );
+    } else {
+        println!(
+            "    open-loop poles with Re ≥ 0: {}; closed-loop max Re = {:.6e}",
+            nominal.open_loop_unstable_poles, nominal.closed_loop_max_real_part
+        );
+        for g in &nominal.gain_margins {
+            println!("    gain margin   {}", gm_text(g));
+        }
+        if nominal.gain_margins.is_empty() {
+            println!("    gain margin   none (no phase crossover)");
+        }
+        for p in &nominal.phase_margins {
+            println!(
+                "    phase margin  {:+.4}° at {}",
+                p.degrees,
+                freq(p.frequency)
+            );
+        }
+        if nominal.phase_margins.is_empty() {
+            println!("    phase margin  none (|L| never crosses 1)");
+        }
+        if let Some(d) = &nominal.delay_margin {
+            println!(
+                "    delay margin  {:.6e} s (crossover at {})",
+                d.seconds,
+                freq(d.frequency)
+            );
+        }
+        if let Some(d) = &nominal.disk_margin {
+            println!("    disk margin   {}", disk_text(d));
+        }
+    }
+    println!(
+        "  worst case over Q ({} sampled points, then a compass search per figure; {} analyses, {:.3} s):",
+        worst.sampled_points, worst.analyses, worst.elapsed_s
+    );
+    if !worst.stable {
+        println!(
+            "    closed loop UNSTABLE at {} (max Re = {:.6e}): no margins",
+            super::output::fmt_q(&names, worst.unstable_q.as_deref().unwrap_or(&[])),
+            worst.unstable_max_real_part.unwrap_or(f64::NAN)
+        );
+        return Ok(());
+    }
+    let at_q = |q: &[f64]| super::output::fmt_q(&names, q);
+    if let Some(a) = &worst.gain_margin_lower {
+        println!(
+            "    gain margin   {}  at {}",
+            gm_text(&a.margin),
+            at_q(&a.q)
+        );
+    }
+    if let Some(a) = &worst.gain_margin_upper {
+        println!(
+            "    gain margin   {}  at {}",
+            gm_text(&a.margin),
+            at_q(&a.q)
+        );
+    }
+    if let Some(a) = &worst.phase_margin {
+        println!(
+            "    phase margin  {:+.4}° at {}  at {}",
+            a.margin.degrees,
+            freq(a.margin.frequency),
+            at_q(&a.q)
+        );
+    }
+    if let Some(a) = &worst.delay_margin {
+        println!(
+            "    delay margin  {:.6e} s at {}  at {}",
+            a.margin.seconds,
+            freq(a.margin.frequency),
+            at_q(&a.q)
+        );
+    }
+    if let Some(a) = &worst.disk_margin {
+        println!(
+            "    disk margin   {}  at {}",
+            disk_text(&a.margin),
+            at_q(&a.q)
+        );
+    }
+    Ok(())
+}
