@@ -219,6 +219,9 @@ pub struct DesignSection {
     pub augmentations: Vec<Augmentation>,
     pub pick: f64,
     pub box_samples: usize,
+    /// Relative tolerance on the ISE's [t0, ∞) tail, in [0, 1): the tail is skipped where a
+    /// rigorous bound puts it below this fraction of the [0, ∞) integral (0: exact).
+    pub tail_tolerance: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -402,6 +405,12 @@ impl Config {
             d.box_samples as f64,
             limits::MAX_BOX_SAMPLES as f64,
         )?;
+        if !(d.tail_tolerance >= 0.0 && d.tail_tolerance < 1.0) {
+            return Err(HipsoError::invalid(
+                "design.tail_tolerance",
+                format!("must lie in [0, 1), got {}", short_num(d.tail_tolerance)),
+            ));
+        }
         if !(d.pick > 0.0 && d.pick < 1.0) {
             return Err(HipsoError::invalid("design.pick", "must lie in (0, 1)"));
         }
