@@ -684,7 +684,7 @@ impl HipsoApp {
         let names = self.problem.plant.signals();
         for n in names {
             out.push(',');
-            out.push_str(n.name);
+            out.push_str(&n.name);
         }
         out.push_str(",y_ref\n");
         for (k, run) in s.report.runs.iter().enumerate() {
@@ -705,13 +705,15 @@ impl HipsoApp {
     }
 }
 
-/// The paper's printed gains in the problem's realization, when the loop has their size.
+/// The plant's own gains (the paper's printed gains for its plant) in the problem's
+/// realization, when the loop has their size.
 fn paper_gains_for(problem: &Problem) -> Option<Vec<f64>> {
-    if problem.gains_dim() != PAPER_GAINS.len() {
-        return None;
-    }
+    let own = problem
+        .plant
+        .default_gains(problem.reference.order())
+        .filter(|g| g.len() == problem.gains_dim())?;
     convert_gains(
-        &PAPER_GAINS,
+        &own,
         Realization::Printed,
         problem.realization(),
         &problem.reference,

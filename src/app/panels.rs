@@ -318,7 +318,7 @@ pub fn traces_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2], String)> {
         .plant
         .signals()
         .get(sig)
-        .map_or("?", |s| s.name)
+        .map_or("?", |s| s.name.as_ref())
         .to_string();
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;

@@ -213,7 +213,7 @@ fn controls(app: &mut HipsoApp, ui: &mut Ui) {
         let r = ui.add(
             egui::Slider::new(&mut app.q[k], a..=b)
                 .logarithmic(log)
-                .text(u.name)
+                .text(u.name.as_str())
                 .custom_formatter(|v, _| format!("{v:.4e}")),
         );
         changed |= r.changed();
@@ -240,26 +240,26 @@ fn controls(app: &mut HipsoApp, ui: &mut Ui) {
     }
     ui.separator();
     // Make another plant parameter uncertain (±20 % about its nominal value).
-    let certain: Vec<&'static str> = app
+    let certain: Vec<String> = app
         .problem
         .plant
         .parameters()
         .iter()
         .filter(|s| !app.problem.qbox.params.iter().any(|u| u.name == s.name))
-        .map(|s| s.name)
+        .map(|s| s.name.to_string())
         .collect();
     if !certain.is_empty() {
         app.add_param = app.add_param.min(certain.len() - 1);
         ui.horizontal(|ui| {
             egui::ComboBox::new("add_param", "parameter")
-                .selected_text(certain[app.add_param])
+                .selected_text(certain[app.add_param].as_str())
                 .show_ui(ui, |ui| {
                     for (i, n) in certain.iter().enumerate() {
-                        ui.selectable_value(&mut app.add_param, i, *n);
+                        ui.selectable_value(&mut app.add_param, i, n.as_str());
                     }
                 });
             if ui.button("make uncertain ±20 %").clicked() {
-                let name = certain[app.add_param];
+                let name = certain[app.add_param].as_str();
                 let mut cfg = app.problem.config.clone();
                 if let Some(i) = app.problem.plant.parameter_index(name) {
                     let nom = app.problem.qbox.nominal[i];
@@ -544,13 +544,19 @@ fn swarm_view(app: &mut HipsoApp, ui: &mut Ui) {
 
 fn robustness_view(app: &mut HipsoApp, ui: &mut Ui) {
     ui.label(RichText::new("robustness (Monte Carlo about the sliders' q)").strong());
-    let names: Vec<&'static str> = app.problem.plant.signals().iter().map(|s| s.name).collect();
+    let names: Vec<String> = app
+        .problem
+        .plant
+        .signals()
+        .iter()
+        .map(|s| s.name.to_string())
+        .collect();
     ui.horizontal_wrapped(|ui| {
         egui::ComboBox::new("signal", "signal")
-            .selected_text(names.get(app.robustness.signal).copied().unwrap_or("?"))
+            .selected_text(names.get(app.robustness.signal).map_or("?", String::as_str))
             .show_ui(ui, |ui| {
                 for (i, n) in names.iter().enumerate() {
-                    ui.selectable_value(&mut app.robustness.signal, i, *n);
+                    ui.selectable_value(&mut app.robustness.signal, i, n.as_str());
                 }
             });
         ui.add(

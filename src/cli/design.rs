@@ -128,6 +128,14 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             "t0": num(problem.t0()),
             "box": d.bounds.iter().map(|b| nums(b)).collect::<Vec<_>>(),
             "regions": regions,
+            "search": if d.seeded.is_some() { "seeded" } else { "algorithm1" },
+            "seeded": d.seeded.as_ref().map(|b| json!({
+                "seed": nums(&b.seed),
+                "weight": num(b.weight),
+                "seed_mean_ise": num(b.seed_mean_ise),
+                "alpha": num(b.alpha),
+                "stable_fraction": num(b.stable_fraction),
+            })),
             "evaluations": d.evaluations,
             "elapsed_s": d.elapsed_s,
             "robust_stable": d.verification.robust_stable,
@@ -170,16 +178,40 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         problem.config.pso.c2,
         problem.config.seed
     );
-    println!("  stability box (eps):");
-    for (i, b) in d.bounds.iter().enumerate() {
-        println!(
-            "    I{} = [{:.6e}, {:.6e}]   eps{} = {:.6e}",
-            i + 1,
-            b[0],
-            b[1],
-            i + 1,
-            d.eps[i]
-        );
+    match &d.seeded {
+        None => {
+            println!("  stability box (eps):");
+            for (i, b) in d.bounds.iter().enumerate() {
+                println!(
+                    "    I{} = [{:.6e}, {:.6e}]   eps{} = {:.6e}",
+                    i + 1,
+                    b[0],
+                    b[1],
+                    i + 1,
+                    d.eps[i]
+                );
+            }
+        }
+        Some(s) => {
+            println!(
+                "  search: the gains in a box about an LQR seed (no T for this loop; R = {:e}, seed mean ISE {:.6e})",
+                s.weight, s.seed_mean_ise
+            );
+            println!(
+                "  box: seed ± {} × max(|seed|, floor), {:.1} % of it robustly stable on the check points",
+                s.alpha,
+                100.0 * s.stable_fraction
+            );
+            for (i, b) in d.bounds.iter().enumerate() {
+                println!(
+                    "    f{} in [{:+.6e}, {:+.6e}]   seed {:+.6e}",
+                    i + 1,
+                    b[0],
+                    b[1],
+                    s.seed[i]
+                );
+            }
+        }
     }
     println!("  gains ({} realization):", d.realization.as_str());
     for (i, g) in d.gains.iter().enumerate() {

@@ -209,22 +209,27 @@ pub fn parse_non_negative(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Gains from `--gains` (in the configured realization) or, if omitted, the paper's printed
-/// gains converted to that realization. Checked against the number of controller parameters.
+/// Gains from `--gains` (in the configured realization) or, if omitted, the plant's own
+/// (the paper's printed gains for its plant; `plant.gains` for a typed one) converted to that
+/// realization. Checked against the number of controller parameters.
 pub fn gains_or_paper(problem: &Problem, gains: &Option<Gains>) -> CliResult<Vec<f64>> {
     let n = problem.gains_dim();
     let f = match gains {
         Some(g) => g.0.clone(),
         None => {
-            if n != PAPER_GAINS.len() {
+            let Some(own) = problem
+                .plant
+                .default_gains(problem.reference.order())
+                .filter(|g| g.len() == n)
+            else {
                 return Err(HipsoError::invalid(
                     "--gains",
                     format!("required for this configuration ({n} values)"),
                 )
                 .into());
-            }
+            };
             convert_gains(
-                &PAPER_GAINS,
+                &own,
                 Realization::Printed,
                 problem.realization(),
                 &problem.reference,

@@ -1,4 +1,4 @@
-//! What is done with a design: simulation, step metrics (Table 2), Monte Carlo, the
+//! What is done with a design: simulation (with input saturation where the plant has one), step metrics (Table 2), Monte Carlo, the
 //! certified stability map, the worst-case search, the comparison
 //! study (Section 6) and the app's computations.
 
@@ -6,6 +6,7 @@ pub mod compare;
 pub mod explore;
 pub mod metrics;
 pub mod montecarlo;
+pub mod saturated;
 pub mod sim;
 pub mod stability_map;
 pub mod worstcase;

@@ -191,6 +191,7 @@ pub fn draw_points_about(
                             match specs[u.index].domain {
                                 Domain::NonNegative => x.max(0.0),
                                 Domain::Positive => x.max(f64::MIN_POSITIVE),
+                                Domain::Real => x,
                             }
                         }
                     }

@@ -13,11 +13,14 @@
 //!   (the pressure pole is fast, about 1e4 rad/s, so h is about 4e-5 s). Outputs every dt.
 //!
 //! Both stop and mark the trajectory `diverged` when a value becomes non-finite or exceeds
-//! [`DIVERGENCE_BOUND`]; the nonlinear one also when the output (φ) leaves ±π/2 (the pendulum
-//! has fallen over). The sample that first exceeds a bound is kept if it is finite.
+//! [`DIVERGENCE_BOUND`], or when the linear state leaves the plant's state bound
+//! ([`Limits::state`]; for the pendulum |φ| ≤ π/2: it has fallen over). The sample that first
+//! exceeds a bound is kept if it is finite. A plant with an input saturation
+//! ([`Limits::input`]) receives the clamped input; its linear loop is then no longer linear
+//! and is simulated by [`crate::core::analysis::saturated`].
 
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::{NonlinearPlant, SignalSource};
+use crate::core::model::plant::{Limits, NonlinearPlant, SignalSource};
 use crate::core::model::problem::Problem;
 use crate::core::model::tracking::ClosedLoop;
 use crate::core::numerics::linalg::{SmallMat, eigenvalues, expm_balanced};
@@ -25,8 +28,6 @@ use serde::Serialize;
 
 /// |value| above which a simulation counts as diverged (any state component).
 pub const DIVERGENCE_BOUND: f64 = 1e12;
-/// |output| above which the nonlinear simulation counts as diverged (φ: fallen over).
-pub const NONLINEAR_OUTPUT_LIMIT: f64 = std::f64::consts::FRAC_PI_2;
 
 /// Sampled time response.
 #[derive(Debug, Clone, Serialize)]
@@ -133,6 +134,15 @@ pub fn simulate(
     let x0 = initial_plant_state(problem, p, settings.initial_angle_rad);
     if settings.nonlinear {
         simulate_nonlinear(problem, p, f, &x0, settings.horizon, settings.dt)
+    } else if problem.plant.limits().input.is_some() {
+        crate::core::analysis::saturated::simulate_linear_saturated(
+            problem,
+            p,
+            f,
+            &x0,
+            settings.horizon,
+            settings.dt,
+        )
     } else {
         simulate_linear(problem, p, f, &x0, settings.horizon, settings.dt)
     }
@@ -152,7 +162,7 @@ pub fn initial_plant_state(problem: &Problem, p: &[f64], y0: f64) -> Vec<f64> {
 /// Output-sample times k·dt up to the horizon, with the step that led to each (0 for the
 /// first). The last step is shortened to land exactly on the horizon; every other step is
 /// exactly `dt`.
-pub(crate) fn sample_times(horizon: f64, dt: f64) -> Vec<(f64, f64)> {
+pub fn sample_times(horizon: f64, dt: f64) -> Vec<(f64, f64)> {
     let full = (horizon / dt * (1.0 + 1e-12)).floor() as usize;
     let mut t: Vec<(f64, f64)> = (0..=full)
         .map(|k| (k as f64 * dt, if k == 0 { 0.0 } else { dt }))
@@ -166,7 +176,7 @@ pub(crate) fn sample_times(horizon: f64, dt: f64) -> Vec<(f64, f64)> {
     t
 }
 
-fn check_inputs(
+pub(crate) fn check_inputs(
     problem: &Problem,
     p: &[f64],
     f: &[f64],
@@ -238,6 +248,7 @@ pub fn simulate_linear(
     let times = sample_times(horizon, dt);
     let phi = expm_or_err(&cl.a, dt)?;
     let specs = problem.plant.signals();
+    let limits = problem.plant.limits();
     let names = specs.iter().map(|s| s.name.to_string()).collect();
     let mut traj = Trajectory::with_capacity(names, times.len());
     let mut x = cl.initial_state(x0_plant, &problem.reference);
@@ -258,6 +269,7 @@ pub fn simulate_linear(
             break;
         }
         traj.t.push(t);
+        let (y_r, eps) = (x[n + cl.r], dot(&cl.eps, &x));
         for (s, spec) in traj.signals.iter_mut().zip(specs) {
             let v = match spec.source {
                 SignalSource::State(i) => x[i],
@@ -265,13 +277,14 @@ pub fn simulate_linear(
                     None => 0.0,
                     Some(&last) => last + 0.5 * h * (prev_state[i] + x[i]),
                 },
+                SignalSource::Output => eps + y_r,
             };
             s.push(v);
         }
-        traj.y_ref.push(x[n + cl.r]);
-        traj.error.push(dot(&cl.eps, &x));
+        traj.y_ref.push(y_r);
+        traj.error.push(eps);
         traj.u.push(dot(&cl.u, &x));
-        if x.iter().any(|v| v.abs() > DIVERGENCE_BOUND) {
+        if x.iter().any(|v| v.abs() > DIVERGENCE_BOUND) || limits.out_of_bounds(&x[..n]) {
             traj.diverged = true;
             break;
         }
@@ -321,6 +334,7 @@ pub fn simulate_nonlinear(
     let (fe, fx) = f_aug.split_at(r);
     let sys = NlLoop {
         nl,
+        limits: problem.plant.limits(),
         p,
         c: &model.c,
         fx,
@@ -362,7 +376,7 @@ pub fn simulate_nonlinear(
         traj.y_ref.push(yr);
         traj.error.push(y - yr);
         traj.u.push(u);
-        if y.abs() > NONLINEAR_OUTPUT_LIMIT || z.iter().any(|v| v.abs() > DIVERGENCE_BOUND) {
+        if sys.limits.out_of_bounds(&ws.xlin) || z.iter().any(|v| v.abs() > DIVERGENCE_BOUND) {
             traj.diverged = true;
             break;
         }
@@ -373,6 +387,7 @@ pub fn simulate_nonlinear(
 /// The nonlinear closed loop's right-hand side, state z = [s (ds), x_c (r), x_r (r)].
 struct NlLoop<'a> {
     nl: &'a dyn NonlinearPlant,
+    limits: Limits,
     p: &'a [f64],
     c: &'a [f64],
     fx: &'a [f64],
@@ -408,7 +423,7 @@ impl NlLoop<'_> {
         let xc = &z[self.ds..self.ds + self.r];
         let y = dot(self.c, xlin);
         let yr = z[self.ds + self.r];
-        let u = dot(self.fx, xlin) + dot(self.fe, xc);
+        let u = self.limits.saturate(dot(self.fx, xlin) + dot(self.fe, xc));
         (y, yr, u)
     }
 

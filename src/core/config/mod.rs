@@ -135,14 +135,22 @@ impl BoundsSpec {
     }
 }
 
-/// A transform T of Algorithm 1 known by name (`design.transform`).
+/// A transform T of Algorithm 1 known by name, or the search space that needs none
+/// (`design.transform`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum NamedTransform {
-    /// Section 4.2's T for the hydraulic pendulum with r = 2.
+    /// The plant's own T: Section 4.2's for the hydraulic pendulum with r = 2. Refused where
+    /// the plant has none for the reference's order.
     Paper,
-    /// T = I: the search runs on the gains' own coordinates.
+    /// T = I: Algorithm 1 on the gains' own coordinates.
     Identity,
+    /// The plant's own T where it has one for the reference's order (`paper`), otherwise
+    /// `seeded`.
+    Auto,
+    /// No T and no Algorithm 1: the PSO searches the gains themselves, in a box about a
+    /// robustly stabilising seed (an LQR design at nominal q).
+    Seeded,
 }
 
 /// `design.transform`: a named T or an explicit square matrix.
@@ -216,6 +224,7 @@ impl Config {
         let user: toml::Table = text.parse().map_err(|e| toml_error(text, origin, e))?;
         check_known_keys(&user, &base)?;
         let mut merged = base;
+        drop_default_plant(&mut merged, &user);
         merge(&mut merged, user);
         let cfg: Config = toml::Value::Table(merged)
             .try_into()
@@ -421,6 +430,24 @@ fn check_known_keys(user: &toml::Table, base: &toml::Table) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// A file that names another plant model than the default's replaces the default's plant
+/// tables (`[plant]`, `[nominal]`, `[uncertainty]`) instead of being laid over them: the
+/// paper's parameters mean nothing to another plant.
+fn drop_default_plant(base: &mut toml::Table, user: &toml::Table) {
+    let model = |t: &toml::Table| {
+        t.get("plant")
+            .and_then(|p| p.get("model"))
+            .and_then(|m| m.as_str())
+            .map(str::to_string)
+    };
+    let user_model = model(user);
+    if user_model.is_some() && user_model != model(base) {
+        for key in FREE_TABLES {
+            base.insert(key.to_string(), toml::Value::Table(toml::Table::new()));
+        }
+    }
 }
 
 fn merge(base: &mut toml::Table, user: toml::Table) {

@@ -10,6 +10,11 @@
 //! Either way the reported design is the best candidate that is Hurwitz at every grid point
 //! and every random sample of Q; if there is none, the design fails with `NotStabilisable`.
 //!
+//! The PSO searches Algorithm 1's ε (mapped to gains by T) when a T is configured or the plant
+//! has its own, and otherwise a box of gains about an LQR seed ([`crate::core::design::seeded`]).
+//! The seed is then a candidate too, in its place by cost, so a seeded design never fails for
+//! want of a stable particle.
+//!
 //! With `Hooks::certify` set, sampling is not enough: the candidates (paper mode: the inner
 //! runs' bests in order of average cost; robust mode: the swarm's personal bests in order of
 //! cost) are certified over the whole continuous Q ([`crate::core::verify::certify`]) in that order,
@@ -19,6 +24,7 @@
 use crate::core::design::cost::CaseSet;
 use crate::core::design::pso::{IterationRecord, Observer, minimize};
 use crate::core::design::regions::{RegionContext, Regions, design_bounds};
+use crate::core::design::seeded::{GainBox, seeded_box, uses_algorithm1};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::{Problem, rng, stream};
 use crate::core::model::tracking::Realization;
@@ -177,6 +183,9 @@ pub struct Design {
     pub nominal_ise: f64,
     pub bounds: Vec<[f64; 2]>,
     pub regions: Option<Regions>,
+    /// The seeded box of gains, when the search ran on the gains themselves (then `eps` and
+    /// `bounds` are in gain coordinates).
+    pub seeded: Option<GainBox>,
     pub evaluations: usize,
     pub elapsed_s: f64,
     pub verification: Verification,
@@ -200,15 +209,27 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
     let start = Instant::now();
     let checks = problem.check_set();
     let grid_len = problem.grid().len();
-    let ctx = RegionContext::new(problem, &checks)?;
-    let (bounds, regions) = design_bounds(problem, &ctx)?;
     let settings = problem.config.pso.clone();
     let seed = problem.config.seed;
     let grid = CaseSet {
         qs: checks.qs[..grid_len].to_vec(),
         costs: checks.costs[..grid_len].to_vec(),
     };
-    let gains_of = |eps: &[f64]| ctx.aug.gains(&ctx.transform, eps);
+    let (ctx, seeded, bounds, regions) = if uses_algorithm1(problem) {
+        let ctx = RegionContext::new(problem, &checks)?;
+        let (bounds, regions) = design_bounds(problem, &ctx)?;
+        (Some(ctx), None, bounds, regions)
+    } else {
+        let b = seeded_box(problem, &checks, &grid)?;
+        let bounds = b.bounds.clone();
+        (None, Some(b), bounds, None)
+    };
+    let gains_of = |x: &[f64]| match &ctx {
+        Some(ctx) => ctx.aug.gains(&ctx.transform, x),
+        None => Some(x.to_vec()),
+    };
+    // The seed as a candidate: (mean ISE over the grid, point of the search space).
+    let seed_candidate = seeded.as_ref().map(|b| (b.seed_mean_ise, b.seed.clone()));
     let Hooks {
         progress,
         cancel,
@@ -268,10 +289,16 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                     .total_cmp(&candidate_mean_costs[b])
                     .then(a.cmp(&b))
             });
-            let passing: Vec<usize> = order
+            // (grid case, mean ISE, point of the search space), in order of cost.
+            let mut passing: Vec<(Option<usize>, f64, Vec<f64>)> = order
                 .into_iter()
                 .filter(|&i| gains_of(&inner[i].best).is_some_and(|f| checks.all_stable(&f)))
+                .map(|i| (Some(i), candidate_mean_costs[i], inner[i].best.clone()))
                 .collect();
+            if let Some((cost, x)) = &seed_candidate {
+                let at = passing.partition_point(|c| c.1 <= *cost);
+                passing.insert(at, (None, *cost, x.clone()));
+            }
             if passing.is_empty() {
                 return Err(HipsoError::NotStabilisable(format!(
                     "no candidate of the {grid_len} inner runs is stable on the grid and the {} random samples",
@@ -279,30 +306,27 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                 )));
             }
             let chosen = match &certify {
-                None => passing[0],
+                None => 0,
                 Some(settings) => {
                     let candidates: Vec<(Option<usize>, f64, Vec<f64>)> = passing
                         .iter()
-                        .map(|&i| {
-                            let f = gains_of(&inner[i].best).unwrap_or_default();
-                            (Some(i), candidate_mean_costs[i], f)
-                        })
+                        .map(|(i, c, x)| (*i, *c, gains_of(x).unwrap_or_default()))
                         .collect();
                     let (rank, c, s) = certify_candidates(problem, settings, cancel, &candidates)?;
                     certificate = Some(c);
                     skipped = s;
-                    passing[rank]
+                    rank
                 }
             };
-            let eps = inner[chosen].best.clone();
+            let (chosen_case, mean_ise, eps) = passing.swap_remove(chosen);
             Partial {
                 gains: gains_of(&eps).unwrap_or_default(),
                 eps,
-                mean_ise: candidate_mean_costs[chosen],
+                mean_ise,
                 evaluations,
                 case_best_costs,
                 candidate_mean_costs,
-                chosen_case: Some(chosen),
+                chosen_case,
                 best_history: Vec::new(),
                 mean_history: Vec::new(),
             }
@@ -329,16 +353,27 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                 cancel,
                 true,
             )?;
-            if !r.best_cost.is_finite() {
+            if !r.best_cost.is_finite() && seed_candidate.is_none() {
                 return Err(HipsoError::NotStabilisable(
                     "no particle was robustly stable on the grid and the random samples".into(),
                 ));
             }
+            let seed_wins = seed_candidate
+                .as_ref()
+                .is_some_and(|(c, _)| r.best_cost.is_nan() || r.best_cost > *c);
             let (eps, mean_ise) = match &certify {
+                None if seed_wins => seed_candidate
+                    .as_ref()
+                    .map(|(c, x)| (x.clone(), *c))
+                    .unwrap_or_default(),
                 None => (r.best.clone(), r.best_cost),
                 Some(cs) => {
-                    // The global best, then the other personal bests, in order of cost.
-                    let mut cands: Vec<(Vec<f64>, f64)> = vec![(r.best.clone(), r.best_cost)];
+                    // The global best, then the other personal bests, in order of cost
+                    // (the seed in its place).
+                    let mut cands: Vec<(Vec<f64>, f64)> = Vec::new();
+                    if r.best_cost.is_finite() {
+                        cands.push((r.best.clone(), r.best_cost));
+                    }
                     if let Some(last) = &keep.last {
                         let mut idx: Vec<usize> = (0..last.best_costs.len())
                             .filter(|&i| last.best_costs[i].is_finite())
@@ -354,6 +389,10 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                                 cands.push((p.clone(), last.best_costs[i]));
                             }
                         }
+                    }
+                    if let Some((cost, x)) = &seed_candidate {
+                        let at = cands.partition_point(|c| c.1 <= *cost);
+                        cands.insert(at, (x.clone(), *cost));
                     }
                     let candidates: Vec<(Option<usize>, f64, Vec<f64>)> = cands
                         .iter()
@@ -397,6 +436,7 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
         nominal_ise,
         bounds,
         regions,
+        seeded,
         evaluations: out.evaluations,
         elapsed_s: start.elapsed().as_secs_f64(),
         verification,

@@ -15,7 +15,6 @@
 use crate::core::config::{Augmentation, BoundsSpec, NamedBounds, NamedTransform, TransformSpec};
 use crate::core::design::cost::CaseSet;
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::idx;
 use crate::core::model::problem::{Problem, rng, stream};
 use crate::core::model::tracking::LoopPolys;
 use rand::RngExt;
@@ -38,41 +37,29 @@ impl Transform {
         Transform { size, t }
     }
 
-    /// Section 4.2's T (docs/conventions.md): f1 = g6, f2 = G(g5 − g4), f3 = H g5, f4 = −g3,
-    /// f5 = −(g2 + g5), f6 = −g1, with G = g L m2/(I2 + L² m2) and H = L m2/(I2 + L² m2) at the
-    /// nominal plant.
-    pub fn paper(p: &[f64]) -> Self {
-        let j = p[idx::I2] + p[idx::L] * p[idx::L] * p[idx::M2];
-        let h = p[idx::L] * p[idx::M2] / j;
-        let g = p[idx::G] * h;
-        let mut t = Self::identity(7);
-        t.t.iter_mut().for_each(|x| *x = 0.0);
-        let mut set = |r: usize, c: usize, v: f64| t.t[r * 7 + c] = v;
-        set(0, 0, 1.0);
-        set(1, 6, 1.0);
-        set(2, 5, g);
-        set(2, 4, -g);
-        set(3, 5, h);
-        set(4, 3, -1.0);
-        set(5, 2, -1.0);
-        set(5, 5, -1.0);
-        set(6, 1, -1.0);
-        t
-    }
-
     pub fn from_problem(problem: &Problem) -> Result<Self> {
         let size = problem.gains_dim() + 1;
         match &problem.config.design.transform {
             TransformSpec::Named(NamedTransform::Identity) => Ok(Self::identity(size)),
-            TransformSpec::Named(NamedTransform::Paper) => {
-                if problem.plant.name() != "hydraulic-pendulum" || size != 7 {
-                    return Err(HipsoError::invalid(
+            TransformSpec::Named(NamedTransform::Seeded) => Err(HipsoError::invalid(
+                "design.transform",
+                "\"seeded\" searches the gains directly: Algorithm 1 has no T to run on",
+            )),
+            TransformSpec::Named(NamedTransform::Paper | NamedTransform::Auto) => problem
+                .plant
+                .design_transform(&problem.qbox.nominal, problem.reference.order())
+                .filter(|t| t.len() == size * size)
+                .map(|t| Transform { size, t })
+                .ok_or_else(|| {
+                    HipsoError::invalid(
                         "design.transform",
-                        "\"paper\" is the hydraulic pendulum's T for r = 2; give a matrix",
-                    ));
-                }
-                Ok(Self::paper(&problem.qbox.nominal))
-            }
+                        format!(
+                            "\"paper\" is the plant's own T (the paper's is for the hydraulic pendulum with r = 2); \"{}\" has none for r = {}: give \"identity\", a matrix, or \"auto\"",
+                            problem.plant.name(),
+                            problem.reference.order()
+                        ),
+                    )
+                }),
             TransformSpec::Matrix(m) => {
                 if m.len() != size {
                     return Err(HipsoError::invalid(

@@ -1,7 +1,9 @@
 //! The system being controlled: the plant, the reference generator and the tracking loop
-//! (eqs. 2–12), and the [`problem::Problem`] that binds a configuration to them.
+//! (eqs. 2–12), a plant written in the configuration ([`typed`]), and the
+//! [`problem::Problem`] that binds a configuration to them.
 
 pub mod plant;
 pub mod problem;
 pub mod tracking;
+pub mod typed;
 pub mod uncertainty;

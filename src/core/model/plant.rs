@@ -1,8 +1,11 @@
 //! Plant models behind one small trait, so a second SISO plant can be added without touching
 //! the design code: the design engine only ever asks for the linear model (A(q), b(q), c(q))
-//! at a full parameter vector, and the simulator for the nonlinear right-hand side.
+//! at a full parameter vector, and the simulator for the nonlinear right-hand side. The
+//! built-in plant is the paper's ([`HydraulicPendulum`]); any other is written in the
+//! configuration ([`crate::core::model::typed::TypedPlant`]).
 
 use crate::core::numerics::interval::Affine;
+use std::borrow::Cow;
 
 /// What a parameter may be: the configuration is checked against this.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -11,14 +14,18 @@ pub enum Domain {
     Positive,
     /// Zero or positive (friction, leakage).
     NonNegative,
+    /// Any finite number.
+    Real,
 }
 
-#[derive(Debug, Clone, Copy)]
+/// A parameter's name, unit, domain and description: static for a built-in plant, owned by a
+/// plant read from a file.
+#[derive(Debug, Clone, PartialEq)]
 pub struct ParamSpec {
-    pub name: &'static str,
-    pub unit: &'static str,
+    pub name: Cow<'static, str>,
+    pub unit: Cow<'static, str>,
     pub domain: Domain,
-    pub description: &'static str,
+    pub description: Cow<'static, str>,
 }
 
 /// x' = A x + b u, y = c x, dense row-major.
@@ -58,26 +65,64 @@ pub struct DescriptorModel {
 }
 
 /// A signal the simulator records for plots and metrics.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SignalSource {
     /// A component of the linear state.
     State(usize),
     /// The time integral of a component of the linear state (e.g. cart position from velocity).
     Integral(usize),
+    /// The plant output y = c x.
+    Output,
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Signal {
-    pub name: &'static str,
-    pub unit: &'static str,
+    pub name: Cow<'static, str>,
+    pub unit: Cow<'static, str>,
     pub source: SignalSource,
+}
+
+/// A bound |x_i| ≤ max on one component of the linear state beyond which the model no longer
+/// describes the plant (a pendulum that has fallen over): a simulation that leaves it stops
+/// and counts as diverged.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateBound {
+    pub index: usize,
+    pub max: f64,
+}
+
+/// Physical limits the simulations apply.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Limits {
+    /// Saturation of the controller's output: the plant receives u clamped to [lo, hi].
+    pub input: Option<[f64; 2]>,
+    /// Where the model stops holding.
+    pub state: Option<StateBound>,
+}
+
+impl Limits {
+    /// u clamped to the input range (unchanged without one).
+    #[inline]
+    pub fn saturate(&self, u: f64) -> f64 {
+        match self.input {
+            Some([lo, hi]) => u.clamp(lo, hi),
+            None => u,
+        }
+    }
+
+    /// True when the linear state `x` lies outside the state bound.
+    #[inline]
+    pub fn out_of_bounds(&self, x: &[f64]) -> bool {
+        self.state
+            .is_some_and(|b| x.get(b.index).is_some_and(|v| v.abs() > b.max))
+    }
 }
 
 /// A SISO plant with uncertain parameters.
 pub trait Plant: Send + Sync {
-    fn name(&self) -> &'static str;
+    fn name(&self) -> &str;
     /// Every parameter, in canonical order; a parameter vector `p` follows this order.
-    fn parameters(&self) -> &'static [ParamSpec];
+    fn parameters(&self) -> &[ParamSpec];
     /// Order n of the linear model.
     fn order(&self) -> usize;
     /// The linear model about the operating point at parameters `p`.
@@ -91,7 +136,7 @@ pub trait Plant: Send + Sync {
         None
     }
     /// Signals recorded by simulations, in terms of the linear state.
-    fn signals(&self) -> &'static [Signal];
+    fn signals(&self) -> &[Signal];
     /// The nonlinear model, if the plant has one.
     fn nonlinear(&self) -> Option<&dyn NonlinearPlant> {
         None
@@ -99,7 +144,28 @@ pub trait Plant: Send + Sync {
     fn parameter_index(&self, name: &str) -> Option<usize> {
         self.parameters().iter().position(|s| s.name == name)
     }
+    /// Input saturation and the state bound the simulations apply.
+    fn limits(&self) -> Limits {
+        Limits::default()
+    }
+    /// The plant's own T of Algorithm 1 for a reference of order `r`, (n + r + 1)² row-major
+    /// with [1; f] = T [1; g], at the parameters `p` (`design.transform = "paper"`); `None`
+    /// when it has none for that order.
+    fn design_transform(&self, p: &[f64], r: usize) -> Option<Vec<f64>> {
+        let _ = (p, r);
+        None
+    }
+    /// Gains to evaluate when none are given (printed realization, for a reference of order
+    /// `r`): a published design of this plant.
+    fn default_gains(&self, r: usize) -> Option<Vec<f64>> {
+        let _ = r;
+        None
+    }
 }
+
+/// The paper's final gains (Section 5), in the printed realization for its reference (r = 2),
+/// signs resolved as in docs/conventions.md.
+pub const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
 
 /// Full nonlinear dynamics, with a map to and from the linear model's deviation state.
 pub trait NonlinearPlant: Send + Sync {
@@ -135,112 +201,112 @@ pub mod idx {
 
 const HYDRAULIC_PARAMS: [ParamSpec; 12] = [
     ParamSpec {
-        name: "m1",
-        unit: "kg",
+        name: Cow::Borrowed("m1"),
+        unit: Cow::Borrowed("kg"),
         domain: Domain::Positive,
-        description: "cart mass",
+        description: Cow::Borrowed("cart mass"),
     },
     ParamSpec {
-        name: "m2",
-        unit: "kg",
+        name: Cow::Borrowed("m2"),
+        unit: Cow::Borrowed("kg"),
         domain: Domain::Positive,
-        description: "pendulum mass",
+        description: Cow::Borrowed("pendulum mass"),
     },
     ParamSpec {
-        name: "I2",
-        unit: "kg m^2",
+        name: Cow::Borrowed("I2"),
+        unit: Cow::Borrowed("kg m^2"),
         domain: Domain::Positive,
-        description: "pendulum inertia",
+        description: Cow::Borrowed("pendulum inertia"),
     },
     ParamSpec {
-        name: "L",
-        unit: "m",
+        name: Cow::Borrowed("L"),
+        unit: Cow::Borrowed("m"),
         domain: Domain::Positive,
-        description: "pendulum centre-of-mass distance",
+        description: Cow::Borrowed("pendulum centre-of-mass distance"),
     },
     ParamSpec {
-        name: "g",
-        unit: "m/s^2",
+        name: Cow::Borrowed("g"),
+        unit: Cow::Borrowed("m/s^2"),
         domain: Domain::Positive,
-        description: "gravity",
+        description: Cow::Borrowed("gravity"),
     },
     ParamSpec {
-        name: "b",
-        unit: "N s/m",
+        name: Cow::Borrowed("b"),
+        unit: Cow::Borrowed("N s/m"),
         domain: Domain::NonNegative,
-        description: "viscous friction",
+        description: Cow::Borrowed("viscous friction"),
     },
     ParamSpec {
-        name: "Ap",
-        unit: "m^2",
+        name: Cow::Borrowed("Ap"),
+        unit: Cow::Borrowed("m^2"),
         domain: Domain::Positive,
-        description: "piston area",
+        description: Cow::Borrowed("piston area"),
     },
     ParamSpec {
-        name: "Vt",
-        unit: "m^3",
+        name: Cow::Borrowed("Vt"),
+        unit: Cow::Borrowed("m^3"),
         domain: Domain::Positive,
-        description: "total fluid volume",
+        description: Cow::Borrowed("total fluid volume"),
     },
     ParamSpec {
-        name: "Kq",
-        unit: "m^2/s",
+        name: Cow::Borrowed("Kq"),
+        unit: Cow::Borrowed("m^2/s"),
         domain: Domain::Positive,
-        description: "valve flow gain",
+        description: Cow::Borrowed("valve flow gain"),
     },
     ParamSpec {
-        name: "Cleak",
-        unit: "m^5/(N s)",
+        name: Cow::Borrowed("Cleak"),
+        unit: Cow::Borrowed("m^5/(N s)"),
         domain: Domain::NonNegative,
-        description: "leakage coefficient",
+        description: Cow::Borrowed("leakage coefficient"),
     },
     ParamSpec {
-        name: "Kc",
-        unit: "m^5/(N s)",
+        name: Cow::Borrowed("Kc"),
+        unit: Cow::Borrowed("m^5/(N s)"),
         domain: Domain::NonNegative,
-        description: "flow-pressure coefficient",
+        description: Cow::Borrowed("flow-pressure coefficient"),
     },
     ParamSpec {
-        name: "beta",
-        unit: "Pa",
+        name: Cow::Borrowed("beta"),
+        unit: Cow::Borrowed("Pa"),
         domain: Domain::Positive,
-        description: "bulk modulus",
+        description: Cow::Borrowed("bulk modulus"),
     },
 ];
 
 const HYDRAULIC_SIGNALS: [Signal; 5] = [
     Signal {
-        name: "phi",
-        unit: "rad",
+        name: Cow::Borrowed("phi"),
+        unit: Cow::Borrowed("rad"),
         source: SignalSource::State(1),
     },
     Signal {
-        name: "phi_dot",
-        unit: "rad/s",
+        name: Cow::Borrowed("phi_dot"),
+        unit: Cow::Borrowed("rad/s"),
         source: SignalSource::State(2),
     },
     Signal {
-        name: "cart_position",
-        unit: "m",
+        name: Cow::Borrowed("cart_position"),
+        unit: Cow::Borrowed("m"),
         source: SignalSource::Integral(0),
     },
     Signal {
-        name: "cart_velocity",
-        unit: "m/s",
+        name: Cow::Borrowed("cart_velocity"),
+        unit: Cow::Borrowed("m/s"),
         source: SignalSource::State(0),
     },
     Signal {
-        name: "P_L",
-        unit: "Pa",
+        name: Cow::Borrowed("P_L"),
+        unit: Cow::Borrowed("Pa"),
         source: SignalSource::State(3),
     },
 ];
 
 impl Plant for HydraulicPendulum {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "hydraulic-pendulum"
     }
-    fn parameters(&self) -> &'static [ParamSpec] {
+    fn parameters(&self) -> &[ParamSpec] {
         &HYDRAULIC_PARAMS
     }
     fn order(&self) -> usize {
@@ -332,11 +398,47 @@ impl Plant for HydraulicPendulum {
             c: vec![z, one, z, z],
         })
     }
-    fn signals(&self) -> &'static [Signal] {
+    fn signals(&self) -> &[Signal] {
         &HYDRAULIC_SIGNALS
     }
     fn nonlinear(&self) -> Option<&dyn NonlinearPlant> {
         Some(self)
+    }
+    /// The pendulum has fallen over when |φ| > π/2.
+    fn limits(&self) -> Limits {
+        Limits {
+            input: None,
+            state: Some(StateBound {
+                index: 1,
+                max: std::f64::consts::FRAC_PI_2,
+            }),
+        }
+    }
+    /// Section 4.2's T (docs/conventions.md), for r = 2 only: f1 = g6, f2 = G(g5 − g4),
+    /// f3 = H g5, f4 = −g3, f5 = −(g2 + g5), f6 = −g1, with G = g L m2/(I2 + L² m2) and
+    /// H = L m2/(I2 + L² m2).
+    fn design_transform(&self, p: &[f64], r: usize) -> Option<Vec<f64>> {
+        if r != 2 || p.len() != HYDRAULIC_PARAMS.len() {
+            return None;
+        }
+        let j = p[idx::I2] + p[idx::L] * p[idx::L] * p[idx::M2];
+        let h = p[idx::L] * p[idx::M2] / j;
+        let g = p[idx::G] * h;
+        let mut t = vec![0.0; 49];
+        let mut set = |r: usize, c: usize, v: f64| t[r * 7 + c] = v;
+        set(0, 0, 1.0);
+        set(1, 6, 1.0);
+        set(2, 5, g);
+        set(2, 4, -g);
+        set(3, 5, h);
+        set(4, 3, -1.0);
+        set(5, 2, -1.0);
+        set(5, 5, -1.0);
+        set(6, 1, -1.0);
+        Some(t)
+    }
+    fn default_gains(&self, r: usize) -> Option<Vec<f64>> {
+        (r == 2).then(|| PAPER_GAINS.to_vec())
     }
 }
 

@@ -82,9 +82,7 @@ pub fn numerator(a: &SmallMat, charpoly: &[f64], v: &[f64], c: &[f64]) -> Vec<f6
     out
 }
 
-/// The paper's final gains (Section 5), in the printed realization, signs resolved as in
-/// NOTES.md.
-pub const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
+pub use crate::core::model::plant::PAPER_GAINS;
 
 pub use crate::core::config::Realization;
 

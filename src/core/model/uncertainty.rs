@@ -5,12 +5,13 @@
 use crate::core::config::{Config, finite};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::{Domain, HydraulicPendulum, Plant};
+use crate::core::model::typed::{TypedPlant, is_typed, parameter_value};
 
 /// One uncertain parameter: its index in the plant's parameter vector and its range.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UncertainParam {
     pub index: usize,
-    pub name: &'static str,
+    pub name: String,
     pub lo: f64,
     pub hi: f64,
 }
@@ -60,33 +61,56 @@ impl UncertainBox {
     pub fn nominal_q(&self) -> Vec<f64> {
         self.params.iter().map(|u| self.nominal[u.index]).collect()
     }
-    pub fn names(&self) -> Vec<&'static str> {
-        self.params.iter().map(|u| u.name).collect()
+    pub fn names(&self) -> Vec<&str> {
+        self.params.iter().map(|u| u.name.as_str()).collect()
     }
 }
 
-/// The plant named by `plant.model`.
+/// The plant named by `plant.model`: the built-in one, or one written in the configuration
+/// (`"state-space"`, `"transfer-function"`).
 pub fn plant_for(config: &Config) -> Result<Box<dyn Plant>> {
+    if is_typed(config) {
+        return Ok(Box::new(TypedPlant::from_config(config)?));
+    }
     match config.plant.get("model").map(|v| v.as_str()) {
         None | Some(Some("hydraulic-pendulum")) => Ok(Box::new(HydraulicPendulum)),
         _ => Err(HipsoError::invalid(
             "plant.model",
-            "unknown model (known: \"hydraulic-pendulum\")",
+            "unknown model (known: \"hydraulic-pendulum\", \"state-space\", \"transfer-function\")",
         )),
     }
 }
 
-/// Nominal values for every plant parameter: `[nominal]` overrides `[plant]`.
+/// The table that holds the plant's parameter values and the prefix of its fields:
+/// `[plant.parameters]` for a typed plant, `[plant]` itself for the built-in one.
+fn parameter_table<'a>(config: &'a Config, name: &str) -> (Option<&'a toml::Value>, String) {
+    if is_typed(config) {
+        (
+            config.plant.get("parameters").and_then(|t| t.get(name)),
+            format!("plant.parameters.{name}"),
+        )
+    } else {
+        (config.plant.get(name), format!("plant.{name}"))
+    }
+}
+
+/// Nominal values for every plant parameter: `[nominal]` overrides `[plant]` (or
+/// `[plant.parameters]`).
 pub fn nominal_vector(config: &Config, plant: &dyn Plant) -> Result<Vec<f64>> {
     let mut p = Vec::new();
     for spec in plant.parameters() {
-        let v = if let Some(v) = config.nominal.get(spec.name) {
+        let (value, field) = parameter_table(config, &spec.name);
+        let v = if let Some(v) = config.nominal.get(spec.name.as_ref()) {
             *v
-        } else if let Some(v) = config.plant.get(spec.name) {
-            value_f64(v, &format!("plant.{}", spec.name))?
+        } else if let Some(v) = value {
+            if is_typed(config) {
+                parameter_value(v, &field)?
+            } else {
+                value_f64(v, &field)?
+            }
         } else {
             return Err(HipsoError::invalid(
-                format!("plant.{}", spec.name),
+                field,
                 "missing: set it in [plant] or [nominal]",
             ));
         };
@@ -102,12 +126,12 @@ impl UncertainBox {
         let nominal = nominal_vector(config, plant)?;
         let mut params = Vec::new();
         for (i, spec) in plant.parameters().iter().enumerate() {
-            if let Some(r) = config.uncertainty.get(spec.name)
+            if let Some(r) = config.uncertainty.get(spec.name.as_ref())
                 && r[1] > r[0]
             {
                 params.push(UncertainParam {
                     index: i,
-                    name: spec.name,
+                    name: spec.name.to_string(),
                     lo: r[0],
                     hi: r[1],
                 });
@@ -119,28 +143,31 @@ impl UncertainBox {
 
 fn validate_parameters(config: &Config, plant: &dyn Plant) -> Result<()> {
     let specs = plant.parameters();
-    for key in config.plant.keys() {
-        if key != "model" && !specs.iter().any(|s| s.name == key) {
-            return Err(unknown_param("plant", key, plant));
+    // A typed plant checked its own keys when it was read.
+    if !is_typed(config) {
+        for key in config.plant.keys() {
+            if key != "model" && !specs.iter().any(|s| s.name == key.as_str()) {
+                return Err(unknown_param("plant", key, plant));
+            }
         }
     }
     for key in config.nominal.keys() {
-        if !specs.iter().any(|s| s.name == key) {
+        if !specs.iter().any(|s| s.name == key.as_str()) {
             return Err(unknown_param("nominal", key, plant));
         }
     }
     let nominal = nominal_vector(config, plant)?;
     for (spec, &v) in specs.iter().zip(&nominal) {
-        let table = if config.nominal.contains_key(spec.name) {
-            "nominal"
+        let field = if config.nominal.contains_key(spec.name.as_ref()) {
+            format!("nominal.{}", spec.name)
         } else {
-            "plant"
+            parameter_table(config, &spec.name).1
         };
-        check_domain(&format!("{table}.{}", spec.name), v, spec.domain)?;
+        check_domain(&field, v, spec.domain)?;
     }
     for (key, r) in &config.uncertainty {
         let field = format!("uncertainty.{key}");
-        let Some(spec) = specs.iter().find(|s| s.name == key) else {
+        let Some(spec) = specs.iter().find(|s| s.name == key.as_str()) else {
             return Err(unknown_param("uncertainty", key, plant));
         };
         if r.len() != 2 {
@@ -159,7 +186,7 @@ fn validate_parameters(config: &Config, plant: &dyn Plant) -> Result<()> {
 }
 
 fn unknown_param(table: &str, key: &str, plant: &dyn Plant) -> HipsoError {
-    let names: Vec<&str> = plant.parameters().iter().map(|s| s.name).collect();
+    let names: Vec<&str> = plant.parameters().iter().map(|s| s.name.as_ref()).collect();
     HipsoError::invalid(
         format!("{table}.{key}"),
         format!("unknown parameter (known: {})", names.join(", ")),

@@ -625,6 +625,226 @@ impl Enclosure for Affine {
     }
 }
 
+/// Ulps by which the results of the platform's `exp`, `sin` and `cos` are widened.
+///
+/// Unlike `+ − × ÷ √`, these are not correctly rounded in IEEE 754; Rust calls the platform's
+/// libm, whose documented error is below 1 ulp (glibc, musl, the BSDs and Apple's libm, for
+/// every binary64 argument). Four ulps outward leaves a margin of three over that bound.
+const LIBM_ULPS: usize = 4;
+
+fn widen_down(mut x: f64, ulps: usize) -> f64 {
+    for _ in 0..ulps {
+        x = x.next_down();
+    }
+    x
+}
+
+fn widen_up(mut x: f64, ulps: usize) -> f64 {
+    for _ in 0..ulps {
+        x = x.next_up();
+    }
+    x
+}
+
+/// Enclosure of x^n for a float x ≥ 0 by repeated outward multiplication.
+fn pow_point_nonneg(x: f64, n: u32) -> Interval {
+    let mut acc = Interval::ONE;
+    let mut base = Interval::point(x);
+    let mut k = n;
+    while k > 0 {
+        if k & 1 == 1 {
+            acc *= base;
+        }
+        k >>= 1;
+        if k > 0 {
+            base = base.sqr();
+        }
+    }
+    acc
+}
+
+/// Whether [lo, hi] may contain a point `phase + 2kπ` for an integer k (true when in doubt).
+fn may_contain_phase(lo: f64, hi: f64, phase: f64) -> bool {
+    let two_pi = 2.0 * std::f64::consts::PI;
+    // The quotients are computed in f64; the slack covers their rounding for |x| ≤ 1e6,
+    // beyond which callers answer [−1, 1] anyway.
+    let slack = 1e-9;
+    let k_lo = ((lo - phase) / two_pi - slack).ceil();
+    let k_hi = ((hi - phase) / two_pi + slack).floor();
+    k_lo <= k_hi
+}
+
+impl Interval {
+    /// e^x for every x in the interval: monotone, so the ends' images widened by
+    /// [`LIBM_ULPS`], and never below 0.
+    pub fn exp(&self) -> Interval {
+        let lo = widen_down(self.lo.exp(), LIBM_ULPS).max(0.0);
+        let hi = widen_up(self.hi.exp(), LIBM_ULPS);
+        Interval::new(lo, hi)
+    }
+
+    /// sin x for every x in the interval: the hull of the ends' images (widened by
+    /// [`LIBM_ULPS`]) and of ±1 wherever a maximum or minimum may lie inside.
+    pub fn sin(&self) -> Interval {
+        use std::f64::consts::FRAC_PI_2;
+        self.trig(f64::sin, FRAC_PI_2, -FRAC_PI_2)
+    }
+
+    /// cos x for every x in the interval, as [`Interval::sin`] (maxima at 2kπ, minima at π + 2kπ).
+    pub fn cos(&self) -> Interval {
+        self.trig(f64::cos, 0.0, std::f64::consts::PI)
+    }
+
+    fn trig(&self, f: fn(f64) -> f64, max_at: f64, min_at: f64) -> Interval {
+        let full = Interval::new(-1.0, 1.0);
+        if !self.is_bounded() || self.mag() > 1e6 || self.hi - self.lo >= 6.0 {
+            return full;
+        }
+        let (a, b) = (f(self.lo), f(self.hi));
+        let mut lo = widen_down(a.min(b), LIBM_ULPS);
+        let mut hi = widen_up(a.max(b), LIBM_ULPS);
+        if may_contain_phase(self.lo, self.hi, max_at) {
+            hi = 1.0;
+        }
+        if may_contain_phase(self.lo, self.hi, min_at) {
+            lo = -1.0;
+        }
+        Interval::new(lo.max(-1.0), hi.min(1.0))
+    }
+
+    /// x^n for every x in the interval (n = 0 gives 1). Even powers use |x|, odd powers are
+    /// monotone, negative ones are reciprocals ([`Interval::ENTIRE`] when 0 is inside).
+    pub fn powi(&self, n: i32) -> Interval {
+        if n == 0 {
+            return Interval::ONE;
+        }
+        if n < 0 {
+            return self.powi(-n).recip();
+        }
+        let k = n as u32;
+        if k.is_multiple_of(2) {
+            let mig = if self.contains_zero() {
+                0.0
+            } else {
+                self.lo.abs().min(self.hi.abs())
+            };
+            let lo = pow_point_nonneg(mig, k).lo().max(0.0);
+            let hi = pow_point_nonneg(self.mag(), k).hi();
+            Interval::new(lo, hi)
+        } else {
+            let end = |x: f64| {
+                let p = pow_point_nonneg(x.abs(), k);
+                if x < 0.0 { -p } else { p }
+            };
+            Interval::new(end(self.lo).lo(), end(self.hi).hi())
+        }
+    }
+}
+
+impl Affine {
+    /// A twice-differentiable f about x0 = mid(c): f(x) ∈ f(x0) + f'(x0)(x − x0) +
+    /// ½ f''(ξ)(x − x0)², ξ in the range (Taylor with the Lagrange remainder). `f0`, `f1` and
+    /// `f2` enclose f(x0), f'(x0) and f'' over the range; the linear term keeps the
+    /// dependency on every noise symbol.
+    fn taylor1(&self, x0: f64, f0: Interval, f1: Interval, f2: Interval) -> Affine {
+        let range = self.range();
+        let delta = range - Interval::point(x0);
+        let rem = delta.sqr() * f2 * 0.5;
+        let lin = (*self + (-x0)) * Affine::from_interval(f1);
+        lin + Affine::from_interval(f0 + rem)
+    }
+
+    /// The first-order form, or the plain interval `fallback` when that is narrower.
+    fn best_of(form: Affine, fallback: Interval) -> Affine {
+        let r = form.range();
+        if !r.is_bounded() || r.width() > fallback.width() {
+            Affine::from_interval(fallback)
+        } else {
+            form
+        }
+    }
+
+    /// e^x.
+    pub fn exp(&self) -> Affine {
+        let range = self.range();
+        if !range.is_bounded() {
+            return Affine::from_interval(range.exp());
+        }
+        let x0 = self.c.mid();
+        let e0 = Interval::point(x0).exp();
+        Self::best_of(self.taylor1(x0, e0, e0, range.exp()), range.exp())
+    }
+
+    /// sin x.
+    pub fn sin(&self) -> Affine {
+        let range = self.range();
+        if !range.is_bounded() {
+            return Affine::from_interval(Interval::new(-1.0, 1.0));
+        }
+        let x0 = self.c.mid();
+        let p = Interval::point(x0);
+        let form = self.taylor1(x0, p.sin(), p.cos(), -range.sin());
+        Self::best_of(form, range.sin())
+    }
+
+    /// cos x.
+    pub fn cos(&self) -> Affine {
+        let range = self.range();
+        if !range.is_bounded() {
+            return Affine::from_interval(Interval::new(-1.0, 1.0));
+        }
+        let x0 = self.c.mid();
+        let p = Interval::point(x0);
+        let form = self.taylor1(x0, p.cos(), -p.sin(), -range.cos());
+        Self::best_of(form, range.cos())
+    }
+
+    /// √x; [`Interval::ENTIRE`] (as a constant) unless every value is > 0, since a negative
+    /// argument has no real root and a certificate must not assume one.
+    pub fn sqrt(&self) -> Affine {
+        let range = self.range();
+        if !range.is_bounded() || range.lo() <= 0.0 {
+            if range.lo() == 0.0 && range.is_bounded() {
+                return Affine::from_interval(range.sqrt());
+            }
+            return Affine::from_interval(Interval::ENTIRE);
+        }
+        let x0 = self.c.mid().max(range.lo());
+        let s0 = Interval::point(x0).sqrt();
+        let f1 = Interval::point(0.5) / s0;
+        // f'' = −¼ x^(−3/2) over the range.
+        let f2 = -(Interval::point(0.25) / (range * range.sqrt()));
+        Self::best_of(self.taylor1(x0, s0, f1, f2), range.sqrt())
+    }
+
+    /// x^n by repeated squaring (n = 0 gives 1; negative n the reciprocal).
+    pub fn powi(&self, n: i32) -> Affine {
+        if n == 0 {
+            return Affine::constant(1.0);
+        }
+        if n < 0 {
+            return self.powi(-n).recip();
+        }
+        let mut acc: Option<Affine> = None;
+        let mut base = *self;
+        let mut k = n as u32;
+        while k > 0 {
+            if k & 1 == 1 {
+                acc = Some(match acc {
+                    None => base,
+                    Some(a) => a * base,
+                });
+            }
+            k >>= 1;
+            if k > 0 {
+                base = base.sqr();
+            }
+        }
+        let form = acc.unwrap_or_else(|| Affine::constant(1.0));
+        Self::best_of(form, self.range().powi(n))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,7 +1,8 @@
 //! General numerics, hand-written where no crate fits our small fixed sizes or our soundness
 //! needs: dense linear algebra on small matrices, the matrix exponential, polynomials (Routh,
-//! Hurwitz, Åström's integral), interval/affine arithmetic, Riccati and Lyapunov equations.
+//! Hurwitz, Åström's integral), interval/affine arithmetic, expressions over any of those number types, Riccati and Lyapunov equations.
 
+pub mod expr;
 pub mod fixed;
 pub mod interval;
 pub mod linalg;

@@ -433,6 +433,7 @@ fn record(
                 None => 0.0,
                 Some(&last) => last + 0.5 * h * (prev[i] + x[i]),
             },
+            SignalSource::Output => eps + y_r,
         };
         s.push(v);
     }
