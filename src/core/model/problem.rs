@@ -2,7 +2,7 @@
 //! (plant, uncertainty box Q, reference, realization) and the sets of uncertainty points on
 //! which robustness is checked.
 
-use crate::core::config::{Config, Realization, limits};
+use crate::core::config::{Config, NamedTransform, Realization, TransformSpec, limits};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::Plant;
 use crate::core::model::tracking::{ClosedLoop, LoopPolys, ReferenceGenerator, convert_gains};
@@ -64,7 +64,6 @@ impl Problem {
                 ),
             ));
         }
-        config.validate_for_order(plant.order(), reference.order())?;
         let grid = qbox
             .grid_len(config.design.grid_levels)
             .map_or(f64::INFINITY, |n| n as f64);
@@ -80,8 +79,29 @@ impl Problem {
             qbox,
             reference,
         };
+        if problem.uses_algorithm1() {
+            // Algorithm 1's settings (core rows, augmentations, bounds, T) fit this loop.
+            problem
+                .config
+                .validate_for_order(problem.plant.order(), problem.reference.order())?;
+        }
         problem.check_finite_model()?;
         Ok(problem)
+    }
+
+    /// True when the design searches Algorithm 1's ε box through a transform T: a configured
+    /// one, or the plant's own under `transform = "auto"`; false for the seeded gain box.
+    pub fn uses_algorithm1(&self) -> bool {
+        match &self.config.design.transform {
+            TransformSpec::Named(NamedTransform::Seeded) => false,
+            TransformSpec::Named(NamedTransform::Auto) => {
+                let size = self.gains_dim() + 1;
+                self.plant
+                    .design_transform(&self.qbox.nominal, self.reference.order())
+                    .is_some_and(|t| t.len() == size * size)
+            }
+            _ => true,
+        }
     }
 
     /// Error unless the linear model and the loop polynomials are finite at the nominal point
@@ -107,7 +127,7 @@ impl Problem {
                 finite_at(&p)
             });
             let field = match culprit {
-                Some(k) if self.config.nominal.contains_key(specs[k].name) => {
+                Some(k) if self.config.nominal.contains_key(specs[k].name.as_ref()) => {
                     format!("nominal.{}", specs[k].name)
                 }
                 Some(k) => format!("plant.{}", specs[k].name),
