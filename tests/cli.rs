@@ -189,3 +189,22 @@ fn montecarlo_csv_and_json() {
         "/nonexistent/dir/x.csv",
     );
 }
+
+#[test]
+#[cfg(all(feature = "gui", target_os = "linux"))]
+fn without_a_display_the_window_says_so_in_one_line() {
+    let out = Command::new(env!("CARGO_BIN_EXE_hipso"))
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .expect("the hipso binary runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "one line expected, got: {err}");
+    assert!(err.contains("no display was found"), "{err}");
+    assert!(
+        err.contains("hipso render") && err.contains("hipso design"),
+        "{err}"
+    );
+}

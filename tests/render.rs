@@ -147,3 +147,51 @@ fn full_window_snapshot_through_kittest() {
         .output_path(common::snapshot_dir());
     harness.snapshot_options("window-kittest", &options);
 }
+
+#[test]
+fn f12_saves_a_screenshot_of_the_window_in_its_format() {
+    // The window's surface is BGRA on most desktops: a renderer built for it must be able to
+    // take the screenshot (an RGBA off-screen pass would not match its pipelines).
+    let mut r = match hipso::app::headless::Renderer::with_format(wgpu::TextureFormat::Bgra8Unorm) {
+        Ok(r) => r,
+        Err(e) => panic!("{e}"),
+    };
+    let dir = std::env::temp_dir().join(format!("hipso-shot-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let mut app = headless_app(Config::paper(), View::Robustness).expect("app");
+    app.file_path = dir.join("study.toml").to_string_lossy().into_owned();
+    let expected = dir.join("study-screenshot.png");
+    let _ = std::fs::remove_file(&expected);
+    let f12 = egui::Event::Key {
+        key: egui::Key::F12,
+        physical_key: None,
+        pressed: true,
+        repeat: false,
+        modifiers: egui::Modifiers::NONE,
+    };
+    let size = [640, 400];
+    let frame = r
+        .frame_with_events(&mut app, size, 0.0, vec![f12])
+        .expect("frame");
+    let shot = image::open(&expected)
+        .unwrap_or_else(|e| panic!("no screenshot at {}: {e}", expected.display()))
+        .to_rgba8();
+    assert_eq!(shot.dimensions(), (size[0], size[1]));
+    // The same pixels as the frame, channels in RGBA order.
+    let (differing, _) = common::compare(&frame, &shot);
+    assert_eq!(differing, 0, "the screenshot differs from the frame");
+    let said = app.messages.last().cloned().unwrap_or_default();
+    assert!(
+        said.contains("screenshot saved to") && said.contains("study-screenshot.png"),
+        "status: {said}"
+    );
+}
+
+#[test]
+fn the_screenshot_path_follows_the_file_field() {
+    use hipso::app::screenshot_path;
+    assert_eq!(screenshot_path("hipso.toml"), "hipso-screenshot.png");
+    assert_eq!(screenshot_path(""), "hipso-screenshot.png");
+    assert_eq!(screenshot_path("runs/a.b.toml"), "runs/a.b-screenshot.png");
+    assert_eq!(screenshot_path("design"), "design-screenshot.png");
+}

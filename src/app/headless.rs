@@ -19,6 +19,10 @@ pub enum AppError {
     Core(#[from] crate::core::error::HipsoError),
     #[error(transparent)]
     Render(#[from] RenderError),
+    #[error(
+        "no display was found ({0}); the window needs one, but `hipso render --view all --out DIR` draws the app's views to PNG files and `hipso design` runs the design without one"
+    )]
+    NoDisplay(String),
 }
 
 /// A fixed look, so snapshots do not depend on the desktop's theme.
@@ -35,7 +39,13 @@ pub fn setup_context(ctx: &egui::Context) {
 
 /// The raw input of a frame of `size` at `time` with no events.
 pub fn raw_input(size: [u32; 2], time: f64) -> egui::RawInput {
+    raw_input_with(size, time, Vec::new())
+}
+
+/// The raw input of a frame of `size` at `time` with `events` (keys, pointer).
+pub fn raw_input_with(size: [u32; 2], time: f64, events: Vec<egui::Event>) -> egui::RawInput {
     egui::RawInput {
+        events,
         screen_rect: Some(egui::Rect::from_min_size(
             egui::Pos2::ZERO,
             egui::vec2(size[0] as f32, size[1] as f32),
@@ -68,19 +78,72 @@ pub fn set_frame(app: &mut HipsoApp, k: usize) {
     app.request_heatmap();
 }
 
+/// Render the shapes of a frame already painted (its textures uploaded) off-screen again, in
+/// the renderer's own `format`, and read it back: the window's screenshot.
+pub fn screenshot_image(
+    gpu: &Gpu,
+    renderer: &mut egui_wgpu::Renderer,
+    format: wgpu::TextureFormat,
+    ctx: &egui::Context,
+    painted: &egui::FullOutput,
+    size: [u32; 2],
+) -> Result<image::RgbaImage, AppError> {
+    let again = egui::FullOutput {
+        shapes: painted.shapes.clone(),
+        pixels_per_point: painted.pixels_per_point,
+        ..Default::default()
+    };
+    Ok(render_offscreen(gpu, renderer, format, ctx, again, size)?)
+}
+
+/// Serve a screenshot the UI asked for during the frame `painted`: render, save, and report
+/// in the status bar. The window and the headless renderer share it.
+pub fn serve_screenshot(
+    app: &mut HipsoApp,
+    gpu: &Gpu,
+    renderer: &mut egui_wgpu::Renderer,
+    format: wgpu::TextureFormat,
+    ctx: &egui::Context,
+    painted: &egui::FullOutput,
+    size: [u32; 2],
+) {
+    let Some(path) = app.screenshot_requested.take() else {
+        return;
+    };
+    let result = screenshot_image(gpu, renderer, format, ctx, painted, size)
+        .map_err(|e| e.to_string())
+        .and_then(|img| app.save_png(&img, &path));
+    let msg = match result {
+        Ok(()) => format!("screenshot saved to {path}"),
+        Err(e) => format!("screenshot failed: {e}"),
+    };
+    app.messages.push(msg);
+}
+
 pub struct Renderer {
     pub gpu: Gpu,
     egui: egui_wgpu::Renderer,
+    format: wgpu::TextureFormat,
     ctx: egui::Context,
 }
 
 impl Renderer {
     pub fn new() -> Result<Self, AppError> {
+        Self::with_format(OFFSCREEN_FORMAT)
+    }
+
+    /// A renderer whose pipelines target `format` (a window's surface is often BGRA).
+    pub fn with_format(format: wgpu::TextureFormat) -> Result<Self, AppError> {
         let gpu = Gpu::headless()?;
-        let egui = egui_renderer(&gpu.device, OFFSCREEN_FORMAT);
+        let egui = egui_renderer(&gpu.device, format);
         let ctx = egui::Context::default();
         setup_context(&ctx);
-        Ok(Renderer { gpu, egui, ctx })
+        Ok(Renderer {
+            gpu,
+            egui,
+            format,
+            ctx,
+        })
     }
 
     /// One frame of the app's UI. The UI runs twice, so layouts that size themselves from the
@@ -91,19 +154,42 @@ impl Renderer {
         size: [u32; 2],
         time: f64,
     ) -> Result<image::RgbaImage, AppError> {
+        self.frame_with_events(app, size, time, Vec::new())
+    }
+
+    /// As [`Renderer::frame`], with input `events` given to the first pass. A screenshot asked
+    /// for in the frame is served as the window serves it.
+    pub fn frame_with_events(
+        &mut self,
+        app: &mut HipsoApp,
+        size: [u32; 2],
+        time: f64,
+        events: Vec<egui::Event>,
+    ) -> Result<image::RgbaImage, AppError> {
         app.adapter = self.gpu.describe();
-        let mut first = self.ctx.run_ui(raw_input(size, time), |ui| app_ui(app, ui));
+        let mut first = self
+            .ctx
+            .run_ui(raw_input_with(size, time, events), |ui| app_ui(app, ui));
         let mut out = self.ctx.run_ui(raw_input(size, time), |ui| app_ui(app, ui));
         let mut deltas = std::mem::take(&mut first.textures_delta);
         deltas.append(std::mem::take(&mut out.textures_delta));
         out.textures_delta = deltas;
-        Ok(render_offscreen(
+        let shapes_only = egui::FullOutput {
+            shapes: out.shapes.clone(),
+            pixels_per_point: out.pixels_per_point,
+            ..Default::default()
+        };
+        let img = render_offscreen(&self.gpu, &mut self.egui, self.format, &self.ctx, out, size)?;
+        serve_screenshot(
+            app,
             &self.gpu,
             &mut self.egui,
+            self.format,
             &self.ctx,
-            out,
+            &shapes_only,
             size,
-        )?)
+        );
+        Ok(img)
     }
 }
 

@@ -676,6 +676,18 @@ impl HipsoApp {
         Ok(format!("loaded the configuration in {path}"))
     }
 
+    /// Ask for a screenshot of the next frame, saved beside the file field's path
+    /// (`<stem>-screenshot.png`, `hipso-screenshot.png` when the field is empty).
+    pub fn request_screenshot(&mut self) {
+        self.screenshot_requested = Some(screenshot_path(&self.file_path));
+    }
+
+    /// Write a rendered frame as PNG.
+    pub fn save_png(&self, img: &image::RgbaImage, path: &str) -> Result<(), String> {
+        img.save_with_format(path, image::ImageFormat::Png)
+            .map_err(|e| format!("cannot write {path}: {e}"))
+    }
+
     pub fn export_traces(&self, path: &str) -> Result<(), String> {
         let Some(s) = &self.robustness.snapshot else {
             return Err("no traces yet".into());
@@ -702,6 +714,19 @@ impl HipsoApp {
             }
         }
         std::fs::write(path, out).map_err(|e| format!("cannot write {path}: {e}"))
+    }
+}
+
+/// `<stem>-screenshot.png` for the file field's path (its directory kept), or
+/// `hipso-screenshot.png` in the working directory when the field is empty.
+pub fn screenshot_path(file_field: &str) -> String {
+    let p = std::path::Path::new(file_field.trim());
+    match p.file_stem().and_then(|s| s.to_str()) {
+        Some(stem) if !stem.is_empty() => p
+            .with_file_name(format!("{stem}-screenshot.png"))
+            .to_string_lossy()
+            .into_owned(),
+        _ => "hipso-screenshot.png".into(),
     }
 }
 

@@ -59,15 +59,19 @@ pub fn app_ui(app: &mut HipsoApp, ui: &mut Ui) {
 }
 
 fn keyboard(app: &mut HipsoApp, ui: &mut Ui) {
-    let (space, right, left, r, save) = ui.input(|i| {
+    let (space, right, left, r, save, shot) = ui.input(|i| {
         (
             i.key_pressed(egui::Key::Space),
             i.key_pressed(egui::Key::ArrowRight),
             i.key_pressed(egui::Key::ArrowLeft),
             i.key_pressed(egui::Key::R) && !i.modifiers.command,
             i.key_pressed(egui::Key::S) && i.modifiers.command,
+            i.key_pressed(egui::Key::F12),
         )
     });
+    if shot {
+        app.request_screenshot();
+    }
     if ui.ctx().egui_wants_keyboard_input() {
         return;
     }
@@ -139,7 +143,7 @@ fn top_bar(app: &mut HipsoApp, ui: &mut Ui) {
             app.messages.push(msg);
         }
         if ui.button("screenshot (PNG)").clicked() {
-            app.screenshot_requested = Some("hipso-screenshot.png".into());
+            app.request_screenshot();
         }
     });
 }

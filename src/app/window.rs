@@ -1,11 +1,11 @@
 //! The desktop window: winit's event loop, a wgpu surface and egui-winit input. Frames are
 //! painted with the same UI and renderer as the headless mode.
 
-use super::headless::{AppError, setup_context};
+use super::headless::{AppError, serve_screenshot, setup_context};
 use super::ui::app_ui;
 use super::{Execution, HipsoApp};
 use crate::core::config::Config;
-use crate::render::bridge::{egui_renderer, paint_frame, render_offscreen};
+use crate::render::bridge::{egui_renderer, paint_frame};
 use crate::render::{Gpu, RenderError};
 use std::sync::Arc;
 use std::time::Instant;
@@ -17,6 +17,7 @@ use winit::window::{Window, WindowId};
 struct Running {
     window: Arc<Window>,
     surface: wgpu::Surface<'static>,
+    /// `config.format` is also the format of egui's and the panels' pipelines.
     config: wgpu::SurfaceConfiguration,
     gpu: Gpu,
     egui: egui_wgpu::Renderer,
@@ -129,16 +130,11 @@ impl ApplicationHandler for Shell {
                 r.state
                     .handle_platform_output(&r.window, out.platform_output.clone());
                 let size = [r.config.width, r.config.height];
-                if let Some(path) = self.app.screenshot_requested.take() {
-                    let msg = match render_offscreen(&r.gpu, &mut r.egui, &ctx, out.clone(), size)
-                        .map_err(|e| e.to_string())
-                        .and_then(|img| img.save(&path).map_err(|e| e.to_string()))
-                    {
-                        Ok(()) => format!("screenshot saved to {path}"),
-                        Err(e) => format!("screenshot failed: {e}"),
-                    };
-                    self.app.messages.push(msg);
-                }
+                let shapes_only = egui::FullOutput {
+                    shapes: out.shapes.clone(),
+                    pixels_per_point: out.pixels_per_point,
+                    ..Default::default()
+                };
                 match r.surface.get_current_texture() {
                     wgpu::CurrentSurfaceTexture::Success(frame)
                     | wgpu::CurrentSurfaceTexture::Suboptimal(frame) => {
@@ -152,6 +148,17 @@ impl ApplicationHandler for Shell {
                         r.surface.configure(&r.gpu.device, &r.config);
                     }
                 }
+                // After the frame, whose texture updates are then uploaded: the same shapes,
+                // off-screen in the surface's format.
+                serve_screenshot(
+                    &mut self.app,
+                    &r.gpu,
+                    &mut r.egui,
+                    r.config.format,
+                    &ctx,
+                    &shapes_only,
+                    size,
+                );
                 self.app.frame_ms = start.elapsed().as_secs_f64() * 1e3;
                 if self.app.animation.playing || self.app.swarm.playing {
                     r.window.request_redraw();
@@ -165,10 +172,51 @@ impl ApplicationHandler for Shell {
     }
 }
 
+/// Why no window can open here, when that is known before trying: on Linux and the BSDs a
+/// window needs an X11 or a Wayland display.
+fn missing_display() -> Option<String> {
+    if !cfg!(all(
+        unix,
+        not(target_os = "macos"),
+        not(target_os = "android")
+    )) {
+        return None;
+    }
+    let set = |k: &str| std::env::var_os(k).is_some_and(|v| !v.is_empty());
+    if set("DISPLAY") || set("WAYLAND_DISPLAY") {
+        None
+    } else {
+        Some("neither DISPLAY nor WAYLAND_DISPLAY is set".into())
+    }
+}
+
+/// "cannot connect to DISPLAY=:0" (or WAYLAND_DISPLAY), for a display that is set but does
+/// not answer.
+fn display_named() -> String {
+    let vars: Vec<String> = ["WAYLAND_DISPLAY", "DISPLAY"]
+        .iter()
+        .filter_map(|k| {
+            std::env::var(k)
+                .ok()
+                .filter(|v| !v.is_empty())
+                .map(|v| format!("{k}={v}"))
+        })
+        .collect();
+    if vars.is_empty() {
+        "cannot connect to a display".into()
+    } else {
+        format!("cannot connect to {}", vars.join(" or "))
+    }
+}
+
 /// Open the window and run until it closes.
 pub fn run(config: Config) -> Result<(), AppError> {
+    if let Some(why) = missing_display() {
+        return Err(AppError::NoDisplay(why));
+    }
+    // winit's own error names its source file; the display the user set says more.
+    let event_loop = EventLoop::new().map_err(|_| AppError::NoDisplay(display_named()))?;
     let app = HipsoApp::new(config, Execution::Background)?;
-    let event_loop = EventLoop::new().map_err(|e| RenderError::Surface(e.to_string()))?;
     let mut shell = Shell {
         app,
         running: None,

@@ -144,15 +144,18 @@ pub fn paint_frame(
     }
 }
 
-/// A whole egui frame rendered off-screen and read back.
+/// A whole egui frame rendered off-screen and read back as RGBA. `format` is the format
+/// `renderer` (and its panel pipelines) were built for: a render pass must use the colour
+/// format of its pipelines.
 pub fn render_offscreen(
     gpu: &Gpu,
     renderer: &mut egui_wgpu::Renderer,
+    format: wgpu::TextureFormat,
     ctx: &egui::Context,
     output: egui::FullOutput,
     size_px: [u32; 2],
 ) -> Result<image::RgbaImage, RenderError> {
-    let target = Offscreen::new(gpu, size_px[0], size_px[1]);
+    let target = Offscreen::new(gpu, size_px[0], size_px[1], format)?;
     paint_frame(gpu, renderer, ctx, output, size_px, &target.view);
     target.read(gpu)
 }

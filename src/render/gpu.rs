@@ -84,10 +84,36 @@ pub struct Offscreen {
     pub view: wgpu::TextureView,
     pub width: u32,
     pub height: u32,
+    pub format: wgpu::TextureFormat,
+}
+
+/// Whether `format` stores its channels blue first (read-back swaps them to RGBA).
+fn is_bgra(format: wgpu::TextureFormat) -> bool {
+    matches!(
+        format,
+        wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Bgra8UnormSrgb
+    )
 }
 
 impl Offscreen {
-    pub fn new(gpu: &Gpu, width: u32, height: u32) -> Self {
+    /// A target in `format`, which must be the format the pipelines drawing into it were built
+    /// for (egui's renderer and the panels): the window's surface format for a screenshot.
+    /// Only 8-bit RGBA and BGRA formats can be read back.
+    pub fn new(
+        gpu: &Gpu,
+        width: u32,
+        height: u32,
+        format: wgpu::TextureFormat,
+    ) -> Result<Self, RenderError> {
+        use wgpu::TextureFormat as F;
+        if !matches!(
+            format,
+            F::Rgba8Unorm | F::Rgba8UnormSrgb | F::Bgra8Unorm | F::Bgra8UnormSrgb
+        ) {
+            return Err(RenderError::Readback(format!(
+                "cannot read back a {format:?} target (8-bit RGBA or BGRA only)"
+            )));
+        }
         let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("hipso offscreen"),
             size: wgpu::Extent3d {
@@ -98,20 +124,21 @@ impl Offscreen {
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format: OFFSCREEN_FORMAT,
+            format,
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
             view_formats: &[],
         });
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        Offscreen {
+        Ok(Offscreen {
             texture,
             view,
             width,
             height,
-        }
+            format,
+        })
     }
 
-    /// Copy the texture to an RGBA image (blocking).
+    /// Copy the texture to an RGBA image (blocking), swapping blue and red for BGRA targets.
     pub fn read(&self, gpu: &Gpu) -> Result<image::RgbaImage, RenderError> {
         let unpadded = self.width as usize * 4;
         let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT as usize;
@@ -167,6 +194,11 @@ impl Offscreen {
         }
         drop(data);
         buffer.unmap();
+        if is_bgra(self.format) {
+            for px in out.chunks_exact_mut(4) {
+                px.swap(0, 2);
+            }
+        }
         image::RgbaImage::from_raw(self.width, self.height, out)
             .ok_or_else(|| RenderError::Readback("image size mismatch".into()))
     }
