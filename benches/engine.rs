@@ -20,6 +20,10 @@ fn benches(c: &mut Criterion) {
     c.bench_function("ise_evaluation_t0_20s", |b| {
         b.iter(|| cost.ise(black_box(&PAPER_GAINS)))
     });
+    let tol = IseCost::new(cost.polys.clone(), 20.0).with_tail_tolerance(1e-6);
+    c.bench_function("ise_evaluation_t0_20s_tail_tolerance_1e-6", |b| {
+        b.iter(|| tol.ise(black_box(&PAPER_GAINS)))
+    });
     let inf = IseCost::new(cost.polys.clone(), f64::INFINITY);
     c.bench_function("ise_evaluation_t0_inf", |b| {
         b.iter(|| inf.ise(black_box(&PAPER_GAINS)))

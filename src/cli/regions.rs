@@ -1,18 +1,45 @@
-//! `hipso regions`.
+//! `hipso regions`, and with `--certified` the largest box proven robustly stable.
 
-use super::output::{num, nums, print_json};
-use super::{CliResult, Common, load_config};
+use super::output::{fmt_q, num, nums, print_json};
+use super::{CliResult, Common, Gains, load_config, parse_gains};
+use crate::core::design::cost::CaseSet;
 use crate::core::design::regions::{
-    PAPER_BOX, PAPER_MODIFIED_BOX, RegionContext, design_bounds, stable_fraction,
+    CertifiedBox, Coordinates, PAPER_BOX, PAPER_MODIFIED_BOX, RegionContext, certified_box,
+    design_bounds, paper_gains, stable_fraction,
 };
+use crate::core::error::HipsoError;
 use crate::core::model::problem::Problem;
-use clap::Args;
-use serde_json::json;
+use crate::core::verify::certify::Verdict;
+use crate::core::verify::gainbox::{GainBoxCertificate, GrowthSettings};
+use clap::{Args, ValueEnum};
+use serde_json::{Value, json};
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum CoordinatesArg {
+    /// Algorithm 1's eps (where the seed has eps coordinates).
+    Eps,
+    /// The gains themselves.
+    Gains,
+}
 
 #[derive(Args, Debug, Clone)]
 pub struct RegionsArgs {
     #[command(flatten)]
     pub common: Common,
+    /// Grow the largest box about the seed gains that is proven robustly stable over all of Q
+    /// (branch and bound over gains × Q), instead of Algorithm 1's box.
+    #[arg(long)]
+    pub certified: bool,
+    /// With --certified: the seed gains f1,…,f(n+r) in the configured realization (default:
+    /// the paper's).
+    #[arg(long, requires = "certified", value_parser = parse_gains, allow_hyphen_values = true)]
+    pub seed_gains: Option<Gains>,
+    /// With --certified: the box's coordinates (default: eps where the seed has them).
+    #[arg(long, requires = "certified", value_enum)]
+    pub coordinates: Option<CoordinatesArg>,
+    /// With --certified: the sub-box budget of each box tried.
+    #[arg(long, requires = "certified", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_boxes: Option<u64>,
 }
 
 pub fn run(args: &RegionsArgs) -> CliResult<()> {
@@ -20,6 +47,9 @@ pub fn run(args: &RegionsArgs) -> CliResult<()> {
     let problem = Problem::new(cfg)?;
     let checks = problem.check_set();
     let ctx = RegionContext::new(&problem, &checks)?;
+    if args.certified {
+        return run_certified(args, &problem, &ctx, &checks);
+    }
     let d = &problem.config.design;
     let computed = ctx.algorithm1(d.pick, None)?;
     let samples = d.box_samples;
@@ -98,4 +128,167 @@ pub fn run(args: &RegionsArgs) -> CliResult<()> {
 
 fn bounds_name(problem: &Problem) -> String {
     problem.config.design.bounds.as_str().to_string()
+}
+
+fn certificate_json(c: &GainBoxCertificate) -> Value {
+    json!({
+        "verdict": c.verdict.as_str(),
+        "proven_fraction": num(c.proven_fraction),
+        "boxes": c.boxes,
+        "undecided_boxes": c.undecided_boxes,
+        "counterexample": c.counterexample.as_ref().map(|x| json!({
+            "z": nums(&x.z),
+            "gains": nums(&x.gains),
+            "q": nums(&x.q),
+            "max_real_part": num(x.max_real_part),
+            "proven": x.proven,
+        })),
+        "elapsed_s": c.elapsed_s,
+    })
+}
+
+fn run_certified(
+    args: &RegionsArgs,
+    problem: &Problem,
+    ctx: &RegionContext,
+    checks: &CaseSet,
+) -> CliResult<()> {
+    let seed = match &args.seed_gains {
+        Some(g) => {
+            problem.check_gains(&g.0).map_err(|e| match e {
+                HipsoError::Invalid { reason, .. } => HipsoError::invalid("--seed-gains", reason),
+                e => e,
+            })?;
+            g.0.clone()
+        }
+        None => paper_gains(problem).map_err(|e| match e {
+            HipsoError::Invalid { reason, .. } => HipsoError::invalid("--seed-gains", reason),
+            e => e,
+        })?,
+    };
+    let coordinates = args.coordinates.map(|c| match c {
+        CoordinatesArg::Eps => Coordinates::Eps,
+        CoordinatesArg::Gains => Coordinates::Gains,
+    });
+    let mut settings = GrowthSettings::default();
+    if let Some(m) = args.max_boxes {
+        settings.max_boxes = usize::try_from(m).unwrap_or(usize::MAX);
+    }
+    let cb: CertifiedBox = certified_box(problem, ctx, &seed, coordinates, &settings)?;
+    let g = &cb.grown;
+    // An independent look: the fraction of sampled points of the box that pass the sampled
+    // checks (1 for a certified box).
+    let sampled = match cb.coordinates {
+        Coordinates::Eps => stable_fraction(
+            problem,
+            ctx,
+            checks,
+            &g.bounds,
+            problem.config.design.box_samples,
+        ),
+        Coordinates::Gains => f64::NAN,
+    };
+    let certified = cb.is_certified();
+    if args.common.json {
+        let mut v = json!({
+            "coordinates": cb.coordinates.as_str(),
+            "box": g.bounds.iter().map(|b| nums(b)).collect::<Vec<_>>(),
+            "verdict": if certified { "certified" } else { "partial" },
+            "boxes": g.certificate.boxes,
+            "boxes_total": g.boxes_total,
+            "elapsed_s": g.elapsed_s,
+            "seed": nums(&g.seed),
+            "seed_gains": nums(&cb.seed_gains),
+            "realization": problem.realization().as_str(),
+            "scale": num(g.scale),
+            "volume": num(cb.volume),
+            "volume_vs_paper_box": cb.volume_vs_paper.map(num),
+            "volume_vs_paper_modified_box": cb.volume_vs_paper_modified.map(num),
+            "sampled_stable_fraction": num(sampled),
+            "beyond": g.beyond.as_ref().map(|c| {
+                let mut v = certificate_json(c);
+                if let Value::Object(m) = &mut v {
+                    m.insert("scale".into(), num(g.beyond_scale.unwrap_or(f64::NAN)));
+                }
+                v
+            }),
+            "probes": g.probes.iter().map(|p| json!({
+                "scale": num(p.scale), "verdict": p.verdict.as_str(),
+                "proven_fraction": num(p.proven_fraction), "boxes": p.boxes,
+            })).collect::<Vec<_>>(),
+        });
+        if !certified && let Value::Object(m) = &mut v {
+            m.insert("proven_fraction".into(), num(g.certificate.proven_fraction));
+        }
+        return print_json(&v);
+    }
+    let names = problem.qbox.names();
+    println!(
+        "hipso regions --certified — the largest box B(s) = seed ± s·|seed| (per coordinate, in {}) \
+         proven robustly stable over all of Q",
+        cb.coordinates.as_str()
+    );
+    println!(
+        "  seed gains ({}): {:?}",
+        problem.realization().as_str(),
+        cb.seed_gains
+    );
+    let label = match cb.coordinates {
+        Coordinates::Eps => "eps",
+        Coordinates::Gains => "f",
+    };
+    for (i, (b, z)) in g.bounds.iter().zip(&g.seed).enumerate() {
+        println!(
+            "  {label}{} in [{:.6e}, {:.6e}]   (seed {:.6e})",
+            i + 1,
+            b[0],
+            b[1],
+            z
+        );
+    }
+    if certified {
+        println!(
+            "  CERTIFIED at s = {:.4}: every point of the box is Hurwitz for every q in Q \
+             ({} sub-boxes of gains × Q, {:.3} s)",
+            g.scale, g.certificate.boxes, g.certificate.elapsed_s
+        );
+    } else {
+        println!(
+            "  PARTIAL at s = {:.4e}: {:.4} of gains × Q proven, {} sub-boxes left undecided \
+             (the budget ran out; raise --max-boxes)",
+            g.scale, g.certificate.proven_fraction, g.certificate.undecided_boxes
+        );
+    }
+    println!("  volume {:.6e}", cb.volume);
+    if let (Some(a), Some(b)) = (cb.volume_vs_paper, cb.volume_vs_paper_modified) {
+        println!("    = {a:.4e} of the paper's Section 4.3 box, {b:.4e} of its Section 4.4 box");
+    }
+    if sampled.is_finite() {
+        println!(
+            "  sampled check: {:.2} % of {} points of the box pass the grid + sample checks",
+            100.0 * sampled,
+            problem.config.design.box_samples
+        );
+    }
+    if let (Some(s), Some(c)) = (g.beyond_scale, &g.beyond) {
+        match (c.verdict, &c.counterexample) {
+            (Verdict::Unstable, Some(x)) => println!(
+                "  beyond: s = {s:.4} is refuted: gains {:?} are unstable at {} (Re = {:.3e})",
+                x.gains,
+                fmt_q(&names, &x.q),
+                x.max_real_part
+            ),
+            _ => println!(
+                "  beyond: s = {s:.4} is undecided ({:.4} proven in {} sub-boxes)",
+                c.proven_fraction, c.boxes
+            ),
+        }
+    }
+    println!(
+        "  {} boxes tried, {} sub-boxes in all, {:.3} s",
+        g.probes.len() + 1,
+        g.boxes_total,
+        g.elapsed_s
+    );
+    Ok(())
 }

@@ -97,14 +97,18 @@ pub enum NamedBounds {
     Paper,
     /// The box printed in Section 4.4, where the paper's design lies.
     PaperModified,
+    /// The largest box about the paper's design (in Algorithm 1's ε) proven robustly stable
+    /// over the whole of Q, computed here.
+    Certified,
 }
 
 impl NamedBounds {
-    pub const ALL: [NamedBounds; 4] = [
+    pub const ALL: [NamedBounds; 5] = [
         NamedBounds::Algorithm1,
         NamedBounds::Modified,
         NamedBounds::Paper,
         NamedBounds::PaperModified,
+        NamedBounds::Certified,
     ];
 
     pub fn as_str(&self) -> &'static str {
@@ -113,6 +117,7 @@ impl NamedBounds {
             NamedBounds::Modified => "modified",
             NamedBounds::Paper => "paper",
             NamedBounds::PaperModified => "paper-modified",
+            NamedBounds::Certified => "certified",
         }
     }
 }

@@ -10,14 +10,23 @@
 //! - The tail is skipped only when a rigorous bound says it is below 1e-15 of the total:
 //!   ∫_{t0}^∞ ε² ≤ e^{−2σ t0} ∫₀^∞ (e^{σt} ε)² dt, and the last integral is Åström's table on
 //!   the shifted pair (B(s−σ), A(s−σ)), valid when A(s−σ) is Hurwitz.
-//! - `design.tail_tolerance` (τ, relative, default 0) trades that exactness for speed: the tail
-//!   is also skipped when the same bound is below τ times the [0, ∞) integral, so the reported
-//!   cost exceeds the exact one by at most τ of itself. The bound is tried at a short ladder
-//!   of shifts: it can only pass for σ > ln(1/τ)/(2 t0) (since the shifted integral is at
-//!   least the unshifted one) and only while σ is below the decay rate of the slowest pole,
-//!   so the ladder starts just above that floor and climbs until A(s−σ) stops being Hurwitz.
-//!   For a dominant real pole −α the best bound is about 2e·α·t0 times the true tail, so a
-//!   loop whose tail is a little below τ still pays for the exact tail.
+//! - `design.tail_tolerance` (τ, relative, default 0) trades that exactness for speed: the
+//!   tail is skipped wherever a bound on it is below τ times the [0, ∞) integral, so the
+//!   reported cost exceeds the exact one by at most τ of itself. The shifted bound alone is
+//!   too loose for that: for a dominant real pole −α it is at best about 2e·α·t0 times the
+//!   true tail (43 times on the paper's design, whose tail is 3.5e-7 of the total). So the
+//!   modes of A slower than σ₁ = 1.4·ln(1/τ)/(2 t0) are counted (sign changes of the Routh
+//!   table of A(s − σ₁)); below ln(1/τ)/(2 t0) no shifted bound can pass, the shifted
+//!   integral being at least the unshifted one. With none, the
+//!   shifted bound is tried on a ladder of shifts from σ₁ up to 20/t0. With one, it is a real
+//!   root x, split off by Newton's method from s = 0 (which reaches the rightmost real root)
+//!   and forward deflation (stable for the root of least magnitude): B/A = c/(s − x) + B̃/Ã,
+//!   ε = c e^{xt} + ε̃, and by Minkowski's inequality ∫_{t0}^∞ ε² ≤ (√T₁ + √T₂)², with
+//!   T₁ = c² e^{2x t0}/(−2x) exact and T₂ the shifted bound on B̃/Ã, whose poles decay
+//!   faster; the bound is then within a hair of the true tail. With two or more slow modes
+//!   (or a bound that does not pass) the tail is computed exactly. So the tolerance pays
+//!   where the slow dynamics are one real pole; a loop whose tail is just under τ, or whose
+//!   slow modes include a complex pair, still pays for the exact tail.
 //!
 //! An unstable or marginal loop costs +∞, never NaN.
 
@@ -38,7 +47,7 @@ pub fn ise_of(b: &[f64], a: &[f64], t0: f64) -> f64 {
     ise_with_tolerance(b, a, t0, 0.0)
 }
 
-/// [`ise_of`], with the [t0, ∞) tail dropped wherever its rigorous bound is below
+/// [`ise_of`], with the [t0, ∞) tail dropped wherever a bound on it is below
 /// `tail_tolerance` times the [0, ∞) integral (see the module doc). `tail_tolerance = 0` is
 /// [`ise_of`] exactly.
 pub fn ise_with_tolerance(b: &[f64], a: &[f64], t0: f64, tail_tolerance: f64) -> f64 {
@@ -50,21 +59,24 @@ pub fn ise_with_tolerance(b: &[f64], a: &[f64], t0: f64, tail_tolerance: f64) ->
     }
     // Rigorous skip: shift by σ = 20/t0 (e^{−2σ t0} = e^{−40} ≈ 4e-18).
     let sigma_fast = 20.0 / t0;
-    let threshold = tail_tolerance.max(TAIL_NEGLIGIBLE);
-    if tail_bound(b, a, t0, sigma_fast).is_some_and(|bound| bound <= threshold * total) {
-        return total;
-    }
-    if tail_tolerance > TAIL_NEGLIGIBLE {
-        // The ladder σ_k = σ_min·r^k, σ_min = ln(1/τ)/(2 t0), below the fast shift.
-        let floor = (1.0 / threshold).ln() / (2.0 * t0);
-        let mut sigma = floor * SHIFT_LADDER_RATIO;
-        while sigma < sigma_fast {
-            match tail_bound(b, a, t0, sigma) {
-                Some(bound) if bound <= threshold * total => return total,
-                Some(_) => sigma *= SHIFT_LADDER_RATIO,
-                // The slowest pole decays slower than σ: no larger shift is valid.
-                None => break,
-            }
+    if tail_tolerance <= TAIL_NEGLIGIBLE {
+        if tail_bound(b, a, t0, sigma_fast).is_some_and(|t| t <= TAIL_NEGLIGIBLE * total) {
+            return total;
+        }
+    } else {
+        let limit = tail_tolerance * total;
+        // No bound can pass with a shift below ln(1/τ)/(2 t0); count the modes slower than
+        // (a little above) that.
+        let sigma_min = (1.0 / tail_tolerance).ln() / (2.0 * t0) * SHIFT_LADDER_RATIO;
+        let passes = match slow_modes(a, sigma_min) {
+            Some(0) => ladder_bound(b, a, t0, limit, total).is_some(),
+            // One slow mode is a real root: split it off.
+            Some(1) => split_tail_bound(b, a, t0, limit, total, sigma_min).is_some(),
+            // Two or more (possibly a complex pair): the exact tail.
+            _ => false,
+        };
+        if passes {
+            return total;
         }
     }
     match tail(b, a, t0) {
@@ -82,6 +94,117 @@ fn tail_bound(b: &[f64], a: &[f64], t0: f64, sigma: f64) -> Option<f64> {
     let bl = b.len();
     poly::shift_into(b, sigma, &mut bsh[..bl]);
     poly::ise(&bsh[..bl], &ash[..=n]).map(|shifted| (-2.0 * sigma * t0).exp() * shifted)
+}
+
+/// The shifted bound at the first shift of the ladder σ_k = σ_min·r^k, k ≥ 1, up to 20/t0, at
+/// which it is at most `limit`; `None` when there is none. σ_min = ln(scale/limit)/(2 t0) is
+/// where the bound could first pass if ∫₀^∞ ε² were `scale`.
+fn ladder_bound(b: &[f64], a: &[f64], t0: f64, limit: f64, scale: f64) -> Option<f64> {
+    if !(limit > 0.0) {
+        return None;
+    }
+    let sigma_fast = 20.0 / t0;
+    let mut sigma =
+        ((scale / limit).ln().max(0.0) / (2.0 * t0) * SHIFT_LADDER_RATIO).max(0.05 * sigma_fast);
+    while sigma < sigma_fast {
+        match tail_bound(b, a, t0, sigma) {
+            Some(t) if t <= limit => return Some(t),
+            Some(_) => sigma *= SHIFT_LADDER_RATIO,
+            // The slowest pole decays slower than σ: no larger shift is valid.
+            None => return None,
+        }
+    }
+    tail_bound(b, a, t0, sigma_fast).filter(|&t| t <= limit)
+}
+
+/// The number of roots of `a` with Re > −σ (sign changes in the first column of the Routh
+/// table of a(s − σ)); `None` when the table meets a zero pivot.
+fn slow_modes(a: &[f64], sigma: f64) -> Option<usize> {
+    let n = a.len();
+    let mut v = [0.0f64; MAX_DIM + 1];
+    poly::shift_into(a, sigma, &mut v[..n]);
+    let mut changes = 0;
+    let mut len = n;
+    while len > 1 {
+        if v[1] == 0.0 || !v[1].is_finite() {
+            return None;
+        }
+        if (v[1] > 0.0) != (v[0] > 0.0) {
+            changes += 1;
+        }
+        let alpha = v[0] / v[1];
+        for i in 0..len - 1 {
+            v[i] = if i % 2 == 1 && i + 2 < len {
+                v[i + 1] - alpha * v[i + 2]
+            } else {
+                v[i + 1]
+            };
+        }
+        len -= 1;
+    }
+    Some(changes)
+}
+
+/// A bound (√T₁ + √T₂)² ≤ `limit` on ∫_{t0}^∞ ε² dt with the rightmost real root x of A split
+/// off (module doc): T₁ = c² e^{2x t0}/(−2x) exactly, T₂ the shifted bound on the rest.
+/// `None` where the root is not the one slower than `sigma_slow`, the split is inaccurate, or
+/// the bound does not come in under `limit`.
+fn split_tail_bound(
+    b: &[f64],
+    a: &[f64],
+    t0: f64,
+    limit: f64,
+    total: f64,
+    sigma_slow: f64,
+) -> Option<f64> {
+    let n = a.len() - 1;
+    if n < 2 || b.len() > n {
+        return None;
+    }
+    let x = newton_root(a, 0.0).filter(|x| *x < 0.0 && -x < sigma_slow)?;
+    // The residue c = B(x)/A'(x) first (A = (s − x) Ã gives Ã(x) = A'(x)): a slow mode whose
+    // tail alone is more than half the limit ends the attempt before any deflation. With it
+    // there, the rest's bound would have to be within a few percent of the limit.
+    let c = eval_with_derivative(b, x).0 / eval_with_derivative(a, x).1;
+    let t1 = c * c * (2.0 * x * t0).exp() / (-2.0 * x);
+    if !(c.is_finite() && t1 <= 0.5 * limit) {
+        return None;
+    }
+    // Forward deflation A = (s − x) Ã: q_0 = a_0, q_j = a_j + x q_{j−1}; stable for the root of
+    // least magnitude.
+    let mut q = [0.0f64; MAX_DIM + 1];
+    q[0] = a[0];
+    for j in 1..n {
+        q[j] = a[j] + x * q[j - 1];
+    }
+    let size = a.iter().map(|c| c.abs()).fold(0.0, f64::max);
+    if (a[n] + x * q[n - 1]).abs() > 1e-10 * size {
+        return None;
+    }
+    let mut bm = [0.0f64; MAX_DIM];
+    bm[n - b.len()..n].copy_from_slice(b);
+    // B̃ = (B − c Ã)/(s − x), of degree ≤ n − 2.
+    let mut r = [0.0f64; MAX_DIM];
+    for j in 0..n {
+        r[j] = bm[j] - c * q[j];
+    }
+    let mut bt = [0.0f64; MAX_DIM];
+    bt[0] = r[0];
+    for j in 1..n - 1 {
+        bt[j] = r[j] + x * bt[j - 1];
+    }
+    let size_b = r[..n].iter().map(|v| v.abs()).fold(0.0, f64::max);
+    if (r[n - 1] + x * bt[n - 2]).abs() > 1e-8 * size_b.max(f64::MIN_POSITIVE) {
+        return None;
+    }
+    let room = (limit.sqrt() - t1.sqrt()).powi(2);
+    let t2 = if bt[..n - 1].iter().all(|&v| v == 0.0) {
+        0.0
+    } else {
+        // ∫₀^∞ ε̃² is of the order of the whole integral: it sets the first shift.
+        ladder_bound(&bt[..n - 1], &q[..n], t0, room, total)?
+    };
+    Some((t1.sqrt() + t2.sqrt()).powi(2)).filter(|&t| t <= limit)
 }
 
 /// ∫_{t0}^∞ ε² dt through the observer canonical realization of B/A.
@@ -165,14 +288,20 @@ fn tail(b: &[f64], a: &[f64], t0: f64) -> Option<f64> {
     poly::ise(&wt[..m], &am[..=m])
 }
 
+/// p(x) and p'(x) by Horner's scheme.
+fn eval_with_derivative(p: &[f64], x: f64) -> (f64, f64) {
+    let (mut v, mut dv) = (0.0, 0.0);
+    for &c in p {
+        dv = dv * x + v;
+        v = v * x + c;
+    }
+    (v, dv)
+}
+
 /// A real root by Newton's method from `x`, or None if it does not converge.
 fn newton_root(p: &[f64], mut x: f64) -> Option<f64> {
     for _ in 0..60 {
-        let (mut v, mut dv) = (0.0, 0.0);
-        for &c in p {
-            dv = dv * x + v;
-            v = v * x + c;
-        }
+        let (v, dv) = eval_with_derivative(p, x);
         if dv == 0.0 || !dv.is_finite() || !v.is_finite() {
             return None;
         }
@@ -284,5 +413,87 @@ impl Problem {
             stream::Q_SAMPLES,
         ));
         self.cases(qs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::config::Config;
+    use crate::core::model::tracking::PAPER_GAINS;
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn tail_tolerance_errs_by_at_most_its_share() {
+        // For gains across the paper's modified box and points of Q: the cost with tolerance τ
+        // is the exact cost, or exceeds it by at most τ of the [0, ∞) integral.
+        let p = Problem::new(Config::paper()).unwrap();
+        let checks = p.check_set();
+        let ctx = crate::core::design::regions::RegionContext::new(&p, &checks).unwrap();
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut skipped = [0usize; 3];
+        let mut finite = 0;
+        for k in 0..400 {
+            let c = &checks.costs[k % checks.len()];
+            let eps: Vec<f64> = crate::core::design::regions::PAPER_MODIFIED_BOX
+                .iter()
+                .map(|b| b[0] + (b[1] - b[0]) * r.random::<f64>())
+                .collect();
+            let Some(f) = ctx.aug.gains(&ctx.transform, &eps) else {
+                continue;
+            };
+            let a = c.polys.char_poly(&f);
+            let b = c.polys.err_numerator(&f);
+            let exact = ise_of(&b, &a, 20.0);
+            if !exact.is_finite() {
+                continue;
+            }
+            finite += 1;
+            let total = ise_of(&b, &a, f64::INFINITY);
+            for (i, tau) in [1e-6, 1e-5, 1e-3].into_iter().enumerate() {
+                let v = ise_with_tolerance(&b, &a, 20.0, tau);
+                assert!(
+                    v >= exact * (1.0 - 1e-12) && v - exact <= tau * total * (1.0 + 1e-9),
+                    "τ = {tau}: {v} vs exact {exact}, total {total}"
+                );
+                if v != exact {
+                    skipped[i] += 1;
+                }
+            }
+        }
+        assert!(finite > 100, "{finite}");
+        assert!(skipped[2] > 0 && skipped[0] <= skipped[1] && skipped[1] <= skipped[2]);
+    }
+
+    #[test]
+    fn paper_design_tail_is_skipped_at_one_in_a_million() {
+        // Its tail is 3.5e-7 of the total, and its slow mode is one real pole (−0.382).
+        let p = Problem::new(Config::paper()).unwrap();
+        let c = p.cost_at(&p.qbox.nominal_q());
+        let a = c.polys.char_poly(&PAPER_GAINS);
+        let b = c.polys.err_numerator(&PAPER_GAINS);
+        let (exact, total) = (ise_of(&b, &a, 20.0), ise_of(&b, &a, f64::INFINITY));
+        let share = (total - exact) / total;
+        assert!(share > 3e-7 && share < 4e-7, "{share}");
+        assert_eq!(ise_with_tolerance(&b, &a, 20.0, 1e-6), total);
+        assert_eq!(ise_with_tolerance(&b, &a, 20.0, 0.0), exact);
+        // Below its share the tail is kept.
+        assert_eq!(ise_with_tolerance(&b, &a, 20.0, 2e-7), exact);
+        let tol = c.clone().with_tail_tolerance(1e-6);
+        assert_eq!(tol.ise(&PAPER_GAINS), total);
+    }
+
+    #[test]
+    fn tail_tolerance_is_validated() {
+        for bad in ["1.0", "-1e-9", "nan", "inf"] {
+            let e = Config::from_toml_str(&format!("[design]\ntail_tolerance = {bad}\n"), "t");
+            assert!(
+                e.is_err_and(|e| e.to_string().contains("design.tail_tolerance")),
+                "{bad}"
+            );
+        }
+        let c = Config::from_toml_str("[design]\ntail_tolerance = 1e-6\n", "t").unwrap();
+        assert_eq!(c.design.tail_tolerance, 1e-6);
+        assert_eq!(Config::paper().design.tail_tolerance, 0.0);
     }
 }

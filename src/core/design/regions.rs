@@ -10,14 +10,20 @@
 //! gains by f_str = (1/ε_S)[ε_S, ε_{S−1}, …, ε_1, 1, 0, …, 0] → [1; g] → f = T [1; g].
 //!
 //! The box is *not* a guarantee: each interval was found with the other ε held at one value.
-//! [`stable_fraction`] measures how much of it is robustly stable.
+//! [`stable_fraction`] measures how much of it is robustly stable. [`certified_box`] grows a
+//! box that is one: every ε in it is proven robustly stable over the whole of Q
+//! ([`crate::core::verify::gainbox`]), since ε_S·A_cl(s) = W**(q) [ε_S, ε_{S−1}, …, ε_1, 1, 0, …]
+//! is linear in ε.
 
 use crate::core::config::{Augmentation, BoundsSpec, NamedBounds, NamedTransform, TransformSpec};
 use crate::core::design::cost::CaseSet;
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::idx;
 use crate::core::model::problem::{Problem, rng, stream};
-use crate::core::model::tracking::LoopPolys;
+use crate::core::model::tracking::{LoopPolys, PAPER_GAINS, Realization, convert_gains};
+use crate::core::numerics::linalg::{SmallMat, solve};
+use crate::core::verify::certify::{Certifier, Verdict};
+use crate::core::verify::gainbox::{GainMap, GrownBox, GrowthSettings, grow_box};
 use rand::RngExt;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -234,6 +240,63 @@ impl Augmentations {
         self.gains_into(t, eps, &mut f).then_some(f)
     }
 
+    /// The point ε of the box that maps to gains `f` (the inverse of [`Augmentations::gains`]),
+    /// or `None` when there is none: T singular, a gain held at zero that is not zero, or
+    /// ε_S ≤ 0.
+    pub fn eps_of(&self, t: &Transform, f: &[f64]) -> Option<Vec<f64>> {
+        let n = self.size;
+        if f.len() + 1 != n || n > crate::core::numerics::linalg::MAX_DIM {
+            return None;
+        }
+        let mut tm = SmallMat::zeros(n);
+        let mut rhs = SmallMat::zeros(n);
+        for i in 0..n {
+            for j in 0..n {
+                tm.set(i, j, t.t[i * n + j]);
+            }
+            rhs.set(i, 0, if i == 0 { 1.0 } else { f[i - 1] });
+        }
+        let x = solve(&tm, &rhs)?;
+        let g: Vec<f64> = (1..n).map(|i| x.get(i, 0)).collect();
+        let s = self.dim();
+        let scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if g[s..].iter().any(|v| v.abs() > 1e-9 * scale) || !(g[s - 1] > 0.0) {
+            return None;
+        }
+        let lead = 1.0 / g[s - 1];
+        let mut eps = vec![0.0; s];
+        eps[s - 1] = lead;
+        for k in 1..s {
+            eps[s - 1 - k] = g[k - 1] * lead;
+        }
+        let back = self.gains(t, &eps)?;
+        let fscale = f
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+            .max(f64::MIN_POSITIVE);
+        back.iter()
+            .zip(f)
+            .all(|(a, b)| (a - b).abs() <= 1e-9 * fscale)
+            .then_some(eps)
+    }
+
+    /// The linear map ε → ε_S [1; f] = T [ε_S, ε_{S−1}, …, ε_1, 1, 0, …], as a [`GainMap`].
+    pub fn gain_map(&self, t: &Transform) -> GainMap {
+        let n = self.size;
+        let s = self.dim();
+        let cols = s + 1;
+        let mut m = vec![0.0; n * cols];
+        for i in 0..n {
+            // ε_j (0-based) sits at entry s − 1 − j of the vector, the constant 1 at entry s.
+            for j in 0..s {
+                m[i * cols + j] = t.t[i * n + (s - 1 - j)];
+            }
+            m[i * cols + s] = t.t[i * n + s];
+        }
+        // `GainMap::new` only rejects non-finite entries, which a validated T has none of.
+        GainMap::new(s, m).unwrap_or_else(|_| GainMap::identity(n - 1))
+    }
+
     /// [`Augmentations::gains`] into a buffer of n + r entries; false where ε maps to no gains.
     pub fn gains_into(&self, t: &Transform, eps: &[f64], f: &mut [f64]) -> bool {
         let s = eps.len();
@@ -286,6 +349,117 @@ pub struct Regions {
     /// Largest |entry| of W** that the augmentation structure needs to be zero, relative to
     /// the largest entry of its row, over the checked points (0 when the pattern holds).
     pub zero_pattern_residual: f64,
+    /// For `design.bounds = "certified"`: the proven box and how it was grown.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub certified: Option<CertifiedBox>,
+}
+
+/// The coordinates a certified box is given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Coordinates {
+    /// Algorithm 1's ε (the PSO's coordinates).
+    Eps,
+    /// The gains f themselves (configured realization).
+    Gains,
+}
+
+impl Coordinates {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Coordinates::Eps => "eps",
+            Coordinates::Gains => "gains",
+        }
+    }
+}
+
+/// A box of controller parameters proven robustly stable over the whole of Q.
+#[derive(Debug, Clone, Serialize)]
+pub struct CertifiedBox {
+    pub coordinates: Coordinates,
+    /// The seed's gains (configured realization).
+    pub seed_gains: Vec<f64>,
+    pub grown: GrownBox,
+    /// Π (hi − lo) of the box.
+    pub volume: f64,
+    /// The volume over that of the box printed in Section 4.3 and Section 4.4 (ε
+    /// coordinates of the 5-step structure only).
+    pub volume_vs_paper: Option<f64>,
+    pub volume_vs_paper_modified: Option<f64>,
+}
+
+impl CertifiedBox {
+    /// True when every point of the box is proven (not merely part of it).
+    pub fn is_certified(&self) -> bool {
+        self.grown.certificate.verdict == Verdict::Certified
+    }
+}
+
+/// The paper's gains (Section 5) in the configured realization, or an error when the loop does
+/// not have their n + r = 6 parameters.
+pub fn paper_gains(problem: &Problem) -> Result<Vec<f64>> {
+    if problem.gains_dim() != PAPER_GAINS.len() {
+        return Err(HipsoError::invalid(
+            "design.bounds",
+            format!(
+                "the paper's gains have {} entries, this loop {}: give seed gains",
+                PAPER_GAINS.len(),
+                problem.gains_dim()
+            ),
+        ));
+    }
+    convert_gains(
+        &PAPER_GAINS,
+        Realization::Printed,
+        problem.realization(),
+        &problem.reference,
+    )
+}
+
+/// Grow the largest box about the seed gains `seed` (configured realization) that is proven
+/// robustly stable over Q, in `coordinates` (default: ε where the seed has ε coordinates,
+/// else the gains), by the rule of [`crate::core::verify::gainbox::grow_box`].
+pub fn certified_box(
+    problem: &Problem,
+    ctx: &RegionContext,
+    seed: &[f64],
+    coordinates: Option<Coordinates>,
+    settings: &GrowthSettings,
+) -> Result<CertifiedBox> {
+    problem.check_gains(seed)?;
+    let eps = ctx.aug.eps_of(&ctx.transform, seed);
+    let coordinates = coordinates.unwrap_or(if eps.is_some() {
+        Coordinates::Eps
+    } else {
+        Coordinates::Gains
+    });
+    let (map, z0) = match coordinates {
+        Coordinates::Eps => {
+            let z = eps.ok_or_else(|| {
+                HipsoError::invalid(
+                    "seed gains",
+                    "have no eps coordinates (a gain Algorithm 1 holds at zero is not zero, or eps_S <= 0)",
+                )
+            })?;
+            (ctx.aug.gain_map(&ctx.transform), z)
+        }
+        Coordinates::Gains => (GainMap::identity(seed.len()), seed.to_vec()),
+    };
+    let certifier = Certifier::new(problem)?;
+    let grown = grow_box(&certifier, &map, &z0, settings, None)?;
+    let volume: f64 = grown.volume();
+    let ratio = |b: &[[f64; 2]]| {
+        (coordinates == Coordinates::Eps && b.len() == grown.bounds.len())
+            .then(|| volume / b.iter().map(|x| x[1] - x[0]).product::<f64>())
+    };
+    Ok(CertifiedBox {
+        coordinates,
+        seed_gains: seed.to_vec(),
+        volume,
+        volume_vs_paper: ratio(&PAPER_BOX),
+        volume_vs_paper_modified: ratio(&PAPER_MODIFIED_BOX),
+        grown,
+    })
 }
 
 impl Regions {
@@ -376,6 +550,7 @@ impl RegionContext {
         Ok(Regions {
             intervals,
             zero_pattern_residual: self.zero_pattern_residual(),
+            certified: None,
         })
     }
 
@@ -427,8 +602,8 @@ fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> bool, stable_at_a: bool) ->
     if stable_at_a { a } else { b }
 }
 
-/// PSO bounds from the configuration: Algorithm 1's box, Section 4.4's modified box, or an
-/// explicit list.
+/// PSO bounds from the configuration: Algorithm 1's box, Section 4.4's modified box, the
+/// certified box about the paper's design, or an explicit list.
 pub fn design_bounds(
     problem: &Problem,
     ctx: &RegionContext,
@@ -461,6 +636,46 @@ pub fn design_bounds(
                 PAPER_MODIFIED_BOX
             };
             Ok((b.to_vec(), None))
+        }
+        BoundsSpec::Named(NamedBounds::Certified) => {
+            // The PSO searches ε, so the box must be in ε: the paper's design is the seed.
+            let seed = paper_gains(problem)?;
+            let cb = certified_box(
+                problem,
+                ctx,
+                &seed,
+                Some(Coordinates::Eps),
+                &GrowthSettings::default(),
+            )?;
+            if !cb.is_certified() || cb.grown.scale == 0.0 {
+                return Err(HipsoError::NotStabilisable(format!(
+                    "no box about the paper's design could be certified over Q ({:.4} of the smallest box tried proven)",
+                    cb.grown.certificate.proven_fraction
+                )));
+            }
+            let intervals = cb
+                .grown
+                .bounds
+                .iter()
+                .zip(&cb.grown.seed)
+                .enumerate()
+                .map(|(i, (b, &z))| StepInterval {
+                    step: i + 1,
+                    lo: b[0],
+                    hi: b[1],
+                    unbounded: false,
+                    chosen: z,
+                })
+                .collect();
+            let bounds = cb.grown.bounds.clone();
+            Ok((
+                bounds,
+                Some(Regions {
+                    intervals,
+                    zero_pattern_residual: ctx.zero_pattern_residual(),
+                    certified: Some(cb),
+                }),
+            ))
         }
         BoundsSpec::Named(name) => {
             let base = ctx.algorithm1(d.pick, None)?;

@@ -72,7 +72,7 @@ use std::time::Instant;
 pub const DEFAULT_MAX_BOXES: usize = 20_000;
 
 /// Corners of Q are all checked for counterexamples up to this dimension (2^d points).
-const MAX_CORNER_DIM: usize = 10;
+pub(super) const MAX_CORNER_DIM: usize = 10;
 
 #[derive(Debug, Clone)]
 pub struct CertifySettings {
@@ -190,25 +190,42 @@ pub struct Certificate {
 }
 
 /// The controller as a state-space system in its own realization, from the gains exactly as
-/// given (no conversion between realizations, which would round them).
+/// given (no conversion between realizations, which would round them). The gains may be
+/// enclosures (a box of gains): then `lead` is the positive factor h of homogeneous gains
+/// f̃ = h f, and the loop polynomial is computed times h (see [`loop_poly`]).
 #[derive(Debug, Clone)]
-struct ControllerSs {
+pub(super) struct ControllerSs {
     r: usize,
     /// r×r, row-major.
     ac: Vec<f64>,
     /// Input vector of ε.
-    bc: Vec<f64>,
+    bc: Vec<Affine>,
     /// u = cc·x_c + fx·x.
-    cc: Vec<f64>,
-    fx: Vec<f64>,
+    cc: Vec<Affine>,
+    fx: Vec<Affine>,
+    /// h of homogeneous gains; `None` for h = 1 exactly.
+    lead: Option<Affine>,
 }
 
 impl ControllerSs {
     fn new(reference: &ReferenceGenerator, realization: Realization, f: &[f64]) -> Self {
+        let f: Vec<Affine> = f.iter().map(|&x| Affine::constant(x)).collect();
+        Self::homogeneous(reference, realization, None, &f)
+    }
+
+    /// The controller for gains f = f̃/h, with f̃ and h enclosures (h = 1 when `None`).
+    pub(super) fn homogeneous(
+        reference: &ReferenceGenerator,
+        realization: Realization,
+        lead: Option<Affine>,
+        f: &[Affine],
+    ) -> Self {
         let r = reference.order();
+        let zero = Affine::constant(0.0);
+        let one = Affine::constant(1.0);
         let mut ac = vec![0.0; r * r];
-        let mut bc = vec![0.0; r];
-        let mut cc = vec![0.0; r];
+        let mut bc = vec![zero; r];
+        let mut cc = vec![zero; r];
         match realization {
             Realization::Printed => {
                 // Eqs. 3–5: A_c the observer companion of D, b_c = [f_r, …, f_1], c_c = e_r.
@@ -221,7 +238,7 @@ impl ControllerSs {
                 for j in 0..r {
                     bc[r - 1 - j] = f[j];
                 }
-                cc[r - 1] = 1.0;
+                cc[r - 1] = one;
             }
             Realization::Augmented => {
                 // As ClosedLoop::new: A_D the controllable companion, input e_r, u = f_e·x_c.
@@ -231,7 +248,7 @@ impl ControllerSs {
                         ac[i * r + j] = ad.get(i, j);
                     }
                 }
-                bc[r - 1] = 1.0;
+                bc[r - 1] = one;
                 cc.copy_from_slice(&f[..r]);
             }
         }
@@ -241,6 +258,7 @@ impl ControllerSs {
             bc,
             cc,
             fx: f[r..].to_vec(),
+            lead,
         }
     }
 }
@@ -457,31 +475,37 @@ fn combine<T: Enclosure>(cof: &[EPoly<T>], v: &[T]) -> EPoly<T> {
 /// in the P_L row) only the dependency through β is left, which affine arithmetic keeps to
 /// first order. Multiplying by det E changes no root; its sign is checked through the leading
 /// coefficient.
-fn loop_poly(model: &DescriptorModel, k: &ControllerSs) -> Option<Vec<Affine>> {
+///
+/// For homogeneous gains (a box of gains f = f̃/h, h > 0, `k.lead` = h) the same expression
+/// with f̃ in place of f and h·D det X in place of D det X is h·P(s): the gains enter P
+/// affinely (through N_c and f_x), so it is affine in f̃ and h, and h > 0 changes no root.
+pub(super) fn loop_poly(model: &DescriptorModel, k: &ControllerSs) -> Option<Vec<Affine>> {
     let n = model.n;
     let r = k.r;
-    let konst = |v: &[f64]| -> Vec<Affine> { v.iter().map(|&x| Affine::constant(x)).collect() };
     let e = Some(&model.e[..]);
     let xdet = Minors::new(e, &model.f, n, None).full();
-    let ac = konst(&k.ac);
+    let ac: Vec<Affine> = k.ac.iter().map(|&x| Affine::constant(x)).collect();
     let dpoly = Minors::new(None, &ac, r, None).full();
-    let cc = konst(&k.cc);
-    let bc = konst(&k.bc);
+    let cc = &k.cc;
+    let bc = &k.bc;
     let mut ncpoly: EPoly<Affine> = vec![Affine::constant(0.0)];
     for j in 0..r {
         if !bc[j].is_zero() {
             let cof = Minors::new(None, &ac, r, Some(j)).cofactors(j);
-            padd(&mut ncpoly, &pscale(&combine(&cof, &cc), bc[j]), false);
+            padd(&mut ncpoly, &pscale(&combine(&cof, cc), bc[j]), false);
         }
     }
-    let fx = konst(&k.fx);
+    let fx = &k.fx;
     let mut out = pmul(&dpoly, &xdet);
+    if let Some(h) = k.lead {
+        out = pscale(&out, h);
+    }
     for j in 0..n {
         if model.g[j].is_zero() {
             continue;
         }
         let cof = Minors::new(e, &model.f, n, Some(j)).cofactors(j);
-        let mut inner = pmul(&dpoly, &combine(&cof, &fx));
+        let mut inner = pmul(&dpoly, &combine(&cof, fx));
         padd(&mut inner, &pmul(&ncpoly, &combine(&cof, &model.c)), false);
         padd(&mut out, &pscale(&inner, model.g[j]), true);
     }
@@ -677,7 +701,7 @@ impl<'a> Certifier<'a> {
 
     /// The full parameter vector as affine forms: symbol k for the k-th uncertain parameter on
     /// [lo_k, hi_k], the configured floats elsewhere.
-    fn affine_params(&self, lo: &[f64], hi: &[f64]) -> Option<Vec<Affine>> {
+    pub(super) fn affine_params(&self, lo: &[f64], hi: &[f64]) -> Option<Vec<Affine>> {
         let q = &self.problem.qbox;
         let mut p: Vec<Affine> = q.nominal.iter().map(|&x| Affine::constant(x)).collect();
         for (k, u) in q.params.iter().enumerate() {
@@ -711,41 +735,12 @@ impl<'a> Certifier<'a> {
 
     /// Proven stable, proven unstable, or undecided, for one sub-box.
     pub fn evaluate_box(&self, g: &PreparedGains, lo: &[f64], hi: &[f64]) -> BoxEval {
-        let d = lo.len();
-        let Some(c) = self.coefficients(g, lo, hi) else {
-            return BoxEval {
+        match self.coefficients(g, lo, hi) {
+            Some(c) => judge(&c, lo.len()),
+            None => BoxEval {
                 outcome: BoxOutcome::Undecided,
-                sensitivity: vec![0.0; d],
-            };
-        };
-        let ranges: Vec<Interval> = c.iter().map(|x| x.range()).collect();
-        let outcome = if kharitonov(&ranges) == KharitonovOutcome::AllStable {
-            BoxOutcome::Stable
-        } else {
-            match routh(&c) {
-                RouthOutcome::Stable => BoxOutcome::Stable,
-                RouthOutcome::Unstable => BoxOutcome::Unstable,
-                RouthOutcome::Unknown => BoxOutcome::Undecided,
-            }
-        };
-        let sensitivity = (0..d)
-            .map(|k| {
-                c.iter()
-                    .zip(&ranges)
-                    .map(|(x, r)| {
-                        let m = r.mag();
-                        if m > 0.0 && m.is_finite() {
-                            x.coefficient(k).mag() / m
-                        } else {
-                            0.0
-                        }
-                    })
-                    .sum()
-            })
-            .collect();
-        BoxEval {
-            outcome,
-            sensitivity,
+                sensitivity: vec![0.0; lo.len()],
+            },
         }
     }
 
@@ -917,10 +912,44 @@ impl<'a> Certifier<'a> {
     }
 }
 
+/// The outcome of enclosed loop coefficients (Kharitonov, then the affine Routh table), and
+/// the polynomial's sensitivity to each of the first `symbols` noise symbols.
+pub(super) fn judge(c: &[Affine], symbols: usize) -> BoxEval {
+    let ranges: Vec<Interval> = c.iter().map(|x| x.range()).collect();
+    let outcome = if kharitonov(&ranges) == KharitonovOutcome::AllStable {
+        BoxOutcome::Stable
+    } else {
+        match routh(c) {
+            RouthOutcome::Stable => BoxOutcome::Stable,
+            RouthOutcome::Unstable => BoxOutcome::Unstable,
+            RouthOutcome::Unknown => BoxOutcome::Undecided,
+        }
+    };
+    let sensitivity = (0..symbols)
+        .map(|k| {
+            c.iter()
+                .zip(&ranges)
+                .map(|(x, r)| {
+                    let m = r.mag();
+                    if m > 0.0 && m.is_finite() {
+                        x.coefficient(k).mag() / m
+                    } else {
+                        0.0
+                    }
+                })
+                .sum()
+        })
+        .collect();
+    BoxEval {
+        outcome,
+        sensitivity,
+    }
+}
+
 /// Bisect along the parameter the box's polynomial is most sensitive to (relative coefficient
 /// change per unit of its noise symbol), falling back to the widest dimension relative to Q.
 /// `None` when no dimension can be split in floating point.
-fn split(b: &QBox, widths: &[f64], sensitivity: &[f64]) -> Option<(QBox, QBox)> {
+pub(super) fn split(b: &QBox, widths: &[f64], sensitivity: &[f64]) -> Option<(QBox, QBox)> {
     let rel = |k: usize| (b.hi[k] - b.lo[k]) / widths[k];
     let score = |k: usize| {
         let s = sensitivity.get(k).copied().unwrap_or(0.0);

@@ -1,5 +1,7 @@
 //! Proofs about a design: the certificate that the loop is Hurwitz for every q in the
-//! continuous box Q (interval and affine arithmetic, Kharitonov, branch and bound). It sits
-//! below [`crate::core::design`] so that a design can be certified before it is reported.
+//! continuous box Q (interval and affine arithmetic, Kharitonov, branch and bound), for one gain
+//! vector ([`certify`]) or for every gain vector of a box ([`gainbox`]). It sits below
+//! [`crate::core::design`] so that a design can be certified before it is reported.
 
 pub mod certify;
+pub mod gainbox;
