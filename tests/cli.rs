@@ -409,6 +409,8 @@ fn a_nominal_point_outside_q_is_warned_about() {
     assert!(err.contains("warning") && err.contains("Kq"), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert!(v["nominal"]["ise"].as_f64().is_some(), "{v}");
+}
+
 #[test]
 #[cfg(all(feature = "gui", target_os = "linux"))]
 fn without_a_display_the_window_says_so_in_one_line() {
