@@ -481,7 +481,7 @@ fn refine_root(g: &dyn Fn(f64) -> f64, lo: f64, hi: f64, evals: &mut usize) -> f
             break;
         }
         let mut x = (x0 * g1 - x1 * g0) / (g1 - g0);
-        if !(x > x0.min(x1) && x < x0.max(x1)) || !x.is_finite() {
+        if !(x > x0.min(x1) && x < x0.max(x1) && x.is_finite()) {
             x = 0.5 * (x0 + x1);
         }
         let gx = g(x.exp());
