@@ -4,6 +4,7 @@ use super::output::{certificate_json, fmt_gains, fmt_q, named, num, nums, print_
 use super::{CliResult, Common, load_config, progress_bar};
 use crate::core::config::{BoundsSpec, NamedBounds};
 use crate::core::design::modes::{Hooks, Mode, design};
+use crate::core::design::seeded::uses_algorithm1;
 use crate::core::model::problem::Problem;
 use crate::core::verify::certify::{CertifySettings, DEFAULT_MAX_BOXES, Verdict};
 use clap::{Args, ValueEnum};
@@ -22,8 +23,10 @@ pub enum ModeArg {
 pub struct DesignArgs {
     #[command(flatten)]
     pub common: Common,
-    #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
-    pub mode: ModeArg,
+    /// Default: paper where Algorithm 1 runs (a T is configured or the plant has its own),
+    /// robust for the seeded box of gains.
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
     /// PSO seed (ChaCha); default from the configuration.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -52,7 +55,7 @@ impl Default for DesignArgs {
                 config: None,
                 json: false,
             },
-            mode: ModeArg::Paper,
+            mode: None,
             seed: None,
             particles: None,
             iterations: None,
@@ -89,8 +92,10 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
     }
     let problem = Problem::new(cfg)?;
     let mode = match args.mode {
-        ModeArg::Paper => Mode::Paper,
-        ModeArg::Robust => Mode::Robust,
+        Some(ModeArg::Paper) => Mode::Paper,
+        Some(ModeArg::Robust) => Mode::Robust,
+        None if uses_algorithm1(&problem) => Mode::Paper,
+        None => Mode::Robust,
     };
     let grid_len = problem.grid().len() as u64;
     let pb = progress_bar(grid_len + 1, "inner PSO");
@@ -131,7 +136,9 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             "search": if d.seeded.is_some() { "seeded" } else { "algorithm1" },
             "seeded": d.seeded.as_ref().map(|b| json!({
                 "seed": nums(&b.seed),
-                "weight": num(b.weight),
+                "time_scale": num(b.weight[0]),
+                "weight": num(b.weight[1]),
+                "seed_peak_input": num(b.seed_peak_input),
                 "seed_mean_ise": num(b.seed_mean_ise),
                 "alpha": num(b.alpha),
                 "stable_fraction": num(b.stable_fraction),
@@ -194,8 +201,8 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         }
         Some(s) => {
             println!(
-                "  search: the gains in a box about an LQR seed (no T for this loop; R = {:e}, seed mean ISE {:.6e})",
-                s.weight, s.seed_mean_ise
+                "  search: the gains in a box about an LQR seed (no T for this loop; T = {:e} s, R = {:e}; seed mean ISE {:.6e}, peak |u| {:.4e})",
+                s.weight[0], s.weight[1], s.seed_mean_ise, s.seed_peak_input
             );
             println!(
                 "  box: seed ± {} × max(|seed|, floor), {:.1} % of it robustly stable on the check points",

@@ -42,6 +42,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
         StepMetrics::from_trajectory(&traj, mc.settling_band)
     };
     let m = m.unwrap_or_else(StepMetrics::nan);
+    let peak_input = traj.u.iter().fold(0.0f64, |a, u| a.max(u.abs()));
     let names = problem.qbox.names();
     if args.common.json {
         return print_json(&json!({
@@ -59,6 +60,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
                 "rise_time": num(m.rise_time),
                 "settling_time": num(m.settling_time),
                 "steady_state_error": num(m.steady_state_error),
+                "peak_input": num(peak_input),
                 "settling_band": mc.settling_band,
                 "horizon": mc.horizon,
             },
@@ -92,6 +94,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
     println!("    time to peak        {:.4} s", m.time_to_peak);
     println!("    rise time (10-90%)  {:.4} s", m.rise_time);
     println!("    settling time       {:.4} s", m.settling_time);
-    println!("    steady-state error  {:.3e} rad", m.steady_state_error);
+    println!("    steady-state error  {:.3e}", m.steady_state_error);
+    println!("    peak |u|            {peak_input:.4e}");
     Ok(())
 }

@@ -45,9 +45,11 @@ impl CompareSettings {
             }
         }
         non_negative("compare.leak", self.leak)?;
-        positive("compare.input_max", self.input_max)?;
-        positive("compare.error_max", self.error_max)?;
-        positive("compare.integral_max", self.integral_max)?;
+        // 0 (and an empty state_max): sized to the plant from the proposed design's response
+        // (`crate::core::analysis::compare::scales`).
+        non_negative("compare.input_max", self.input_max)?;
+        non_negative("compare.error_max", self.error_max)?;
+        non_negative("compare.integral_max", self.integral_max)?;
         for v in &self.state_max {
             positive("compare.state_max", *v)?;
         }
@@ -106,7 +108,7 @@ pub struct MpcSettings {
 impl MpcSettings {
     pub fn validate(&self) -> Result<()> {
         positive("compare.mpc.sample_time", self.sample_time)?;
-        positive("compare.mpc.input_limit", self.input_limit)?;
+        non_negative("compare.mpc.input_limit", self.input_limit)?;
         if self.horizon == 0 || self.horizon > 500 {
             return Err(HipsoError::invalid(
                 "compare.mpc.horizon",

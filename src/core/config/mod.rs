@@ -180,6 +180,10 @@ pub struct DesignSection {
     pub augmentations: Vec<Augmentation>,
     pub pick: f64,
     pub box_samples: usize,
+    /// A decay margin σ ≥ 0 [1/s]: a candidate counts as robustly stable only when every
+    /// closed-loop pole at every checked point has Re < −σ (0: plain Hurwitz, the paper's).
+    #[serde(default)]
+    pub min_decay: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -295,6 +299,7 @@ impl Config {
                 "must be at least 1",
             ));
         }
+        non_negative("design.min_decay", d.min_decay)?;
         if !(d.pick > 0.0 && d.pick < 1.0) {
             return Err(HipsoError::invalid("design.pick", "must lie in (0, 1)"));
         }
@@ -433,8 +438,9 @@ fn check_known_keys(user: &toml::Table, base: &toml::Table) -> Result<()> {
 }
 
 /// A file that names another plant model than the default's replaces the default's plant
-/// tables (`[plant]`, `[nominal]`, `[uncertainty]`) instead of being laid over them: the
-/// paper's parameters mean nothing to another plant.
+/// tables (`[plant]`, `[nominal]`, `[uncertainty]`) instead of being laid over them, and
+/// leaves the Bryson scales of `[compare]` to be sized to the plant (empty or 0, unless the
+/// file sets them): the paper's values mean nothing to another plant.
 fn drop_default_plant(base: &mut toml::Table, user: &toml::Table) {
     let model = |t: &toml::Table| {
         t.get("plant")
@@ -446,6 +452,15 @@ fn drop_default_plant(base: &mut toml::Table, user: &toml::Table) {
     if user_model.is_some() && user_model != model(base) {
         for key in FREE_TABLES {
             base.insert(key.to_string(), toml::Value::Table(toml::Table::new()));
+        }
+        if let Some(toml::Value::Table(c)) = base.get_mut("compare") {
+            c.insert("state_max".into(), toml::Value::Array(Vec::new()));
+            for k in ["input_max", "error_max", "integral_max"] {
+                c.insert(k.into(), toml::Value::Float(0.0));
+            }
+            if let Some(toml::Value::Table(m)) = c.get_mut("mpc") {
+                m.insert("input_limit".into(), toml::Value::Float(0.0));
+            }
         }
     }
 }

@@ -155,11 +155,24 @@ fn newton_root(p: &[f64], mut x: f64) -> Option<f64> {
 pub struct IseCost {
     pub polys: LoopPolys,
     pub t0: f64,
+    /// The decay margin σ of [`IseCost::is_stable`] (`design.min_decay`).
+    pub decay: f64,
 }
 
 impl IseCost {
     pub fn new(polys: LoopPolys, t0: f64) -> Self {
-        IseCost { polys, t0 }
+        IseCost {
+            polys,
+            t0,
+            decay: 0.0,
+        }
+    }
+
+    /// The same cost with a decay margin σ ≥ 0: [`IseCost::is_stable`] then asks for every
+    /// pole to have Re < −σ, and [`IseCost::ise`] is +∞ where it does not.
+    pub fn with_decay(mut self, decay: f64) -> Self {
+        self.decay = decay;
+        self
     }
 
     /// ISE for gains `f` (in the realization the polynomials were built for).
@@ -168,17 +181,31 @@ impl IseCost {
         let mut a = [0.0f64; MAX_DIM + 1];
         let mut b = [0.0f64; MAX_DIM];
         self.polys.char_poly_into(f, &mut a[..=n]);
+        if self.decay > 0.0 && !shifted_hurwitz(&a[..=n], self.decay) {
+            return f64::INFINITY;
+        }
         self.polys.err_numerator_into(f, &mut b[..n]);
         ise_of(&b[..n], &a[..=n], self.t0)
     }
 
-    /// Routh–Hurwitz test of the closed loop for gains `f`.
+    /// Routh–Hurwitz test of the closed loop for gains `f` (of A(s − σ) with a decay margin).
     pub fn is_stable(&self, f: &[f64]) -> bool {
         let n = self.polys.degree;
         let mut a = [0.0f64; MAX_DIM + 1];
         self.polys.char_poly_into(f, &mut a[..=n]);
-        poly::is_hurwitz(&a[..=n])
+        if self.decay > 0.0 {
+            shifted_hurwitz(&a[..=n], self.decay)
+        } else {
+            poly::is_hurwitz(&a[..=n])
+        }
     }
+}
+
+/// True when every root of `a` has Re < −σ: A(s − σ) is Hurwitz.
+fn shifted_hurwitz(a: &[f64], sigma: f64) -> bool {
+    let mut sh = [0.0f64; MAX_DIM + 1];
+    poly::shift_into(a, sigma, &mut sh[..a.len()]);
+    poly::is_hurwitz(&sh[..a.len()])
 }
 
 /// Uncertainty points with their precomputed costs.
@@ -218,7 +245,7 @@ impl CaseSet {
 
 impl Problem {
     pub fn cost_at(&self, q: &[f64]) -> IseCost {
-        IseCost::new(self.polys_at(q), self.t0())
+        IseCost::new(self.polys_at(q), self.t0()).with_decay(self.config.design.min_decay)
     }
 
     pub fn cases(&self, qs: Vec<Vec<f64>>) -> CaseSet {

@@ -13,7 +13,8 @@
 //! The PSO searches Algorithm 1's ε (mapped to gains by T) when a T is configured or the plant
 //! has its own, and otherwise a box of gains about an LQR seed ([`crate::core::design::seeded`]).
 //! The seed is then a candidate too, in its place by cost, so a seeded design never fails for
-//! want of a stable particle.
+//! want of a stable particle. For a plant with an input saturation, a candidate whose nominal
+//! linear response to the reference needs more input than the saturation allows costs +∞.
 //!
 //! With `Hooks::certify` set, sampling is not enough: the candidates (paper mode: the inner
 //! runs' bests in order of average cost; robust mode: the swarm's personal bests in order of
@@ -228,6 +229,16 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
         Some(ctx) => ctx.aug.gains(&ctx.transform, x),
         None => Some(x.to_vec()),
     };
+    // Under an input saturation, a candidate whose nominal linear response to the reference
+    // asks for more than the actuator gives is not admitted (the loop would rely on the
+    // saturation, which no check here covers).
+    let limit = problem
+        .plant
+        .limits()
+        .input
+        .map(|[lo, hi]| lo.abs().min(hi.abs()));
+    let within_limit =
+        |f: &[f64]| limit.is_none_or(|l| crate::core::design::seeded::peak_input(problem, f) <= l);
     // The seed as a candidate: (mean ISE over the grid, point of the search space).
     let seed_candidate = seeded.as_ref().map(|b| (b.seed_mean_ise, b.seed.clone()));
     let Hooks {
@@ -246,7 +257,10 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
             // Case 0 runs first, on this thread, so it alone may stream to the observer.
             let run_case = |i: usize, obs: Option<&mut dyn Observer>| {
                 let c = &grid.costs[i];
-                let cost = |eps: &[f64]| gains_of(eps).map_or(f64::INFINITY, |f| c.ise(&f));
+                let cost = |eps: &[f64]| match gains_of(eps) {
+                    Some(f) if within_limit(&f) => c.ise(&f),
+                    _ => f64::INFINITY,
+                };
                 let r = minimize(
                     &cost,
                     &bounds,
@@ -337,7 +351,7 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                 costs: checks.costs[grid_len..].to_vec(),
             };
             let cost = |eps: &[f64]| match gains_of(eps) {
-                Some(f) if samples.all_stable(&f) => grid.mean_ise(&f),
+                Some(f) if samples.all_stable(&f) && within_limit(&f) => grid.mean_ise(&f),
                 _ => f64::INFINITY,
             };
             let mut keep = KeepLast {

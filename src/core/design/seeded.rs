@@ -5,15 +5,30 @@
 //! **The seed** is an LQR design at the nominal q on the plant augmented with the controller's
 //! internal model: z = [x; x_c], x_c' = A_D x_c + e_r ε (the augmented realization of
 //! docs/conventions.md), u = f_x·x + f_e·x_c = K z, so the LQR gain is the augmented gain
-//! vector [f_e, f_x]. The pair is first balanced (Parlett–Reinsch, powers of two: x = D z̄) and
-//! the input scaled so that ‖B̄‖ = ‖Ā‖, which puts states of scale 1 and 1e6 (the hydraulic
-//! pressure) on one footing; then Q = I and R = ρ, for ρ = 1, 10⁻², 10², … 10^±6. Each
-//! candidate that is Hurwitz at every point of the check set (grid plus samples) is scored by
-//! its mean exact ISE over the grid, and the best is the seed. Before that, a reference mode
-//! that is a zero of the plant (n_y(λ) = 0 at a root λ of D) is reported as such: no
-//! controller tracks it, since the internal model's mode is then uncontrollable.
+//! vector [f_e, f_x].
+//! - *Coordinates.* The pair is balanced (Parlett–Reinsch, powers of two: z = D z̄) and the
+//!   input scaled so that ‖B̄‖ = ‖Ā‖, which puts states of scale 1 and 1e6 (the hydraulic
+//!   pressure) on one footing. With a decay margin σ = `design.min_decay`, Ā + 1.5σ I replaces
+//!   Ā (the LQR of a prescribed degree of stability).
+//! - *Weights.* Q weighs the tracking only, in physical units: (y/y0)² and, on each state of
+//!   the internal model (x_c,k has the units of y·s^(r−k)), (x_c,k / (y0 T^(r−k)))², with y0
+//!   the reference's largest value and T a time scale, 10⁻³, 10⁻² or 10⁻¹ of the ISE horizon;
+//!   R = ρ for ρ = 10⁻¹² … 10¹² (Q and R are scaled together to balance the Hamiltonian, which
+//!   leaves the gain unchanged). That is 75 designs, each a few microseconds' work.
+//! - *Choice.* Of the designs that are Hurwitz (with the margin) at every point of the check
+//!   set (grid plus samples) and, for a plant with an input saturation ([`Limits::input`]),
+//!   whose nominal linear response to the reference over `montecarlo.horizon` keeps u within
+//!   it (if none does: the one of least peak |u|), the seed is the one of least peak |u| whose
+//!   mean exact ISE over the grid is within 10 % of the least. The ISE keeps falling as the
+//!   gains grow, with ever smaller returns, so the least ISE alone would pick the most
+//!   aggressive weight; without an input limit it still may, and a plant file should state
+//!   the limit its actuator has.
+//! - *Reference modes.* First, a root λ of D(s) that is a zero of the plant (c (λI − A)⁻¹ b = 0
+//!   at nominal q) is reported as such: the internal model's mode is then uncontrollable and no
+//!   controller of this structure tracks the reference (the paper's φ cannot follow a step:
+//!   its plant has a zero at s = 0).
 //!
-//! **The box** is f_i ± α·max(|f_i|, φ_i) per gain, φ_i one tenth of the largest balanced gain
+//! **The box** is f_i ± α·max(|f_i|, φ_i) per gain, φ_i a thousandth of the largest balanced gain
 //! taken back to gain i's units (so a zero gain of the seed still gets room). α starts at 1
 //! (each gain between 0 and twice the seed's) and is halved while fewer than a quarter of
 //! `design.box_samples` (at most 500) uniform points of the box are robustly stable on the
@@ -21,6 +36,8 @@
 //! a box in which the PSO mostly meets infeasible points wastes its particles, and one that is
 //! stable throughout is needlessly small. The centre, the seed, is robustly stable throughout.
 //! An explicit `design.bounds` of n + r intervals replaces the box.
+//!
+//! [`Limits::input`]: crate::core::model::plant::Limits::input
 
 use crate::core::config::{BoundsSpec, NamedTransform, Realization, TransformSpec};
 use crate::core::design::cost::CaseSet;
@@ -28,7 +45,7 @@ use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::LinearModel;
 use crate::core::model::problem::{Problem, rng, stream};
 use crate::core::model::tracking::convert_gains;
-use crate::core::numerics::linalg::balance_strided;
+use crate::core::numerics::linalg::{balance_strided, expm_balanced};
 use crate::core::numerics::poly;
 use crate::core::numerics::riccati::lqr;
 use nalgebra::DMatrix;
@@ -36,20 +53,29 @@ use rand::RngExt;
 use rayon::prelude::*;
 use serde::Serialize;
 
-/// The R weights tried for the seed, in order.
-const WEIGHTS: [f64; 13] = [
-    1.0, 1e-2, 1e2, 1e-4, 1e4, 1e-6, 1e6, 1e-1, 10.0, 1e-3, 1e3, 1e-5, 1e5,
+/// The R weights tried for the seed: 10^k for k = −12 … 12.
+const WEIGHTS: [f64; 25] = [
+    1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 1e2, 1e3,
+    1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12,
 ];
+
+/// The seed is the design of least peak |u| whose mean ISE is within this factor of the least.
+const ISE_KNEE: f64 = 1.1;
+
+/// Time scales T of the internal model's weight, as fractions of the ISE horizon.
+const TIME_SCALES: [f64; 3] = [1e-3, 1e-2, 1e-1];
 
 /// The seeded box of gains.
 #[derive(Debug, Clone, Serialize)]
 pub struct GainBox {
     /// The LQR seed, in the configured realization.
     pub seed: Vec<f64>,
-    /// The R weight of the seed (Q = I in balanced coordinates).
-    pub weight: f64,
+    /// The weights of the seed: the internal model's time scale T [s] and R.
+    pub weight: [f64; 2],
     /// The seed's mean ISE over the grid.
     pub seed_mean_ise: f64,
+    /// The seed's peak |u| in its nominal response to the reference (linear, unsaturated).
+    pub seed_peak_input: f64,
     /// The box searched: one interval per gain.
     pub bounds: Vec<[f64; 2]>,
     /// Its relative half-width α (NaN for an explicit box).
@@ -98,19 +124,29 @@ fn check_reference_modes(problem: &Problem, model: &LinearModel) -> Result<()> {
         let cn = cbar.iter().map(|v| v * v).sum::<f64>().sqrt();
         let scale = cn * x.norm();
         if scale > 0.0 && g.norm() <= 1e-8 * scale {
+            let (re, im) = (re + 0.0, im.abs());
             return Err(HipsoError::NotStabilisable(format!(
-                "the reference mode s = {re}{im:+}j is a zero of the plant (from u to y at nominal q): the internal model's mode is then uncontrollable, so no controller of this structure tracks this reference"
+                "the reference mode s = {re:.6}±{im:.6}j is a zero of the plant (from u to y at nominal q): the internal model's mode is then uncontrollable, so no controller of this structure tracks this reference"
             )));
         }
     }
     Ok(())
 }
 
-/// One LQR design: its R weight, its gains (augmented realization) and the floor φ of the box
-/// in the same order.
-type LqrCandidate = (f64, Vec<f64>, Vec<f64>);
+/// One LQR design: its weights (T, R), its gains (augmented realization) and the floor φ of
+/// the box in the same order.
+type LqrCandidate = ([f64; 2], Vec<f64>, Vec<f64>);
 
-/// LQR designs at the nominal q, one for each weight of [`WEIGHTS`] that has one.
+/// The largest |y_r| over the horizon (100 samples), 1 if the reference is 0 throughout.
+fn reference_scale(problem: &Problem, horizon: f64) -> f64 {
+    let m = (0..=100)
+        .map(|k| problem.reference.value(horizon * k as f64 / 100.0).abs())
+        .fold(0.0, f64::max);
+    if m > 0.0 && m.is_finite() { m } else { 1.0 }
+}
+
+/// LQR designs at the nominal q, one for each time scale of [`TIME_SCALES`] and weight of
+/// [`WEIGHTS`] that has one.
 fn lqr_candidates(problem: &Problem) -> Result<Vec<LqrCandidate>> {
     let model = problem.plant.linearize(&problem.qbox.nominal);
     let n = model.n;
@@ -135,7 +171,9 @@ fn lqr_candidates(problem: &Problem) -> Result<Vec<LqrCandidate>> {
     }
     let mut bal = aa.clone();
     let d = balance_strided(&mut bal, m, m);
-    let abar = DMatrix::from_row_slice(m, m, &bal);
+    // With a decay margin σ, the LQR of A + 1.5σ I places the nominal poles left of −1.5σ.
+    let shift = 1.5 * problem.config.design.min_decay;
+    let abar = DMatrix::from_row_slice(m, m, &bal) + DMatrix::identity(m, m) * shift;
     let bbar: Vec<f64> = (0..m)
         .map(|i| if i < n { model.b[i] / d[i] } else { 0.0 })
         .collect();
@@ -148,24 +186,58 @@ fn lqr_candidates(problem: &Problem) -> Result<Vec<LqrCandidate>> {
     }
     let su = anorm / bnorm;
     let bmat = DMatrix::from_iterator(m, 1, bbar.iter().map(|x| x * su));
-    let q = DMatrix::identity(m, m);
+    // The tracking weight in physical units: (y/y0)² on the output and (x_c,k / (y0 T^(r−k)))²
+    // on the internal model's states (x_c,k has the units of y times s^(r−k)), brought to the
+    // balanced coordinates (Q̄ = D Q D) and scaled to a largest entry of 1. The plant's other
+    // states carry no weight of their own (a regularising weight would cap the bandwidth the
+    // scan can reach); a plant with a mode unobservable from y has no stabilising solution
+    // for that weight and the next is tried.
+    let t0 = problem.t0();
+    let horizon = if t0.is_finite() {
+        t0
+    } else {
+        problem.config.montecarlo.horizon
+    };
+    let y0 = reference_scale(problem, horizon);
     let mut out = Vec::new();
-    for &w in &WEIGHTS {
-        let rw = DMatrix::from_element(1, 1, w);
-        let Ok((_, k)) = lqr(&abar, &bmat, &q, &rw) else {
+    for &ts in &TIME_SCALES {
+        let t = ts * horizon;
+        let mut qp = DMatrix::zeros(m, m);
+        for i in 0..n {
+            for j in 0..n {
+                qp[(i, j)] = model.c[i] * model.c[j] / (y0 * y0);
+            }
+        }
+        for k in 0..r {
+            qp[(n + k, n + k)] = 1.0 / (y0 * t.powi((r - k) as i32)).powi(2);
+        }
+        let mut q = DMatrix::from_fn(m, m, |i, j| qp[(i, j)] * d[i] * d[j]);
+        let qmax = (0..m).map(|i| q[(i, i)]).fold(0.0, f64::max);
+        if !(qmax > 0.0 && qmax.is_finite()) {
             continue;
-        };
-        // u = su K̄ z̄, z = D z̄: gain on z_i is su K̄_i / d_i.
-        let kz: Vec<f64> = (0..m).map(|i| su * k[(0, i)] / d[i]).collect();
-        let kmax = (0..m).map(|i| k[(0, i)].abs()).fold(0.0, f64::max);
-        let floor_z: Vec<f64> = (0..m).map(|i| 0.1 * su * kmax / d[i]).collect();
-        // Augmented gains: [f_e (the x_c part), f_x].
-        let mut f = kz[n..].to_vec();
-        f.extend_from_slice(&kz[..n]);
-        let mut floor = floor_z[n..].to_vec();
-        floor.extend_from_slice(&floor_z[..n]);
-        if f.iter().all(|x| x.is_finite()) {
-            out.push((w, f, floor));
+        }
+        q /= qmax;
+        let qnorm = q.norm();
+        for &w in &WEIGHTS {
+            // (sQ, sR) has the same gain for any s > 0; s balances the Hamiltonian's blocks
+            // (‖B‖²/(sR) = s‖Q‖), which the cheap-control end of the scan needs.
+            let s = anorm / (w * qnorm).sqrt();
+            let rw = DMatrix::from_element(1, 1, w * s);
+            let Ok((_, k)) = lqr(&abar, &bmat, &(&q * s), &rw) else {
+                continue;
+            };
+            // u = su K̄ z̄, z = D z̄: gain on z_i is su K̄_i / d_i.
+            let kz: Vec<f64> = (0..m).map(|i| su * k[(0, i)] / d[i]).collect();
+            let kmax = (0..m).map(|i| k[(0, i)].abs()).fold(0.0, f64::max);
+            let floor_z: Vec<f64> = (0..m).map(|i| 1e-3 * su * kmax / d[i]).collect();
+            // Augmented gains: [f_e (the x_c part), f_x].
+            let mut f = kz[n..].to_vec();
+            f.extend_from_slice(&kz[..n]);
+            let mut floor = floor_z[n..].to_vec();
+            floor.extend_from_slice(&floor_z[..n]);
+            if f.iter().all(|x| x.is_finite()) {
+                out.push(([t, w], f, floor));
+            }
         }
     }
     if out.is_empty() {
@@ -203,6 +275,38 @@ fn box_fraction(problem: &Problem, checks: &CaseSet, bounds: &[[f64; 2]], sample
     ok as f64 / samples.max(1) as f64
 }
 
+/// Peak |u| of the nominal linear loop's response to the reference over `montecarlo.horizon`,
+/// from rest, sampled exactly every `montecarlo.dt` (at least 1000 samples and at most 5000).
+pub fn peak_input(problem: &Problem, f: &[f64]) -> f64 {
+    let Ok(cl) = problem.closed_loop(&problem.qbox.nominal, f) else {
+        return f64::INFINITY;
+    };
+    if !problem.cost_at(&problem.qbox.nominal_q()).is_stable(f) {
+        return f64::INFINITY;
+    }
+    let mc = &problem.config.montecarlo;
+    let steps = ((mc.horizon / mc.dt).ceil() as usize).clamp(1000, 5000);
+    let dt = mc.horizon / steps as f64;
+    let Some(phi) = expm_balanced(&cl.a, dt) else {
+        return f64::INFINITY;
+    };
+    let x0 = vec![0.0; cl.n];
+    let mut x = cl.initial_state(&x0, &problem.reference);
+    let mut next = vec![0.0; x.len()];
+    let mut peak: f64 = 0.0;
+    for _ in 0..=steps {
+        let u: f64 = cl.u.iter().zip(&x).map(|(a, b)| a * b).sum();
+        peak = peak.max(u.abs());
+        phi.mul_vec(&x, &mut next);
+        std::mem::swap(&mut x, &mut next);
+    }
+    if peak.is_finite() {
+        peak
+    } else {
+        f64::INFINITY
+    }
+}
+
 fn make_box(seed: &[f64], floor: &[f64], alpha: f64) -> Vec<[f64; 2]> {
     seed.iter()
         .zip(floor)
@@ -217,7 +321,13 @@ fn make_box(seed: &[f64], floor: &[f64], alpha: f64) -> Vec<[f64; 2]> {
 /// averaged over.
 pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result<GainBox> {
     let candidates = lqr_candidates(problem)?;
-    let mut best: Option<(f64, f64, Vec<f64>, Vec<f64>)> = None;
+    let limit = problem
+        .plant
+        .limits()
+        .input
+        .map(|[lo, hi]| lo.abs().min(hi.abs()));
+    // (weights, gains, floor, peak |u|, mean ISE) of every robustly stable design.
+    let mut stable: Vec<([f64; 2], Vec<f64>, Vec<f64>, f64, f64)> = Vec::new();
     for (w, f_aug, floor_aug) in candidates {
         let f = match convert_gains(
             &f_aug,
@@ -233,23 +343,35 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
                 ));
             }
         };
-        if !checks.all_stable(&f) {
-            continue;
-        }
         let cost = grid.mean_ise(&f);
-        if !cost.is_finite() {
+        if !checks.all_stable(&f) || !cost.is_finite() {
             continue;
         }
-        if best.as_ref().is_none_or(|b| cost < b.1) {
-            best = Some((w, cost, f, realization_floor(problem, &floor_aug)));
-        }
+        let peak = peak_input(problem, &f);
+        stable.push((w, f, realization_floor(problem, &floor_aug), peak, cost));
     }
-    let Some((weight, seed_mean_ise, seed, floor)) = best else {
+    if stable.is_empty() {
         return Err(HipsoError::NotStabilisable(format!(
-            "no LQR seed (R = 1e-6 … 1e6 at nominal q) is robustly stable on the {} check points of Q",
+            "no LQR seed (R = 1e-12 … 1e12 at nominal q) is robustly stable on the {} check points of Q",
             checks.len()
         )));
-    };
+    }
+    // Under an input limit only the designs within it (or, if none is, the least peak).
+    if let Some(l) = limit {
+        if stable.iter().any(|c| c.3 <= l) {
+            stable.retain(|c| c.3 <= l);
+        } else {
+            let least = stable.iter().map(|c| c.3).fold(f64::INFINITY, f64::min);
+            stable.retain(|c| c.3 == least);
+        }
+    }
+    let best_ise = stable.iter().map(|c| c.4).fold(f64::INFINITY, f64::min);
+    // The design of least ISE is within the knee, so a position is always found.
+    let at = (0..stable.len())
+        .filter(|&i| stable[i].4 <= ISE_KNEE * best_ise)
+        .min_by(|&i, &j| stable[i].3.total_cmp(&stable[j].3))
+        .unwrap_or(0);
+    let (weight, seed, floor, seed_peak_input, seed_mean_ise) = stable.swap_remove(at);
     let samples = problem.config.design.box_samples.clamp(1, 500);
     if let BoundsSpec::Explicit(b) = &problem.config.design.bounds {
         if b.len() != seed.len() {
@@ -268,6 +390,7 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
             seed,
             weight,
             seed_mean_ise,
+            seed_peak_input,
             bounds,
             alpha: f64::NAN,
             stable_fraction,
@@ -299,6 +422,7 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
         seed,
         weight,
         seed_mean_ise,
+        seed_peak_input,
         bounds,
         alpha,
         stable_fraction: fraction,

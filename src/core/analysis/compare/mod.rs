@@ -37,6 +37,7 @@ pub mod lmi;
 pub mod mpc;
 pub mod pi;
 pub mod proposed;
+pub mod scales;
 
 pub use crate::core::config::compare::{
     CompareSettings, HinfSettings, LmiSettings, LmiVertices, MpcSettings, PiSettings,
@@ -291,6 +292,8 @@ pub fn design_all(
     proposed_gains: &[f64],
 ) -> Result<Vec<Box<dyn Controller>>> {
     settings.validate()?;
+    let sized = settings.sized_to(problem, proposed_gains)?;
+    let settings = &sized;
     Ok(vec![
         Box::new(proposed::Proposed::new(problem, proposed_gains)?),
         Box::new(pi::PiController::design(problem, settings)?),
