@@ -392,3 +392,109 @@ realization = "augmented"
     let poles = wide.closed_loop(&p, &f).unwrap().poles();
     assert!(poles.iter().any(|z| z.0 >= 0.0), "{poles:?}");
 }
+
+#[test]
+fn a_transfer_function_is_realised_in_either_canonical_form() {
+    // G(s) = (b1 s + b0) / (a0 s^3 + a1 s^2 + a2 s + a3).
+    let text = |form: &str| {
+        format!(
+            r#"
+[plant]
+model = "transfer-function"
+num = ["b1", "b0"]
+den = ["a0", "a1", "a2", "a3"]
+form = "{form}"
+[plant.parameters]
+b1 = 2.0
+b0 = 3.0
+a0 = 0.5
+a1 = 1.5
+a2 = 2.5
+a3 = 1.0
+[uncertainty]
+a2 = [2.0, 3.0]
+[reference]
+d = [0.0]
+x0 = [1.0]
+"#
+        )
+    };
+    for form in ["controllable", "observable"] {
+        let p = typed(&text(form)).unwrap();
+        let m = p.plant.linearize(&p.qbox.nominal);
+        assert_eq!(m.n, 3);
+        // c (sI − A)⁻¹ b at a few real s against num(s)/den(s).
+        for s in [0.3, 1.7, -4.0] {
+            let a = nalgebra::DMatrix::from_row_slice(3, 3, &m.a);
+            let si = nalgebra::DMatrix::identity(3, 3) * s - a;
+            let x = si.try_inverse().unwrap() * nalgebra::DVector::from_vec(m.b.clone());
+            let g: f64 = m.c.iter().zip(x.iter()).map(|(c, v)| c * v).sum();
+            let exact = (2.0 * s + 3.0) / (0.5 * s * s * s + 1.5 * s * s + 2.5 * s + 1.0);
+            assert!(
+                (g - exact).abs() <= 1e-12 * exact.abs(),
+                "{form}: {g} vs {exact}"
+            );
+        }
+        // The descriptor form keeps den[0] in E.
+        let pa: Vec<Affine> = p
+            .qbox
+            .nominal
+            .iter()
+            .map(|&v| Affine::constant(v))
+            .collect();
+        let d = p.plant.descriptor_affine(&pa).unwrap();
+        assert!(d.e.iter().any(|x| x.range().contains(0.5)));
+    }
+    let (field, _) =
+        invalid(&text("controllable").replace("num = [\"b1\", \"b0\"]", "num = [1, 2, 3, 4]"));
+    assert_eq!(field, "plant.num");
+    let (field, _) = invalid(&text("diagonal"));
+    assert_eq!(field, "plant.form");
+}
+
+#[test]
+fn the_simulations_apply_the_input_saturation_and_the_state_bound() {
+    // A double integrator with |u| ≤ 0.2, tracking a unit step.
+    let text = r#"
+[plant]
+model = "state-space"
+A = [[0, 1], [0, 0]]
+B = [0, 1]
+C = [1, 0]
+[plant.parameters]
+m = 1.0
+[plant.limits]
+input = 0.2
+state = { row = 1, max = 10.0 }
+[reference]
+d = [0.0]
+x0 = [1.0]
+[controller]
+realization = "augmented"
+"#;
+    let p = typed(text).unwrap();
+    // Augmented gains: u = f1 x_c + f2 x + f3 v (poles at −1, −1, −1: s³ + 3s² + 3s + 1).
+    let f = [-1.0, -3.0, -3.0];
+    let sim = SimSettings {
+        horizon: 30.0,
+        dt: 0.01,
+        initial_angle_rad: 0.0,
+        nonlinear: false,
+    };
+    let t = simulate(&p, &p.qbox.nominal, &f, &sim).unwrap();
+    assert!(!t.diverged);
+    let peak = t.u.iter().fold(0.0f64, |a, u| a.max(u.abs()));
+    assert!(peak <= 0.2 + 1e-12 && peak > 0.19, "peak |u| {peak}");
+    assert!(t.error.last().unwrap().abs() < 1e-3);
+    // The unsaturated loop needs more than 0.2, so saturation changed the run.
+    let free = typed(&text.replace("input = 0.2\n", "")).unwrap();
+    let tf = simulate(&free, &free.qbox.nominal, &f, &sim).unwrap();
+    assert!(tf.u.iter().fold(0.0f64, |a, u| a.max(u.abs())) > 0.2);
+    // A state bound the run leaves stops it.
+    let tight = typed(&text.replace("max = 10.0", "max = 0.1")).unwrap();
+    assert!(
+        simulate(&tight, &tight.qbox.nominal, &f, &sim)
+            .unwrap()
+            .diverged
+    );
+}

@@ -175,12 +175,19 @@ impl HipsoApp {
     pub fn new(config: Config, execution: Execution) -> crate::core::error::Result<Self> {
         let problem = Arc::new(Problem::new(config)?);
         let gains = paper_gains_for(&problem).unwrap_or_default();
+        let gains_source = if gains.is_empty() {
+            "none yet: waiting for the design".into()
+        } else if crate::core::model::typed::is_typed(&problem.config) {
+            "the plant file's gains".into()
+        } else {
+            "the paper's gains".into()
+        };
         let q = problem.qbox.nominal_q();
         let mc = problem.config.montecarlo.clone();
         let mut app = HipsoApp {
             view: View::All,
             gains,
-            gains_source: "the paper's gains".into(),
+            gains_source,
             q,
             q_version: 0,
             regions: None,
@@ -193,7 +200,7 @@ impl HipsoApp {
                 time: 0.0,
                 speed: 1.0,
                 initial_angle_deg: mc.initial_angle_deg,
-                nonlinear: true,
+                nonlinear: problem.plant.nonlinear().is_some(),
                 ghosts: true,
                 version: 0,
             },
@@ -477,6 +484,10 @@ impl HipsoApp {
                 self.robust = Some(Arc::from(d));
                 self.swarm.iteration = self.swarm.history.len().saturating_sub(1);
                 self.request_heatmap();
+                // A plant with no gains of its own uses its first design.
+                if self.gains.is_empty() {
+                    self.use_design(Mode::Robust);
+                }
             }
             Reply::PaperDesign(d) => {
                 self.paper = Some(Arc::from(d));

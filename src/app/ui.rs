@@ -634,7 +634,11 @@ fn robustness_view(app: &mut HipsoApp, ui: &mut Ui) {
             ui.end_row();
             ui.label(format!("{}", s.report.runs.len()));
             ui.label(format!("{}", s.report.unstable_runs));
-            ui.label(format!("{:.2e} rad", a.steady_state_error));
+            ui.label(format!(
+                "{:.2e} {}",
+                a.steady_state_error,
+                app.problem.output_unit()
+            ));
             ui.label(format!("{:.4} s", a.time_to_peak));
             ui.label(format!("{:.3} s", a.settling_time));
             ui.label(format!("{:.4} s", a.rise_time));

@@ -12,6 +12,7 @@ use crate::core::analysis::stability_map::{MapSpec, StabilityMap, stability_map}
 use crate::core::design::modes::{Design, Hooks, Mode, design};
 use crate::core::design::pso::{ChannelObserver, IterationRecord};
 use crate::core::design::regions::{RegionContext, design_bounds};
+use crate::core::design::seeded::uses_algorithm1;
 use crate::core::model::problem::Problem;
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, Sender, channel, sync_channel};
@@ -110,26 +111,30 @@ pub enum Reply {
 pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
     match job {
         Job::Design { problem, cancel } => {
-            let checks = problem.check_set();
-            let ctx = match RegionContext::new(&problem, &checks) {
-                Ok(c) => Arc::new(c),
-                Err(e) => {
-                    return send(Reply::Failed {
-                        what: "design",
-                        message: e.to_string(),
-                    });
-                }
-            };
-            match design_bounds(&problem, &ctx) {
-                Ok((bounds, _)) => send(Reply::Regions {
-                    ctx: ctx.clone(),
-                    bounds,
-                }),
-                Err(e) => {
-                    return send(Reply::Failed {
-                        what: "design",
-                        message: e.to_string(),
-                    });
+            // Algorithm 1's regions, where the design runs on them (a seeded box of gains has
+            // no ε plane for the cost surface).
+            if uses_algorithm1(&problem) {
+                let checks = problem.check_set();
+                let ctx = match RegionContext::new(&problem, &checks) {
+                    Ok(c) => Arc::new(c),
+                    Err(e) => {
+                        return send(Reply::Failed {
+                            what: "design",
+                            message: e.to_string(),
+                        });
+                    }
+                };
+                match design_bounds(&problem, &ctx) {
+                    Ok((bounds, _)) => send(Reply::Regions {
+                        ctx: ctx.clone(),
+                        bounds,
+                    }),
+                    Err(e) => {
+                        return send(Reply::Failed {
+                            what: "design",
+                            message: e.to_string(),
+                        });
+                    }
                 }
             }
             // Stream the swarm through a bounded channel drained here, so no record is lost

@@ -53,8 +53,9 @@ fn row_json(r: &ControllerSummary) -> Value {
     })
 }
 
-/// One table in the layout of Tables 2–4, plus the unstable count and the mean ISE.
-pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings) -> String {
+/// One table in the layout of Tables 2–4, plus the unstable count and the mean ISE; `unit` is
+/// the plant output's.
+pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings, unit: &str) -> String {
     let mut s = format!(
         "Comparison study for {} % variation ({:?} sampling, {} runs, seed {}, horizon {} s, \
          settling band {} % of the peak)\n",
@@ -68,7 +69,7 @@ pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings) -> String {
     s.push_str(&format!(
         "  {:<38} {:>12} {:>10} {:>10} {:>10} {:>9} {:>11}\n",
         "Methodology",
-        "SS err (rad)",
+        format!("SS err ({unit})"),
         "Peak t (s)",
         "Settle (s)",
         "Rise (s)",
@@ -159,7 +160,7 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
     }
     for t in &tables {
         println!();
-        print!("{}", format_table(t, &mc));
+        print!("{}", format_table(t, &mc, problem.output_unit()));
     }
     Ok(())
 }

@@ -94,7 +94,11 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
     println!("    time to peak        {:.4} s", m.time_to_peak);
     println!("    rise time (10-90%)  {:.4} s", m.rise_time);
     println!("    settling time       {:.4} s", m.settling_time);
-    println!("    steady-state error  {:.3e}", m.steady_state_error);
+    println!(
+        "    steady-state error  {:.3e} {}",
+        m.steady_state_error,
+        problem.output_unit()
+    );
     println!("    peak |u|            {peak_input:.4e}");
     Ok(())
 }

@@ -142,7 +142,11 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
         settings.horizon,
         settings.settling_band * 100.0
     );
-    println!("    steady-state error  {:.3e} rad", a.steady_state_error);
+    println!(
+        "    steady-state error  {:.3e} {}",
+        a.steady_state_error,
+        problem.output_unit()
+    );
     println!("    time to peak        {:.4} s", a.time_to_peak);
     println!("    settling time       {:.4} s", a.settling_time);
     println!("    rise time (10-90%)  {:.4} s", a.rise_time);

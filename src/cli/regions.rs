@@ -2,9 +2,11 @@
 
 use super::output::{num, nums, print_json};
 use super::{CliResult, Common, load_config};
+use crate::core::design::cost::CaseSet;
 use crate::core::design::regions::{
     PAPER_BOX, PAPER_MODIFIED_BOX, RegionContext, design_bounds, stable_fraction,
 };
+use crate::core::design::seeded::{seeded_box, uses_algorithm1};
 use crate::core::model::problem::Problem;
 use clap::Args;
 use serde_json::json;
@@ -19,6 +21,9 @@ pub fn run(args: &RegionsArgs) -> CliResult<()> {
     let cfg = load_config(&args.common.config)?;
     let problem = Problem::new(cfg)?;
     let checks = problem.check_set();
+    if !uses_algorithm1(&problem) {
+        return seeded(&problem, &checks, args.common.json);
+    }
     let ctx = RegionContext::new(&problem, &checks)?;
     let d = &problem.config.design;
     let computed = ctx.algorithm1(d.pick, None)?;
@@ -93,6 +98,56 @@ pub fn run(args: &RegionsArgs) -> CliResult<()> {
         println!("    the paper's modified box        {:6.2} %", 100.0 * b);
     }
     println!("  (a box is not a guarantee: each interval holds with the other eps fixed)");
+    Ok(())
+}
+
+/// With no T for Algorithm 1: the seed and the box of gains the design searches.
+fn seeded(problem: &Problem, checks: &CaseSet, json: bool) -> CliResult<()> {
+    let grid_len = problem.grid().len();
+    let grid = CaseSet {
+        qs: checks.qs[..grid_len].to_vec(),
+        costs: checks.costs[..grid_len].to_vec(),
+    };
+    let b = seeded_box(problem, checks, &grid)?;
+    if json {
+        return print_json(&json!({
+            "realization": problem.realization().as_str(),
+            "search": "seeded",
+            "seed": nums(&b.seed),
+            "time_scale": num(b.weight[0]),
+            "weight": num(b.weight[1]),
+            "seed_mean_ise": num(b.seed_mean_ise),
+            "seed_peak_input": num(b.seed_peak_input),
+            "box": b.bounds.iter().map(|x| nums(x)).collect::<Vec<_>>(),
+            "alpha": num(b.alpha),
+            "stable_fraction": num(b.stable_fraction),
+            "checked_points": checks.len(),
+        }));
+    }
+    println!(
+        "hipso regions — no T for Algorithm 1 on \"{}\" with r = {}: the design searches a box of gains about an LQR seed ({} realization, {} check points)",
+        problem.plant.name(),
+        problem.reference.order(),
+        problem.realization().as_str(),
+        checks.len()
+    );
+    println!(
+        "  seed: T = {:e} s, R = {:e}; mean ISE over the grid {:.6e}, nominal peak |u| {:.4e}",
+        b.weight[0], b.weight[1], b.seed_mean_ise, b.seed_peak_input
+    );
+    for (i, (iv, s)) in b.bounds.iter().zip(&b.seed).enumerate() {
+        println!(
+            "    f{} in [{:+.6e}, {:+.6e}]   seed {:+.6e}",
+            i + 1,
+            iv[0],
+            iv[1],
+            s
+        );
+    }
+    println!(
+        "  robustly stable fraction of the box (sampled): {:6.2} %",
+        100.0 * b.stable_fraction
+    );
     Ok(())
 }
 

@@ -54,7 +54,7 @@ impl Transform {
                     HipsoError::invalid(
                         "design.transform",
                         format!(
-                            "\"paper\" is the plant's own T (the paper's is for the hydraulic pendulum with r = 2); \"{}\" has none for r = {}: give \"identity\", a matrix, or \"auto\"",
+                            "\"paper\" (and \"auto\") is the plant's own T (the paper's is for the hydraulic pendulum with r = 2); \"{}\" has none for r = {}: give \"identity\" or a matrix for Algorithm 1, or \"seeded\"",
                             problem.plant.name(),
                             problem.reference.order()
                         ),

@@ -317,6 +317,15 @@ fn make_box(seed: &[f64], floor: &[f64], alpha: f64) -> Vec<[f64; 2]> {
         .collect()
 }
 
+/// A robustly stable LQR design, a candidate for the seed.
+struct Seed {
+    weight: [f64; 2],
+    gains: Vec<f64>,
+    floor: Vec<f64>,
+    peak: f64,
+    mean_ise: f64,
+}
+
 /// The seed and the box (see the module doc). `grid` is the part of `checks` the cost is
 /// averaged over.
 pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result<GainBox> {
@@ -326,8 +335,7 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
         .limits()
         .input
         .map(|[lo, hi]| lo.abs().min(hi.abs()));
-    // (weights, gains, floor, peak |u|, mean ISE) of every robustly stable design.
-    let mut stable: Vec<([f64; 2], Vec<f64>, Vec<f64>, f64, f64)> = Vec::new();
+    let mut stable: Vec<Seed> = Vec::new();
     for (w, f_aug, floor_aug) in candidates {
         let f = match convert_gains(
             &f_aug,
@@ -348,7 +356,13 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
             continue;
         }
         let peak = peak_input(problem, &f);
-        stable.push((w, f, realization_floor(problem, &floor_aug), peak, cost));
+        stable.push(Seed {
+            weight: w,
+            gains: f,
+            floor: realization_floor(problem, &floor_aug),
+            peak,
+            mean_ise: cost,
+        });
     }
     if stable.is_empty() {
         return Err(HipsoError::NotStabilisable(format!(
@@ -358,20 +372,29 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
     }
     // Under an input limit only the designs within it (or, if none is, the least peak).
     if let Some(l) = limit {
-        if stable.iter().any(|c| c.3 <= l) {
-            stable.retain(|c| c.3 <= l);
+        if stable.iter().any(|c| c.peak <= l) {
+            stable.retain(|c| c.peak <= l);
         } else {
-            let least = stable.iter().map(|c| c.3).fold(f64::INFINITY, f64::min);
-            stable.retain(|c| c.3 == least);
+            let least = stable.iter().map(|c| c.peak).fold(f64::INFINITY, f64::min);
+            stable.retain(|c| c.peak == least);
         }
     }
-    let best_ise = stable.iter().map(|c| c.4).fold(f64::INFINITY, f64::min);
+    let best_ise = stable
+        .iter()
+        .map(|c| c.mean_ise)
+        .fold(f64::INFINITY, f64::min);
     // The design of least ISE is within the knee, so a position is always found.
     let at = (0..stable.len())
-        .filter(|&i| stable[i].4 <= ISE_KNEE * best_ise)
-        .min_by(|&i, &j| stable[i].3.total_cmp(&stable[j].3))
+        .filter(|&i| stable[i].mean_ise <= ISE_KNEE * best_ise)
+        .min_by(|&i, &j| stable[i].peak.total_cmp(&stable[j].peak))
         .unwrap_or(0);
-    let (weight, seed, floor, seed_peak_input, seed_mean_ise) = stable.swap_remove(at);
+    let Seed {
+        weight,
+        gains: seed,
+        floor,
+        peak: seed_peak_input,
+        mean_ise: seed_mean_ise,
+    } = stable.swap_remove(at);
     let samples = problem.config.design.box_samples.clamp(1, 500);
     if let BoundsSpec::Explicit(b) = &problem.config.design.bounds {
         if b.len() != seed.len() {

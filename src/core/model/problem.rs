@@ -4,7 +4,7 @@
 
 use crate::core::config::{Config, Realization};
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::Plant;
+use crate::core::model::plant::{Plant, Signal, SignalSource};
 use crate::core::model::tracking::{ClosedLoop, LoopPolys, ReferenceGenerator, convert_gains};
 use crate::core::model::uncertainty::{UncertainBox, plant_for};
 use crate::core::numerics::linalg::MAX_DIM;
@@ -134,6 +134,28 @@ impl Problem {
             ));
         }
         Ok(())
+    }
+
+    /// The signal that records the plant output (an `Output` signal, or the state that C
+    /// picks out at the nominal parameters), for its name and unit.
+    pub fn output_signal(&self) -> Option<&Signal> {
+        let signals = self.plant.signals();
+        if let Some(s) = signals.iter().find(|s| s.source == SignalSource::Output) {
+            return Some(s);
+        }
+        let c = self.plant.linearize(&self.qbox.nominal).c;
+        let picked = c.iter().position(|&v| v != 0.0)?;
+        if c.iter().enumerate().any(|(i, &v)| i != picked && v != 0.0) || c[picked] != 1.0 {
+            return None;
+        }
+        signals
+            .iter()
+            .find(|s| s.source == SignalSource::State(picked))
+    }
+
+    /// The unit of the plant output ("" when no signal records it).
+    pub fn output_unit(&self) -> &str {
+        self.output_signal().map_or("", |s| s.unit.as_ref())
     }
 
     /// Gains in the augmented realization.

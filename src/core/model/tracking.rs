@@ -126,6 +126,12 @@ pub fn convert_gains(
         return Ok(f.to_vec());
     }
     let r = reference.order();
+    if f.len() < r {
+        return Err(HipsoError::invalid(
+            "gains",
+            format!("{} values; the controller alone has r = {r}", f.len()),
+        ));
+    }
     let m = printed_to_augmented_map(reference);
     let mut out = f.to_vec();
     match (from, to) {

@@ -28,7 +28,9 @@
 //!   (the full state at the operating point), `linear` (for each linear state, the name of the
 //!   full-state component whose deviation from the equilibrium it is) and `input` (the input
 //!   at the operating point, default 0; the plant receives `input` + the controller's output).
-//!   The equilibrium and `input` are evaluated at the nominal parameters.
+//!   The equilibrium and `input` are evaluated at the nominal parameters. An optional
+//!   `[plant.nonlinear.define]` names intermediate quantities of the state (`st =
+//!   "sin(theta)"`), evaluated once per right-hand side, in order.
 //! - `gains`: optional gains (printed realization) that `evaluate` and `certify` use when no
 //!   `--gains` are given.
 //!
@@ -82,9 +84,11 @@ pub enum TransferFunction {
 /// The nonlinear model of a [`TypedPlant`].
 #[derive(Debug, Clone)]
 pub struct TypedNonlinear {
-    /// Slots: parameters, definitions, full state, u.
+    /// Slots: parameters, definitions, full state, u, the nonlinear definitions.
     slots: usize,
     first_state: usize,
+    /// `[plant.nonlinear.define]`: expressions over every slot before their own.
+    nl_defs: Vec<Expr>,
     defs: Vec<Expr>,
     np: usize,
     rhs: Vec<Expr>,
@@ -792,7 +796,14 @@ impl TypedPlant {
             .ok_or_else(|| invalid("plant.nonlinear", "must be a table"))?;
         check_keys(
             t,
-            &["states", "derivatives", "equilibrium", "linear", "input"],
+            &[
+                "states",
+                "derivatives",
+                "equilibrium",
+                "linear",
+                "input",
+                "define",
+            ],
             "plant.nonlinear",
         )?;
         let get = |k: &str| {
@@ -833,6 +844,21 @@ impl TypedPlant {
         };
         full.names.extend(states.iter().cloned());
         full.names.push("u".into());
+        let mut nl_defs = Vec::new();
+        if let Some(d) = t.get("define") {
+            let d = d
+                .as_table()
+                .ok_or_else(|| invalid("plant.nonlinear.define", "must be a table"))?;
+            for (dname, v) in d {
+                let field = format!("plant.nonlinear.define.{dname}");
+                check_name(dname, &field)?;
+                if full.slot(dname).is_some() {
+                    return Err(invalid(&field, format!("`{dname}` is already a symbol")));
+                }
+                nl_defs.push(full.entry(v, &field)?);
+                full.names.push(dname.clone());
+            }
+        }
         let rhs_list = list(get("derivatives")?, "plant.nonlinear.derivatives")?;
         if rhs_list.len() != ns {
             return Err(invalid(
@@ -923,10 +949,11 @@ impl TypedPlant {
             eval_defs(&self.defs, np, &mut s);
             self.linear_at(&s).c
         };
-        let slots_total = np + nd + ns + 1;
+        let slots_total = np + nd + ns + 1 + nl_defs.len();
         Ok(TypedNonlinear {
             slots: slots_total,
             first_state: np + nd,
+            nl_defs,
             defs: self.defs.clone(),
             np,
             rhs,
@@ -1052,7 +1079,15 @@ impl Plant for TypedPlant {
 const NL_STACK: usize = 64;
 
 impl TypedNonlinear {
-    fn with_slots<R>(&self, p: &[f64], s: &[f64], u: f64, f: impl FnOnce(&[f64]) -> R) -> R {
+    /// Fill the slots (parameters, definitions, state, u, nonlinear definitions) and call `f`
+    /// with them and a scratch stack for further expressions.
+    fn with_slots<R>(
+        &self,
+        p: &[f64],
+        s: &[f64],
+        u: f64,
+        f: impl FnOnce(&[f64], &mut [f64]) -> R,
+    ) -> R {
         let mut buf = [0.0f64; NL_STACK];
         let mut heap;
         let slots: &mut [f64] = if self.slots <= NL_STACK {
@@ -1062,11 +1097,18 @@ impl TypedNonlinear {
             &mut heap
         };
         slots[..self.np].copy_from_slice(&p[..self.np]);
-        eval_defs(&self.defs, self.np, slots);
+        let mut stack = [0.0f64; NL_STACK];
+        for (k, d) in self.defs.iter().enumerate() {
+            slots[self.np + k] = d.eval_f64_in(&slots[..self.np + k], &mut stack);
+        }
         let ns = self.equilibrium.len();
         slots[self.first_state..self.first_state + ns].copy_from_slice(&s[..ns]);
         slots[self.first_state + ns] = u;
-        f(slots)
+        let base = self.first_state + ns + 1;
+        for (k, d) in self.nl_defs.iter().enumerate() {
+            slots[base + k] = d.eval_f64_in(&slots[..base + k], &mut stack);
+        }
+        f(slots, &mut stack)
     }
 }
 
@@ -1075,9 +1117,9 @@ impl NonlinearPlant for TypedNonlinear {
         self.equilibrium.len()
     }
     fn rhs(&self, p: &[f64], s: &[f64], u: f64, ds: &mut [f64]) {
-        self.with_slots(p, s, self.input + u, |slots| {
+        self.with_slots(p, s, self.input + u, |slots, stack| {
             for (d, e) in ds.iter_mut().zip(&self.rhs) {
-                *d = e.eval_f64(slots);
+                *d = e.eval_f64_in(slots, stack);
             }
         });
     }
@@ -1097,9 +1139,9 @@ impl NonlinearPlant for TypedNonlinear {
         self.to_linear(s, &mut x);
         for (k, o) in out.iter_mut().enumerate() {
             *o = match (&self.signal_exprs[k], self.signal_sources[k]) {
-                (Some(e), _) => {
-                    self.with_slots(&self.nominal, s, self.input, |slots| e.eval_f64(slots))
-                }
+                (Some(e), _) => self.with_slots(&self.nominal, s, self.input, |slots, stack| {
+                    e.eval_f64_in(slots, stack)
+                }),
                 (None, SignalSource::State(i)) => x[i],
                 (None, SignalSource::Output) => {
                     self.c_nominal.iter().zip(&x).map(|(a, b)| a * b).sum()

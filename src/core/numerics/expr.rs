@@ -157,6 +157,44 @@ enum Op {
     Div,
     Powi(i32),
     Call(Func),
+    // The top of the stack combined with a slot or a constant as the right operand: the
+    // same operation as `Var(k)` or `Const(v)` then the binary op, in one dispatch.
+    AddVar(usize),
+    SubVar(usize),
+    MulVar(usize),
+    DivVar(usize),
+    AddConst(f64),
+    SubConst(f64),
+    MulConst(f64),
+    DivConst(f64),
+}
+
+/// Fuse a binary operation with a right operand that is one slot or one constant. In a
+/// postfix program the right operand's code ends just before the operation, and code that
+/// ends in a push of a slot or a constant is that push alone.
+fn fuse(ops: Vec<Op>) -> Vec<Op> {
+    let mut out: Vec<Op> = Vec::with_capacity(ops.len());
+    for op in ops {
+        let fused = match (out.last(), op) {
+            (Some(Op::Var(k)), Op::Add) => Some(Op::AddVar(*k)),
+            (Some(Op::Var(k)), Op::Sub) => Some(Op::SubVar(*k)),
+            (Some(Op::Var(k)), Op::Mul) => Some(Op::MulVar(*k)),
+            (Some(Op::Var(k)), Op::Div) => Some(Op::DivVar(*k)),
+            (Some(Op::Const(v)), Op::Add) => Some(Op::AddConst(*v)),
+            (Some(Op::Const(v)), Op::Sub) => Some(Op::SubConst(*v)),
+            (Some(Op::Const(v)), Op::Mul) => Some(Op::MulConst(*v)),
+            (Some(Op::Const(v)), Op::Div) => Some(Op::DivConst(*v)),
+            _ => None,
+        };
+        match fused {
+            Some(f) => {
+                out.pop();
+                out.push(f);
+            }
+            None => out.push(op),
+        }
+    }
+    out
 }
 
 /// A compiled expression: a postfix program over symbol slots.
@@ -227,11 +265,15 @@ impl Expr {
                     }
                 }
                 Op::Add | Op::Sub | Op::Mul | Op::Div => d -= 1,
-                Op::Neg | Op::Powi(_) | Op::Call(_) => {}
+                _ => {}
             }
             depth = depth.max(d);
         }
-        Ok(Expr { ops, depth, vars })
+        Ok(Expr {
+            ops: fuse(ops),
+            depth,
+            vars,
+        })
     }
 
     /// −self.
@@ -267,6 +309,21 @@ impl Expr {
         }
     }
 
+    /// [`Expr::eval_f64`] on a caller's scratch stack (reused across expressions in hot
+    /// loops); one of at least [`Expr::depth`] entries, or a fresh one is made.
+    pub fn eval_f64_in(&self, vars: &[f64], stack: &mut [f64]) -> f64 {
+        if stack.len() >= self.depth {
+            run(&self.ops, vars, stack)
+        } else {
+            self.eval_f64(vars)
+        }
+    }
+
+    /// The deepest stack the program needs.
+    pub fn depth(&self) -> usize {
+        self.depth
+    }
+
     /// The value over any [`Scalar`].
     pub fn eval<T: Scalar>(&self, vars: &[T]) -> T {
         let mut stack = vec![T::from_f64(0.0); self.depth.max(1)];
@@ -297,16 +354,30 @@ fn run<T: Scalar>(ops: &[Op], vars: &[T], stack: &mut [T]) -> T {
                     Func::Cos => x.cos(),
                 };
             }
-            Op::Add | Op::Sub | Op::Mul | Op::Div => {
-                let (a, b) = (stack[sp - 2], stack[sp - 1]);
+            Op::Add => {
                 sp -= 1;
-                stack[sp - 1] = match op {
-                    Op::Add => a + b,
-                    Op::Sub => a - b,
-                    Op::Mul => a * b,
-                    _ => a / b,
-                };
+                stack[sp - 1] = stack[sp - 1] + stack[sp];
             }
+            Op::Sub => {
+                sp -= 1;
+                stack[sp - 1] = stack[sp - 1] - stack[sp];
+            }
+            Op::Mul => {
+                sp -= 1;
+                stack[sp - 1] = stack[sp - 1] * stack[sp];
+            }
+            Op::Div => {
+                sp -= 1;
+                stack[sp - 1] = stack[sp - 1] / stack[sp];
+            }
+            Op::AddVar(k) => stack[sp - 1] = stack[sp - 1] + vars[k],
+            Op::SubVar(k) => stack[sp - 1] = stack[sp - 1] - vars[k],
+            Op::MulVar(k) => stack[sp - 1] = stack[sp - 1] * vars[k],
+            Op::DivVar(k) => stack[sp - 1] = stack[sp - 1] / vars[k],
+            Op::AddConst(v) => stack[sp - 1] = stack[sp - 1] + T::from_f64(v),
+            Op::SubConst(v) => stack[sp - 1] = stack[sp - 1] - T::from_f64(v),
+            Op::MulConst(v) => stack[sp - 1] = stack[sp - 1] * T::from_f64(v),
+            Op::DivConst(v) => stack[sp - 1] = stack[sp - 1] / T::from_f64(v),
         }
     }
     stack[0]

@@ -90,7 +90,7 @@ impl ControllerKind {
     pub fn title(&self) -> &'static str {
         match self {
             ControllerKind::Proposed => "Proposed controller",
-            ControllerKind::Pi => "PI (inner LQR, outer PI on phi)",
+            ControllerKind::Pi => "PI (inner LQR, outer PI on the output)",
             ControllerKind::Mpc => "MPC",
             ControllerKind::Hinf => "H-infinity state feedback",
             ControllerKind::Lmi => "LMI state feedback + integral action",
