@@ -36,7 +36,8 @@ fn typed_hydraulic_pendulum_agrees_with_the_built_in_one() {
     assert_eq!(built.qbox.dim(), typed.qbox.dim());
     assert_eq!(built.gains_dim(), typed.gains_dim());
     let f = PAPER_GAINS;
-    // The linear models at every grid point and some random points of Q.
+    // The linear models at every grid point and some random points of Q, bit for bit: the
+    // file writes each entry in the built-in plant's order of operations.
     let mut qs = built.grid();
     qs.extend(built.random_points(20, 5, 99));
     for q in &qs {
@@ -50,7 +51,7 @@ fn typed_hydraulic_pendulum_agrees_with_the_built_in_one() {
                 .chain(&a.c)
                 .zip(b.a.iter().chain(&b.b).chain(&b.c))
         {
-            assert!(rel(*x, *y) <= 1e-14, "{x} vs {y} at {q:?}");
+            assert_eq!(x.to_bits(), y.to_bits(), "{x} vs {y} at {q:?}");
         }
     }
     // Nominal poles, the exact ISE and the step metrics.
