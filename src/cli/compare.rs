@@ -56,8 +56,9 @@ fn row_json(r: &ControllerSummary) -> Value {
     })
 }
 
-/// One table in the layout of Tables 2–4, plus the unstable count and the mean ISE.
-pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings) -> String {
+/// One table in the layout of Tables 2–4, plus the unstable count and the mean ISE; `unit` is
+/// the plant output's.
+pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings, unit: &str) -> String {
     let mut s = format!(
         "Comparison study for {} % variation ({:?} sampling, {} runs, seed {}, horizon {} s, \
          settling band {} % of the peak)\n",
@@ -71,7 +72,7 @@ pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings) -> String {
     s.push_str(&format!(
         "  {:<38} {:>12} {:>10} {:>10} {:>10} {:>9} {:>11}\n",
         "Methodology",
-        "SS err (rad)",
+        format!("SS err ({unit})"),
         "Peak t (s)",
         "Settle (s)",
         "Rise (s)",
@@ -175,7 +176,7 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
     }
     for t in &tables {
         outln!(o);
-        o.push_str(&format_table(t, &mc));
+        o.push_str(&format_table(t, &mc, problem.output_unit()));
     }
     emit(&o)
 }

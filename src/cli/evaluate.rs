@@ -40,6 +40,8 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
         nonlinear: false,
     };
     // Step metrics of an unstable loop mean nothing: they are absent, with the reason.
+    // The largest |u| of the nominal response (NaN where it is not simulated).
+    let mut peak_input = f64::NAN;
     let (m, why_absent) = if nominal.marginal {
         (
             None,
@@ -55,6 +57,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
         )
     } else {
         let traj = simulate(&problem, &pn, &f, &sim)?;
+        peak_input = traj.u.iter().fold(0.0f64, |a, u| a.max(u.abs()));
         if traj.diverged {
             (None, Some("the simulated response diverged".to_string()))
         } else {
@@ -85,6 +88,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
                 "settling_time": metric(|m| m.settling_time),
                 "steady_state_error": metric(|m| m.steady_state_error),
                 "metrics_absent": why_absent,
+                "peak_input": num(peak_input),
                 "settling_band": mc.settling_band,
                 "horizon": mc.horizon,
             },
@@ -127,9 +131,11 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
             outln!(o, "    settling time       {:.4} s", m.settling_time);
             outln!(
                 o,
-                "    steady-state error  {:.3e} rad",
-                m.steady_state_error
+                "    steady-state error  {:.3e} {}",
+                m.steady_state_error,
+                problem.output_unit()
             );
+            outln!(o, "    peak |u|            {peak_input:.4e}");
         }
         (None, why) => outln!(
             o,

@@ -157,8 +157,9 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
     );
     outln!(
         o,
-        "    steady-state error  {:.3e} rad",
-        a.steady_state_error
+        "    steady-state error  {:.3e} {}",
+        a.steady_state_error,
+        problem.output_unit()
     );
     outln!(o, "    time to peak        {:.4} s", a.time_to_peak);
     outln!(o, "    settling time       {:.4} s", a.settling_time);

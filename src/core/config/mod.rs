@@ -235,6 +235,10 @@ pub struct DesignSection {
     /// Relative tolerance on the ISE's [t0, ∞) tail, in [0, 1): the tail is skipped where a
     /// rigorous bound puts it below this fraction of the [0, ∞) integral (0: exact).
     pub tail_tolerance: f64,
+    /// A decay margin σ ≥ 0 [1/s]: a candidate counts as robustly stable only when every
+    /// closed-loop pole at every checked point has Re < −σ (0: plain Hurwitz, the paper's).
+    #[serde(default)]
+    pub min_decay: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -425,6 +429,7 @@ impl Config {
                 format!("must lie in [0, 1), got {}", short_num(d.tail_tolerance)),
             ));
         }
+        non_negative("design.min_decay", d.min_decay)?;
         if !(d.pick > 0.0 && d.pick < 1.0) {
             return Err(HipsoError::invalid("design.pick", "must lie in (0, 1)"));
         }
@@ -625,11 +630,12 @@ impl Config {
                 ));
             }
         }
-        if self.compare.state_max.len() != n {
+        // Empty: sized to the plant by the comparison study.
+        if !self.compare.state_max.is_empty() && self.compare.state_max.len() != n {
             return Err(HipsoError::invalid(
                 "compare.state_max",
                 format!(
-                    "needs one scale per plant state ({n}), got {}",
+                    "needs one scale per plant state ({n}) or none, got {}",
                     self.compare.state_max.len()
                 ),
             ));
@@ -716,8 +722,9 @@ fn check_known_keys(user: &toml::Table, base: &toml::Table) -> Result<()> {
 }
 
 /// A file that names another plant model than the default's replaces the default's plant
-/// tables (`[plant]`, `[nominal]`, `[uncertainty]`) instead of being laid over them: the
-/// paper's parameters mean nothing to another plant.
+/// tables (`[plant]`, `[nominal]`, `[uncertainty]`) instead of being laid over them, and
+/// leaves the Bryson scales of `[compare]` to be sized to the plant (empty or 0, unless the
+/// file sets them): the paper's values mean nothing to another plant.
 fn drop_default_plant(base: &mut toml::Table, user: &toml::Table) {
     let model = |t: &toml::Table| {
         t.get("plant")
@@ -729,6 +736,15 @@ fn drop_default_plant(base: &mut toml::Table, user: &toml::Table) {
     if user_model.is_some() && user_model != model(base) {
         for key in FREE_TABLES {
             base.insert(key.to_string(), toml::Value::Table(toml::Table::new()));
+        }
+        if let Some(toml::Value::Table(c)) = base.get_mut("compare") {
+            c.insert("state_max".into(), toml::Value::Array(Vec::new()));
+            for k in ["input_max", "error_max", "integral_max"] {
+                c.insert(k.into(), toml::Value::Float(0.0));
+            }
+            if let Some(toml::Value::Table(m)) = c.get_mut("mpc") {
+                m.insert("input_limit".into(), toml::Value::Float(0.0));
+            }
         }
     }
 }

@@ -321,6 +321,8 @@ pub struct IseCost {
     pub t0: f64,
     /// Relative tolerance on the [t0, ∞) tail (`design.tail_tolerance`; 0: exact).
     pub tail_tolerance: f64,
+    /// The decay margin σ of [`IseCost::is_stable`] (`design.min_decay`).
+    pub decay: f64,
 }
 
 impl IseCost {
@@ -330,6 +332,7 @@ impl IseCost {
             polys,
             t0,
             tail_tolerance: 0.0,
+            decay: 0.0,
         }
     }
 
@@ -339,23 +342,44 @@ impl IseCost {
         self
     }
 
+    /// The same cost with a decay margin σ ≥ 0: [`IseCost::is_stable`] then asks for every
+    /// pole to have Re < −σ, and [`IseCost::ise`] is +∞ where it does not.
+    pub fn with_decay(mut self, decay: f64) -> Self {
+        self.decay = decay;
+        self
+    }
+
     /// ISE for gains `f` (in the realization the polynomials were built for).
     pub fn ise(&self, f: &[f64]) -> f64 {
         let n = self.polys.degree;
         let mut a = [0.0f64; MAX_DIM + 1];
         let mut b = [0.0f64; MAX_DIM];
         self.polys.char_poly_into(f, &mut a[..=n]);
+        if self.decay > 0.0 && !shifted_hurwitz(&a[..=n], self.decay) {
+            return f64::INFINITY;
+        }
         self.polys.err_numerator_into(f, &mut b[..n]);
         ise_with_tolerance(&b[..n], &a[..=n], self.t0, self.tail_tolerance)
     }
 
-    /// Routh–Hurwitz test of the closed loop for gains `f`.
+    /// Routh–Hurwitz test of the closed loop for gains `f` (of A(s − σ) with a decay margin).
     pub fn is_stable(&self, f: &[f64]) -> bool {
         let n = self.polys.degree;
         let mut a = [0.0f64; MAX_DIM + 1];
         self.polys.char_poly_into(f, &mut a[..=n]);
-        poly::is_hurwitz(&a[..=n])
+        if self.decay > 0.0 {
+            shifted_hurwitz(&a[..=n], self.decay)
+        } else {
+            poly::is_hurwitz(&a[..=n])
+        }
     }
+}
+
+/// True when every root of `a` has Re < −σ: A(s − σ) is Hurwitz.
+fn shifted_hurwitz(a: &[f64], sigma: f64) -> bool {
+    let mut sh = [0.0f64; MAX_DIM + 1];
+    poly::shift_into(a, sigma, &mut sh[..a.len()]);
+    poly::is_hurwitz(&sh[..a.len()])
 }
 
 /// Uncertainty points with their precomputed costs.
@@ -397,6 +421,7 @@ impl Problem {
     pub fn cost_at(&self, q: &[f64]) -> IseCost {
         IseCost::new(self.polys_at(q), self.t0())
             .with_tail_tolerance(self.config.design.tail_tolerance)
+            .with_decay(self.config.design.min_decay)
     }
 
     pub fn cases(&self, qs: Vec<Vec<f64>>) -> CaseSet {

@@ -37,6 +37,7 @@ pub mod lmi;
 pub mod mpc;
 pub mod pi;
 pub mod proposed;
+pub mod scales;
 
 pub use crate::core::config::compare::{
     CompareSettings, HinfSettings, LmiSettings, LmiVertices, MpcSettings, PiSettings,
@@ -89,7 +90,7 @@ impl ControllerKind {
     pub fn title(&self) -> &'static str {
         match self {
             ControllerKind::Proposed => "Proposed controller",
-            ControllerKind::Pi => "PI (inner LQR, outer PI on phi)",
+            ControllerKind::Pi => "PI (inner LQR, outer PI on the output)",
             ControllerKind::Mpc => "MPC",
             ControllerKind::Hinf => "H-infinity state feedback",
             ControllerKind::Lmi => "LMI state feedback + integral action",
@@ -291,6 +292,8 @@ pub fn design_all(
     proposed_gains: &[f64],
 ) -> Result<Vec<Box<dyn Controller>>> {
     settings.validate()?;
+    let sized = settings.sized_to(problem, proposed_gains)?;
+    let settings = &sized;
     Ok(vec![
         Box::new(proposed::Proposed::new(problem, proposed_gains)?),
         Box::new(pi::PiController::design(problem, settings)?),
