@@ -33,7 +33,8 @@ pub struct DesignArgs {
     /// Number of PSO iterations.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub iterations: Option<u64>,
-    /// PSO bounds: paper-modified, paper, algorithm1 or modified.
+    /// PSO bounds: paper-modified, paper, algorithm1, modified or certified (the largest box
+    /// about the paper's design proven robustly stable over all of Q).
     #[arg(long, value_parser = parse_bounds)]
     pub bounds: Option<NamedBounds>,
     /// Certify the design over the whole of Q before reporting it; a candidate that fails is
@@ -127,6 +128,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             "nominal_ise": num(d.nominal_ise),
             "t0": num(problem.t0()),
             "box": d.bounds.iter().map(|b| nums(b)).collect::<Vec<_>>(),
+            "box_certified": d.regions.as_ref().is_some_and(|r| r.certified.is_some()),
             "regions": regions,
             "evaluations": d.evaluations,
             "elapsed_s": d.elapsed_s,
@@ -170,7 +172,15 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         problem.config.pso.c2,
         problem.config.seed
     );
-    println!("  stability box (eps):");
+    match d.regions.as_ref().and_then(|r| r.certified.as_ref()) {
+        Some(cb) => println!(
+            "  certified box (eps): every point is proven Hurwitz for every q in Q (the paper's design ± {:.1} % per coordinate; {} sub-boxes of eps × Q, {:.3} s), so the design below carries that proof",
+            100.0 * cb.grown.scale,
+            cb.grown.certificate.boxes,
+            cb.grown.elapsed_s
+        ),
+        None => println!("  stability box (eps):"),
+    }
     for (i, b) in d.bounds.iter().enumerate() {
         println!(
             "    I{} = [{:.6e}, {:.6e}]   eps{} = {:.6e}",

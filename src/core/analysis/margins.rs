@@ -210,11 +210,10 @@ impl StateSpaceLoop {
         })
     }
 
-    fn matrix(&self, closed: bool) -> DMatrix<f64> {
+    /// A (balanced) as a matrix.
+    fn matrix(&self) -> DMatrix<f64> {
         let n = self.n;
-        DMatrix::from_fn(n, n, |i, j| {
-            self.a[i * n + j] - if closed { self.b[i] * self.c[j] } else { 0.0 }
-        })
+        DMatrix::from_fn(n, n, |i, j| self.a[i * n + j])
     }
 }
 
@@ -240,7 +239,7 @@ impl LoopTransfer for StateSpaceLoop {
         out
     }
     fn open_loop_poles(&self) -> Vec<(f64, f64)> {
-        eigenvalues(&self.matrix(false))
+        eigenvalues(&self.matrix())
     }
     fn closed_loop_poles(&self) -> Vec<(f64, f64)> {
         if self.d == -1.0 {
@@ -481,7 +480,7 @@ fn refine_root(g: &dyn Fn(f64) -> f64, lo: f64, hi: f64, evals: &mut usize) -> f
             break;
         }
         let mut x = (x0 * g1 - x1 * g0) / (g1 - g0);
-        if !(x > x0.min(x1) && x < x0.max(x1)) || !x.is_finite() {
+        if !(x > x0.min(x1) && x < x0.max(x1) && x.is_finite()) {
             x = 0.5 * (x0 + x1);
         }
         let gx = g(x.exp());
@@ -1033,7 +1032,6 @@ pub fn worst_margins(
                 record_unstable(&mut out, &q, &m);
                 break;
             }
-            let q = q.clone();
             match fig {
                 Figure::Lower => {
                     out.gain_margin_lower = m.lower_gain_margin().map(|g| Attained { margin: g, q })

@@ -100,7 +100,7 @@ fn tail_bound(b: &[f64], a: &[f64], t0: f64, sigma: f64) -> Option<f64> {
 /// which it is at most `limit`; `None` when there is none. σ_min = ln(scale/limit)/(2 t0) is
 /// where the bound could first pass if ∫₀^∞ ε² were `scale`.
 fn ladder_bound(b: &[f64], a: &[f64], t0: f64, limit: f64, scale: f64) -> Option<f64> {
-    if !(limit > 0.0) {
+    if limit.is_nan() || limit <= 0.0 {
         return None;
     }
     let sigma_fast = 20.0 / t0;

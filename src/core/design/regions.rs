@@ -260,7 +260,7 @@ impl Augmentations {
         let g: Vec<f64> = (1..n).map(|i| x.get(i, 0)).collect();
         let s = self.dim();
         let scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        if g[s..].iter().any(|v| v.abs() > 1e-9 * scale) || !(g[s - 1] > 0.0) {
+        if g[s..].iter().any(|v| v.abs() > 1e-9 * scale) || g[s - 1].is_nan() || g[s - 1] <= 0.0 {
             return None;
         }
         let lead = 1.0 / g[s - 1];

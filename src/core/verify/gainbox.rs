@@ -48,7 +48,7 @@ pub struct GainMap {
 impl GainMap {
     /// From the (n + r + 1) × (coords + 1) matrix, row-major.
     pub fn new(coords: usize, m: Vec<f64>) -> Result<Self> {
-        if coords == 0 || m.len() % (coords + 1) != 0 || m.len() / (coords + 1) < 2 {
+        if coords == 0 || !m.len().is_multiple_of(coords + 1) || m.len() / (coords + 1) < 2 {
             return Err(HipsoError::invalid(
                 "gain map",
                 "needs (n + r + 1) rows of coords + 1 entries",
