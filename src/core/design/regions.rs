@@ -274,9 +274,10 @@ impl Augmentations {
             .iter()
             .fold(0.0f64, |m, v| m.max(v.abs()))
             .max(f64::MIN_POSITIVE);
+        // Each gain back to 1e-9 of itself, up to rounding at the scale of the largest.
         back.iter()
             .zip(f)
-            .all(|(a, b)| (a - b).abs() <= 1e-9 * fscale)
+            .all(|(a, b)| (a - b).abs() <= 1e-9 * b.abs() + 1e-13 * fscale)
             .then_some(eps)
     }
 
