@@ -40,7 +40,8 @@ pub struct DesignArgs {
     /// Number of PSO iterations.
     #[arg(long, value_parser = parse_pso_size, allow_negative_numbers = true)]
     pub iterations: Option<u64>,
-    /// PSO bounds: paper-modified, paper, algorithm1 or modified.
+    /// PSO bounds: paper-modified, paper, algorithm1, modified or certified (the largest box
+    /// about the paper's design proven robustly stable over all of Q).
     #[arg(long, value_parser = parse_bounds)]
     pub bounds: Option<NamedBounds>,
     /// Certify the design over the whole of Q before reporting it; a candidate that fails is
@@ -137,6 +138,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             "nominal_ise": num(d.nominal_ise),
             "t0": num(problem.t0()),
             "box": d.bounds.iter().map(|b| nums(b)).collect::<Vec<_>>(),
+            "box_certified": d.regions.as_ref().is_some_and(|r| r.certified.is_some()),
             "regions": regions,
             "search": if d.seeded.is_some() { "seeded" } else { "algorithm1" },
             "seeded": d.seeded.as_ref().map(|b| json!({
@@ -194,7 +196,16 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
     );
     match &d.seeded {
         None => {
-            outln!(o, "  stability box (eps):");
+            match d.regions.as_ref().and_then(|r| r.certified.as_ref()) {
+                Some(cb) => outln!(
+                    o,
+                    "  certified box (eps): every point is proven Hurwitz for every q in Q (the paper's design ± {:.1} % per coordinate; {} sub-boxes of eps × Q, {:.3} s), so the design below carries that proof",
+                    100.0 * cb.grown.scale,
+                    cb.grown.certificate.boxes,
+                    cb.grown.elapsed_s
+                ),
+                None => outln!(o, "  stability box (eps):"),
+            }
             for (i, b) in d.bounds.iter().enumerate() {
                 outln!(
                     o,

@@ -210,11 +210,10 @@ impl StateSpaceLoop {
         })
     }
 
-    fn matrix(&self, closed: bool) -> DMatrix<f64> {
+    /// A (balanced) as a matrix.
+    fn matrix(&self) -> DMatrix<f64> {
         let n = self.n;
-        DMatrix::from_fn(n, n, |i, j| {
-            self.a[i * n + j] - if closed { self.b[i] * self.c[j] } else { 0.0 }
-        })
+        DMatrix::from_fn(n, n, |i, j| self.a[i * n + j])
     }
 }
 
@@ -240,7 +239,7 @@ impl LoopTransfer for StateSpaceLoop {
         out
     }
     fn open_loop_poles(&self) -> Vec<(f64, f64)> {
-        eigenvalues(&self.matrix(false))
+        eigenvalues(&self.matrix())
     }
     fn closed_loop_poles(&self) -> Vec<(f64, f64)> {
         if self.d == -1.0 {
@@ -1033,7 +1032,6 @@ pub fn worst_margins(
                 record_unstable(&mut out, &q, &m);
                 break;
             }
-            let q = q.clone();
             match fig {
                 Figure::Lower => {
                     out.gain_margin_lower = m.lower_gain_margin().map(|g| Attained { margin: g, q })
