@@ -36,7 +36,7 @@ fn compute(c: &mut Criterion) {
     s.horizon = 20.0;
     s.dt = 0.02;
     g.bench_function("robustness_100_draws", |b| {
-        b.iter(|| robustness_about(&p, &PAPER_GAINS, black_box(&q), &s).expect("draws"))
+        b.iter(|| robustness_about(&p, &PAPER_GAINS, black_box(&q), &s, None).expect("draws"))
     });
     g.finish();
 }

@@ -1,5 +1,6 @@
 // Instanced 2-D primitives for hipso's panels: filled rectangles, line segments of a width in
-// pixels, and discs of a radius in pixels, all positioned in data coordinates.
+// pixels, discs and rings of a radius in pixels, and bands (the quadrilateral between two
+// samples of an envelope), all positioned in data coordinates.
 // One instance = 6 vertices (two triangles); the kind selects how the quad is built.
 
 struct View {
@@ -15,7 +16,8 @@ struct Instance {
     @location(0) a: vec2<f32>,
     @location(1) b: vec2<f32>,
     @location(2) color: vec4<f32>,
-    // kind (0 rect, 1 segment, 2 disc, 3 ring), width px, radius px, unused
+    // kind (0 rect, 1 segment, 2 disc, 3 ring, 4 band), then width px, radius px (segment,
+    // disc, ring) or the upper edge's heights at a and b (band)
     @location(3) params: vec4<f32>,
 };
 
@@ -66,6 +68,14 @@ fn vs_main(@builtin(vertex_index) vi: u32, inst: Instance) -> VsOut {
         let normal = vec2<f32>(-dir.y, dir.x) * 0.5 * inst.params.y;
         let along = 0.5 * (c.x + 1.0);
         ndc = mix(pa, pb, along) + px_to_ndc(normal * c.y);
+    } else if (kind > 3.5) {
+        // band: x from a.x to b.x, the lower edge from a.y to b.y, the upper from params.y
+        // to params.z
+        let f = 0.5 * (c.x + 1.0);
+        let x = mix(inst.a.x, inst.b.x, f);
+        let lo = mix(inst.a.y, inst.b.y, f);
+        let hi = mix(inst.params.y, inst.params.z, f);
+        ndc = to_ndc(vec2<f32>(x, mix(lo, hi, 0.5 * (c.y + 1.0))));
     } else {
         // disc or ring centred at a, radius in pixels (one pixel of margin for the edge)
         let r = inst.params.z + 1.0;
@@ -79,7 +89,7 @@ fn vs_main(@builtin(vertex_index) vi: u32, inst: Instance) -> VsOut {
 @fragment
 fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     let kind = in.kind_radius.x;
-    if (kind < 1.5) {
+    if (kind < 1.5 || kind > 3.5) {
         return in.color;
     }
     let r = in.kind_radius.y;

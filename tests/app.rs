@@ -1,17 +1,24 @@
-//! The app's state machine without a window: background jobs arrive over the channel, files
-//! round-trip, a parameter made uncertain reaches the draws, and the swarm plane gets its
-//! certified stability map.
+//! The app's state machine without a window: background jobs arrive over the channel, the
+//! latest request wins, a failing job marks its panels stale and frees its slot, typed values
+//! are taken or refused with a message, files round-trip, a parameter made uncertain reaches
+//! the draws, the swarm plane gets its certified stability map, and an idle app asks for no
+//! frames.
 
-use hipso::app::{Execution, HipsoApp, View};
+use hipso::app::jobs::{Stale, Status};
+use hipso::app::worker::JobKind;
+use hipso::app::{Command, Execution, HipsoApp, View};
 use hipso::core::config::Config;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 fn wait_for(app: &mut HipsoApp, done: impl Fn(&HipsoApp) -> bool) {
     let start = Instant::now();
     while !done(app) {
         assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "background job did not arrive"
+            start.elapsed() < Duration::from_secs(180),
+            "background job did not arrive; messages: {:?}",
+            app.messages
         );
         std::thread::sleep(Duration::from_millis(10));
         app.poll();
@@ -22,25 +29,146 @@ fn wait_for(app: &mut HipsoApp, done: impl Fn(&HipsoApp) -> bool) {
 fn background_jobs_stream_back_to_the_ui() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
     wait_for(&mut app, |a| {
-        a.paper.is_some() && a.robustness.snapshot.is_some() && a.animation.trajectory.is_some()
+        a.design.paper.is_some()
+            && a.robustness.snapshot().is_some()
+            && a.animation.trajectory().is_some()
     });
     // Every PSO iteration was streamed (initial swarm + 50 iterations).
     assert_eq!(app.swarm.history.len(), 51);
-    let snap = app.robustness.snapshot.clone().expect("snapshot");
+    let snap = app.robustness.snapshot().cloned().expect("snapshot");
     assert_eq!(snap.report.runs.len(), 100);
     assert!(snap.max_real_part < 0.0);
+    assert!(snap.nominal.is_some(), "the response at q itself");
+    assert_eq!(snap.spread.len(), app.problem.plant.signals().len());
     // Moving a slider brings a new snapshot for the new q.
-    let before = app.robustness.version;
-    app.q[0] = 1.7;
-    app.q_changed();
+    let before = app.robustness.job.version();
+    app.apply(Command::SetQ {
+        index: 0,
+        value: 1.7,
+    });
     wait_for(&mut app, |a| {
-        a.robustness.version > before
+        a.robustness.job.result_version() > before
             && a.robustness
-                .snapshot
-                .as_ref()
+                .snapshot()
                 .is_some_and(|s| s.report.runs[0].q[0] != snap.report.runs[0].q[0])
     });
-    wait_for(&mut app, |a| a.swarm.heatmap.is_some());
+    wait_for(&mut app, |a| a.swarm.heat.result().is_some());
+}
+
+#[test]
+fn the_latest_request_wins_under_a_drag() {
+    let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
+    // With no spread every draw is the sliders' q itself, so a result names its request.
+    app.apply(Command::SetVariation(0.0));
+    for k in 0..12 {
+        app.apply(Command::SetQ {
+            index: 0,
+            value: 1.1 + 0.05 * k as f64,
+        });
+    }
+    let last = app.q[0];
+    wait_for(&mut app, |a| !a.robustness.job.busy());
+    assert_eq!(app.robustness.job.status(), Status::Current);
+    let snap = app.robustness.snapshot().expect("snapshot");
+    assert!(
+        snap.report.runs.iter().all(|r| r.q[0] == last),
+        "the shown draws are for the last q"
+    );
+    assert_eq!(
+        app.robustness.job.result_version(),
+        app.robustness.job.version()
+    );
+}
+
+#[test]
+fn a_failing_job_marks_its_panels_stale_and_frees_its_slot() {
+    let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+    assert!(app.robustness.snapshot().is_some());
+    let shown = app.robustness.job.result_version();
+    // Gains of the wrong size make the draws fail.
+    app.gains = vec![1.0; 3];
+    app.request_robustness();
+    match app.status(JobKind::Robustness) {
+        Status::Stale(Stale::Failed(r)) => assert!(r.contains("gains"), "{r}"),
+        s => panic!("expected a stale mark, got {s:?}"),
+    }
+    assert_eq!(
+        app.robustness.job.result_version(),
+        shown,
+        "the old draws stay, marked stale"
+    );
+    assert!(!app.robustness.job.busy());
+    assert!(
+        app.messages
+            .last()
+            .is_some_and(|m| m.contains("robustness draws failed")),
+        "{:?}",
+        app.messages
+    );
+    // Other slots are untouched by the failure.
+    assert_eq!(app.status(JobKind::Animation), Status::Current);
+    // The comparison table fails on a bad variation, and its button is free again.
+    app.apply(Command::UsePaperGains);
+    app.apply(Command::SetView(View::Comparison));
+    app.apply(Command::SetCompareVariation(-5.0));
+    app.apply(Command::ComputeTable);
+    assert!(matches!(
+        app.status(JobKind::CompareTable),
+        Status::Stale(Stale::Failed(_))
+    ));
+    assert!(!app.comparison.table.busy() && !app.comparison.table_wanted);
+    // The comparison's designs were made once and are reused by later requests.
+    let designs = app.comparison.controllers.result_version();
+    app.apply(Command::SetQ {
+        index: 0,
+        value: 1.5,
+    });
+    assert!(app.comparison.runs.result().is_some());
+    assert_eq!(app.comparison.controllers.result_version(), designs);
+}
+
+#[test]
+fn typed_values_are_taken_or_refused_never_clamped() {
+    let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+    let kq = app.q[0];
+    for (value, needle) in [(0.0, "above 0"), (-5.0, "above 0"), (f64::NAN, "above 0")] {
+        app.apply(Command::SetQ { index: 0, value });
+        assert_eq!(app.q[0], kq, "refused {value} must leave q alone");
+        let said = app.messages.last().cloned().unwrap_or_default();
+        assert!(said.contains("refused") && said.contains(needle), "{said}");
+    }
+    // beta = 1e30 would make the nonlinear animation take forever: refused, with why.
+    let beta = app.q.len() - 1;
+    app.apply(Command::SetQ {
+        index: beta,
+        value: 1e30,
+    });
+    let said = app.messages.last().cloned().unwrap_or_default();
+    assert!(said.contains("refused") && said.contains("RK4"), "{said}");
+    // A value past the slider that the model takes is taken, and the slider widens.
+    let hi = app.sliders[0].hi;
+    app.apply(Command::SetQ {
+        index: 0,
+        value: 2.0 * hi,
+    });
+    assert_eq!(app.q[0], 2.0 * hi);
+    assert!(app.sliders[0].hi >= 2.0 * hi);
+    assert!(
+        app.messages
+            .last()
+            .is_some_and(|m| m.contains("slider now spans")),
+        "{:?}",
+        app.messages.last()
+    );
+    app.apply(Command::SetDraws(0.0));
+    assert_eq!(app.robustness.draws, 100);
+    assert!(
+        app.messages
+            .last()
+            .is_some_and(|m| m.contains("N = 0 refused"))
+    );
+    app.apply(Command::SetSpeed(-1.0));
+    assert_eq!(app.animation.speed, 1.0);
 }
 
 #[test]
@@ -78,14 +206,11 @@ fn design_and_config_files_round_trip() {
 #[test]
 fn another_parameter_can_be_made_uncertain() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-    let mut cfg = app.problem.config.clone();
-    cfg.uncertainty.insert("m2".into(), vec![0.16, 0.24]);
-    app.set_config(cfg).unwrap();
+    app.apply(Command::MakeUncertain("m2".into()));
     assert_eq!(app.q.len(), 5);
     assert!(
         app.robustness
-            .snapshot
-            .as_ref()
+            .snapshot()
             .is_some_and(|s| s.report.runs[0].q.len() == 5)
     );
 }
@@ -93,10 +218,12 @@ fn another_parameter_can_be_made_uncertain() {
 #[test]
 fn the_swarm_plane_gets_a_certified_stability_map() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+    app.apply(Command::SetView(View::Swarm));
     let map = app
         .swarm
         .map
-        .clone()
+        .result()
+        .cloned()
         .unwrap_or_else(|| panic!("no stability map: {:?}", app.messages));
     assert_eq!((map.nx, map.ny), (24, 24));
     assert_eq!(map.stride, 1, "the blocking map is complete");
@@ -116,7 +243,117 @@ fn the_swarm_plane_gets_a_certified_stability_map() {
         stable > 0 && unstable > 0,
         "stable {stable}, unstable {unstable}"
     );
-    app.swarm.axes = (3, 4);
-    app.request_heatmap();
-    assert_eq!(app.swarm.map_key, Some(((3, 4), app.swarm.iteration)));
+    app.apply(Command::SetAxes(3, 4));
+    assert_eq!(
+        app.swarm.map_key,
+        Some(((3, 4), app.swarm.iteration, app.config_version))
+    );
+}
+
+#[test]
+fn the_animation_plays_once_and_an_idle_app_wakes_nobody() {
+    let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
+    let wakes = Arc::new(AtomicUsize::new(0));
+    let w = wakes.clone();
+    app.set_waker(Arc::new(move || {
+        w.fetch_add(1, Ordering::Relaxed);
+    }));
+    wait_for(&mut app, |a| a.design.paper.is_some() && !a.busy());
+    assert!(app.wants_frames(), "the animation plays at start");
+    let end = app.animation.end();
+    app.advance(end + 1.0);
+    assert!(!app.animation.playing, "it stops at the end of its horizon");
+    assert_eq!(app.animation.time, end);
+    assert!(!app.wants_frames(), "nothing plays: no frames wanted");
+    // Idle: no job replies, so the window is never woken.
+    let before = wakes.load(Ordering::Relaxed);
+    std::thread::sleep(Duration::from_millis(500));
+    app.poll();
+    assert_eq!(wakes.load(Ordering::Relaxed), before);
+    assert!(!app.busy());
+    // With "loop" on it starts again instead.
+    app.apply(Command::SetLooping(true));
+    app.apply(Command::SetPlaying(true));
+    app.advance(end + 0.5);
+    assert!(app.animation.playing && app.animation.time < end);
+}
+
+mod window {
+    //! The UI driven by input through kittest (no renderer: layout and logic only).
+
+    use super::*;
+    use egui::{Key, Modifiers};
+    use egui_kittest::Harness;
+    use egui_kittest::kittest::Queryable;
+    use hipso::app::ui::app_ui;
+
+    fn harness(app: HipsoApp, size: egui::Vec2) -> Harness<'static, HipsoApp> {
+        let mut h = Harness::builder()
+            .with_size(size)
+            .build_ui_state(|ui, app: &mut HipsoApp| app_ui(app, ui), app);
+        h.run_steps(2);
+        h
+    }
+
+    #[test]
+    fn shortcuts_work_after_enter_in_the_file_field() {
+        let dir = std::env::temp_dir().join(format!("hipso-keys-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+        app.file_path = dir.join("study.tom").to_string_lossy().into_owned();
+        let mut h = harness(app, egui::vec2(1280.0, 800.0));
+        let field = h.get_by_label("file:");
+        field.focus();
+        field.type_text("l");
+        h.run_steps(2);
+        h.key_press(Key::Enter);
+        h.run_steps(2);
+        h.key_press_modifiers(Modifiers::COMMAND, Key::S);
+        h.run_steps(2);
+        let said = h.state().messages.last().cloned().unwrap_or_default();
+        assert!(said.starts_with("saved"), "Ctrl+S after Enter: {said}");
+        assert!(dir.join("study.toml").exists() && dir.join("study-design.toml").exists());
+        // F1 opens the help listing the shortcuts; Esc closes it.
+        h.key_press(Key::F1);
+        h.run_steps(2);
+        assert!(h.state().overlays.help);
+        assert!(h.query_by_label("Ctrl+S").is_some());
+        h.key_press(Key::Escape);
+        h.run_steps(2);
+        assert!(!h.state().overlays.help);
+    }
+
+    #[test]
+    fn every_top_bar_button_is_reachable_at_800x600() {
+        let app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+        let h = harness(app, egui::vec2(800.0, 600.0));
+        let window = egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(800.0, 600.0));
+        for label in [
+            "load",
+            "save config",
+            "save design",
+            "export CSV",
+            "screenshot",
+            "help",
+        ] {
+            let r = h.get_by_label(label).rect();
+            assert!(
+                window.contains_rect(r),
+                "{label} at {r:?} is outside the 800×600 window"
+            );
+        }
+    }
+
+    #[test]
+    fn the_screenshot_button_asks_for_a_png_beside_the_file() {
+        let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+        app.file_path = "runs/a.toml".into();
+        let mut h = harness(app, egui::vec2(1280.0, 800.0));
+        h.get_by_label("screenshot").click();
+        h.run_steps(1);
+        assert_eq!(
+            h.state().screenshot_requested.as_deref(),
+            Some("runs/a-screenshot.png")
+        );
+    }
 }

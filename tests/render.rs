@@ -195,3 +195,81 @@ fn the_screenshot_path_follows_the_file_field() {
     assert_eq!(screenshot_path("runs/a.b.toml"), "runs/a.b-screenshot.png");
     assert_eq!(screenshot_path("design"), "design-screenshot.png");
 }
+
+/// A frame with the pointer at `pos`.
+fn hover_frame(
+    r: &mut Renderer,
+    app: &mut hipso::app::HipsoApp,
+    size: [u32; 2],
+    pos: egui::Pos2,
+) -> image::RgbaImage {
+    r.frame_with_events(app, size, 0.0, vec![egui::Event::PointerMoved(pos)])
+        .expect("frame")
+}
+
+#[test]
+fn the_all_view_adapts_from_800x600_to_1920x1080() {
+    let mut r = renderer();
+    for size in [[800, 600], [1920, 1080]] {
+        let mut app = headless_app(Config::paper(), View::All).expect("app");
+        set_frame(&mut app, usize::MAX);
+        app.animation.time = 2.0;
+        let img = r.frame(&mut app, size, 0.0).expect("frame");
+        common::check_snapshot(&format!("size-{}x{}", size[0], size[1]), &img);
+    }
+}
+
+#[test]
+fn a_chart_has_axes_a_legend_and_a_hover_readout() {
+    let mut r = renderer();
+    let mut app = headless_app(Config::paper(), View::Robustness).expect("app");
+    let size = [960, 600];
+    let plain = r.frame(&mut app, size, 0.0).expect("frame");
+    // The pointer over the traces chart: a crosshair and the values under it.
+    let at = egui::pos2(470.0, 330.0);
+    let hover = hover_frame(&mut r, &mut app, size, at);
+    common::check_snapshot("chart-hover-readout", &hover);
+    // Strictly: the crosshair's column changed over most of the plot's height, and a readout
+    // box appeared beside the pointer.
+    let x = at.x as u32;
+    let column = (100..440)
+        .filter(|&y| plain.get_pixel(x, y) != hover.get_pixel(x, y))
+        .count();
+    assert!(column > 200, "crosshair column: {column} pixels changed");
+    let (differing, _) = common::compare(&plain, &hover);
+    assert!(differing > 2000, "readout box: {differing} pixels changed");
+}
+
+#[test]
+fn the_deviation_plot_shows_the_spread_of_the_draws() {
+    let mut r = renderer();
+    let mut app = headless_app(Config::paper(), View::Robustness).expect("app");
+    app.apply(hipso::app::Command::SetTraceDisplay(
+        hipso::app::TraceDisplay::Deviation,
+    ));
+    let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
+    common::check_snapshot("robustness-deviation", &img);
+}
+
+#[test]
+fn a_scenario_that_loses_robustness_shows_red_poles() {
+    let mut r = renderer();
+    let mut app = headless_app(Config::paper(), View::Robustness).expect("app");
+    app.apply(hipso::app::Command::LoadScenario(1));
+    let snap = app.robustness.snapshot().expect("draws");
+    assert!(
+        snap.report.unstable_runs > 0,
+        "the paper's gains lose robustness here"
+    );
+    let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
+    common::check_snapshot("scenario-red-poles", &img);
+    // The unstable draws' poles are drawn in red (BAD): count them strictly.
+    let red = img
+        .pixels()
+        .filter(|p| p.0[0] > 200 && p.0[1] < 90 && p.0[2] < 90)
+        .count();
+    assert!(
+        red > 300,
+        "expected red poles and traces, found {red} red pixels"
+    );
+}

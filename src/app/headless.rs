@@ -59,11 +59,8 @@ pub fn raw_input_with(size: [u32; 2], time: f64, events: Vec<egui::Event>) -> eg
 /// A headless app on the given configuration, with the design and the views computed.
 pub fn headless_app(config: Config, view: View) -> Result<HipsoApp, AppError> {
     let mut app = HipsoApp::new(config, Execution::Blocking)?;
-    app.view = view;
+    app.apply(super::Command::SetView(view));
     app.animation.playing = false;
-    if view == View::Comparison {
-        app.request_comparison();
-    }
     Ok(app)
 }
 
@@ -125,6 +122,9 @@ pub struct Renderer {
     egui: egui_wgpu::Renderer,
     format: wgpu::TextureFormat,
     ctx: egui::Context,
+    /// When egui asked for the next frame after the last one (`Duration::MAX`: never, until
+    /// input arrives); the window schedules its redraws by it.
+    pub repaint_delay: std::time::Duration,
 }
 
 impl Renderer {
@@ -143,6 +143,7 @@ impl Renderer {
             egui,
             format,
             ctx,
+            repaint_delay: std::time::Duration::MAX,
         })
     }
 
@@ -155,6 +156,26 @@ impl Renderer {
         time: f64,
     ) -> Result<image::RgbaImage, AppError> {
         self.frame_with_events(app, size, time, Vec::new())
+    }
+
+    /// One pass of the UI, as the window runs it, rendered and read back (so the frame is
+    /// complete when this returns): the frame a user sees after a change.
+    pub fn frame_once(
+        &mut self,
+        app: &mut HipsoApp,
+        size: [u32; 2],
+        time: f64,
+    ) -> Result<image::RgbaImage, AppError> {
+        app.adapter = self.gpu.describe();
+        let out = self.ctx.run_ui(raw_input(size, time), |ui| app_ui(app, ui));
+        Ok(render_offscreen(
+            &self.gpu,
+            &mut self.egui,
+            self.format,
+            &self.ctx,
+            out,
+            size,
+        )?)
     }
 
     /// As [`Renderer::frame`], with input `events` given to the first pass. A screenshot asked
@@ -171,6 +192,10 @@ impl Renderer {
             .ctx
             .run_ui(raw_input_with(size, time, events), |ui| app_ui(app, ui));
         let mut out = self.ctx.run_ui(raw_input(size, time), |ui| app_ui(app, ui));
+        self.repaint_delay = out
+            .viewport_output
+            .get(&egui::ViewportId::ROOT)
+            .map_or(std::time::Duration::MAX, |v| v.repaint_delay);
         let mut deltas = std::mem::take(&mut first.textures_delta);
         deltas.append(std::mem::take(&mut out.textures_delta));
         out.textures_delta = deltas;

@@ -1,26 +1,32 @@
 //! The interactive application: state, the worker pool, the egui layout and the window.
 //! One app struct holds the state; `ui` draws it (the same code in the window, headless and in
-//! the kittest snapshot); all computation goes to the worker pool.
+//! the kittest snapshot) and returns what the user asked for as [`Command`]s, which
+//! [`HipsoApp::apply`] carries out; all computation goes to the worker.
 
+pub mod chart;
+pub mod format;
 pub mod headless;
+pub mod jobs;
 pub mod panels;
+pub mod scenarios;
 pub mod ui;
 pub mod window;
 pub mod worker;
 
-use crate::core::analysis::explore::{Plane, RobustnessSnapshot};
+use crate::core::analysis::compare::{ControllerKind, ControllerRun, VariationTable};
+use crate::core::analysis::explore::{Plane, RobustnessSnapshot, StandardControllers, check_point};
 use crate::core::analysis::montecarlo::MonteCarloSettings;
 use crate::core::analysis::sim::{SimSettings, Trajectory};
+use crate::core::analysis::stability_map::{MapSpace, MapSpec, StabilityMap};
 use crate::core::config::{Config, Sampling};
 use crate::core::design::modes::{Design, Mode};
 use crate::core::design::pso::IterationRecord;
 use crate::core::design::regions::RegionContext;
 use crate::core::model::problem::Problem;
 use crate::core::model::tracking::{PAPER_GAINS, Realization, convert_gains};
-use crate::render::Heatmap;
+use jobs::{Policy, Progress, Slot, Stale, Status};
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
-use worker::{Job, Reply, Worker};
+use worker::{AnimationRun, Body, Job, JobKind, Reply, Work, Worker};
 
 /// A saved design: the gains and the realization they are in.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -64,192 +70,374 @@ impl View {
     pub fn parse(s: &str) -> Option<View> {
         View::ALL.iter().copied().find(|v| v.name() == s)
     }
+    /// One line for the view's tooltip.
+    pub fn describe(&self) -> &'static str {
+        match self {
+            View::Animation => "the cart, pendulum and cylinder, simulated at the sliders' q",
+            View::Swarm => "the robust-mode PSO over the cost surface, with the certified map",
+            View::Robustness => "Monte Carlo draws about q: responses, poles and metrics",
+            View::Convergence => "cost per iteration and the paper-mode figures 3, 4, 6, 7",
+            View::Comparison => "the proposed controller against PI, MPC, H-infinity and LMI",
+            View::All => "the first four views together",
+        }
+    }
+    /// Whether this view shows the swarm's plane (its heat map and certified map).
+    fn shows_swarm(&self) -> bool {
+        matches!(self, View::Swarm | View::All)
+    }
 }
 
-/// How the app runs its jobs: on the pool (window) or synchronously (headless, tests).
+/// How the app runs its jobs: on the pools (window) or synchronously (headless, tests).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Execution {
     Background,
     Blocking,
 }
 
+/// What the robustness traces show.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TraceDisplay {
+    /// Each draw, the min–max envelope and the nominal response.
+    Responses,
+    /// Each draw's deviation from the nominal response, with its envelope.
+    Deviation,
+}
+
+/// Everything the user can ask for. Views return these; [`HipsoApp::apply`] carries them out,
+/// checks typed values, and says in the status bar what it refused and why.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    SetView(View),
+    /// A value typed or dragged for uncertain parameter `index` (box order).
+    SetQ {
+        index: usize,
+        value: f64,
+    },
+    Nominal,
+    SetVariation(f64),
+    SetDraws(f64),
+    /// Make a certain plant parameter uncertain, ±20 % about its nominal value.
+    MakeUncertain(String),
+    LoadScenario(usize),
+    UsePaperGains,
+    UseDesign(Mode),
+    Redesign,
+    CancelDesign,
+    TogglePlay,
+    SetPlaying(bool),
+    SetLooping(bool),
+    Restart,
+    SetTime(f64),
+    SetSpeed(f64),
+    SetInitialAngle(f64),
+    SetNonlinear(bool),
+    SetGhosts(bool),
+    SwarmPlaying(bool),
+    StepSwarm(i64),
+    SetIteration(usize),
+    SetAxes(usize, usize),
+    ShowMap(bool),
+    SetSignal(usize),
+    SetPoleZoom(f64),
+    SetTraceDisplay(TraceDisplay),
+    SetCompareVariation(f64),
+    ComputeTable,
+    CancelTable,
+    SetFilePath(String),
+    Load,
+    SaveConfig,
+    SaveDesign,
+    /// Ctrl+S: the configuration and the design.
+    SaveBoth,
+    ExportTraces,
+    Screenshot,
+    /// R: the animation and the swarm back to their start.
+    Reset,
+    ToggleHelp,
+    ShowHelp(bool),
+    ShowMessages(bool),
+    ToggleControls,
+}
+
+/// The design job's results, streamed as they come.
+pub struct DesignState {
+    pub job: Slot<()>,
+    pub regions: Option<Arc<RegionContext>>,
+    pub bounds: Vec<[f64; 2]>,
+    pub robust: Option<Arc<Design>>,
+    /// Why the robust-mode design failed (the paper pipeline still runs).
+    pub robust_error: Option<String>,
+    pub paper: Option<Arc<Design>>,
+}
+
 pub struct AnimationState {
-    pub trajectory: Option<Arc<Trajectory>>,
+    pub job: Slot<AnimationRun>,
     pub playing: bool,
+    /// Start again at the end of the horizon instead of stopping there.
+    pub looping: bool,
     pub time: f64,
     pub speed: f64,
     pub initial_angle_deg: f64,
     pub nonlinear: bool,
     pub ghosts: bool,
-    pub version: u64,
 }
+
+impl AnimationState {
+    pub fn trajectory(&self) -> Option<&Trajectory> {
+        self.job.result().map(|r| &r.trajectory)
+    }
+    /// The last sample time (0 with no trajectory).
+    pub fn end(&self) -> f64 {
+        self.trajectory()
+            .and_then(|t| t.t.last().copied())
+            .unwrap_or(0.0)
+    }
+}
+
+/// What a heat map was computed for: (axes, iteration, q version, config version).
+type HeatKey = ((usize, usize), usize, u64, u64);
+/// What a certified map was computed for: (axes, iteration, config version).
+type MapKey = ((usize, usize), usize, u64);
 
 pub struct SwarmState {
     pub history: Vec<IterationRecord>,
     pub iteration: usize,
     pub playing: bool,
     pub axes: (usize, usize),
-    pub heatmap: Option<Arc<Heatmap>>,
-    /// What the current heat map was computed for: (axes, iteration, q version).
-    pub heat_key: Option<((usize, usize), usize, u64)>,
-    pub heat_version: u64,
+    pub heat: Slot<panels::HeatData>,
+    pub heat_key: Option<HeatKey>,
     pub heat_ms: f64,
     pub resolution: usize,
     /// Certified stability map of the same plane, refined while it computes.
-    pub map: Option<Arc<crate::core::analysis::stability_map::StabilityMap>>,
+    pub map: Slot<StabilityMap>,
     pub show_map: bool,
-    pub map_key: Option<((usize, usize), usize)>,
-    pub map_version: u64,
-    pub map_cancel: Arc<AtomicBool>,
+    pub map_key: Option<MapKey>,
 }
 
 pub struct RobustnessState {
-    pub snapshot: Option<Arc<RobustnessSnapshot>>,
+    pub job: Slot<RobustnessSnapshot>,
     pub draws: usize,
     pub variation: f64,
     pub signal: usize,
     pub pole_zoom: f64,
-    pub version: u64,
+    pub display: TraceDisplay,
     pub compute_ms: f64,
 }
 
-pub struct ComparisonState {
-    pub runs: Option<
-        Arc<
-            Vec<(
-                crate::core::analysis::compare::ControllerKind,
-                crate::core::analysis::compare::ControllerRun,
-            )>,
-        >,
-    >,
-    pub table: Option<Arc<crate::core::analysis::compare::VariationTable>>,
-    pub variation: f64,
-    pub version: u64,
-    pub key: Option<(u64, usize)>,
-    pub table_running: bool,
+impl RobustnessState {
+    pub fn snapshot(&self) -> Option<&Arc<RobustnessSnapshot>> {
+        self.job.result()
+    }
 }
+
+pub struct ComparisonState {
+    /// The four standard designs, once per configuration (`controllers_for`).
+    pub controllers: Slot<StandardControllers>,
+    pub controllers_for: Option<u64>,
+    pub runs: Slot<Vec<(ControllerKind, ControllerRun)>>,
+    /// (config, q, gains) versions the responses were asked for.
+    pub runs_key: Option<(u64, u64, u64)>,
+    pub table: Slot<VariationTable>,
+    /// (config, gains) versions and variation of the last table asked for.
+    pub table_key: Option<(u64, u64, u64)>,
+    /// The user asked for a table that waits for the designs.
+    pub table_wanted: bool,
+    pub variation: f64,
+}
+
+/// The range of one uncertain parameter's slider (widened when a typed value lies outside).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SliderRange {
+    pub lo: f64,
+    pub hi: f64,
+    pub log: bool,
+}
+
+impl SliderRange {
+    /// Past Q on both sides, log when Q spans a decade.
+    pub fn around(lo: f64, hi: f64) -> Self {
+        if lo > 0.0 && hi / lo >= 10.0 {
+            SliderRange {
+                lo: lo / 3.0,
+                hi: hi * 3.0,
+                log: true,
+            }
+        } else {
+            let w = if hi > lo {
+                hi - lo
+            } else {
+                lo.abs().max(1e-12)
+            };
+            SliderRange {
+                lo: (lo - 0.5 * w).max(if lo > 0.0 { lo * 0.1 } else { 0.0 }),
+                hi: hi + 0.5 * w,
+                log: false,
+            }
+        }
+    }
+
+    /// Stretch to include `v` (with a little room on its side).
+    pub fn include(&mut self, v: f64) {
+        if v < self.lo {
+            self.lo = if self.log {
+                v / 1.5
+            } else {
+                v - 0.1 * (self.hi - v)
+            };
+        } else if v > self.hi {
+            self.hi = if self.log {
+                v * 1.5
+            } else {
+                v + 0.1 * (v - self.lo)
+            };
+        }
+    }
+}
+
+/// Window state that is not the model's: overlays and the side panel.
+#[derive(Debug, Clone, Default)]
+pub struct Overlays {
+    pub help: bool,
+    pub messages: bool,
+    pub hide_controls: bool,
+}
+
+/// The largest N of the robustness draws (every trajectory is kept for plotting).
+pub const MAX_DRAWS: usize = 2000;
 
 pub struct HipsoApp {
     /// The configuration lives in `problem.config`, its one copy.
     pub problem: Arc<Problem>,
+    /// Bumped by every new configuration.
+    pub config_version: u64,
     pub view: View,
     /// Gains in the configured realization driving the animation and robustness views.
     pub gains: Vec<f64>,
     pub gains_source: String,
+    pub gains_version: u64,
     /// Slider values, box coordinates.
     pub q: Vec<f64>,
     pub q_version: u64,
-    pub regions: Option<Arc<RegionContext>>,
-    pub bounds: Vec<[f64; 2]>,
-    pub robust: Option<Arc<Design>>,
-    pub paper: Option<Arc<Design>>,
+    pub sliders: Vec<SliderRange>,
+    pub design: DesignState,
     pub animation: AnimationState,
     pub swarm: SwarmState,
     pub robustness: RobustnessState,
     pub comparison: ComparisonState,
+    /// What the app said, oldest first (the status bar shows the last).
     pub messages: Vec<String>,
     pub frame_ms: f64,
     pub adapter: String,
     pub file_path: String,
-    pub add_param: usize,
-    pub cancel: Arc<AtomicBool>,
+    /// The scenario last loaded (None: the configuration given at start, or a file).
+    pub scenario: Option<usize>,
+    pub overlays: Overlays,
     pub screenshot_requested: Option<String>,
     /// Show measured timings (off in headless renders, whose pixels must not vary).
     pub show_timings: bool,
     execution: Execution,
     worker: Worker,
-    in_flight: InFlight,
 }
 
-#[derive(Default)]
-struct InFlight {
-    robustness: bool,
-    heatmap: bool,
-    animation: bool,
-    robustness_dirty: bool,
-    heatmap_dirty: bool,
-    animation_dirty: bool,
-}
+/// Messages kept for the message log.
+const MESSAGES_KEPT: usize = 50;
 
 impl HipsoApp {
     pub fn new(config: Config, execution: Execution) -> crate::core::error::Result<Self> {
         let problem = Arc::new(Problem::new(config)?);
         let gains = paper_gains_for(&problem).unwrap_or_default();
         let q = problem.qbox.nominal_q();
+        let sliders = problem
+            .qbox
+            .params
+            .iter()
+            .map(|u| SliderRange::around(u.lo, u.hi))
+            .collect();
         let mc = problem.config.montecarlo.clone();
+        let variation = {
+            // The middle of the configured variations (20 % of the paper's 5, 20, 100).
+            let v = &problem.config.compare.variations;
+            v[v.len() / 2]
+        };
         let mut app = HipsoApp {
             view: View::All,
+            config_version: 0,
+            gains_source: if gains.is_empty() {
+                "none yet: waiting for the design".into()
+            } else {
+                "the paper's printed gains".into()
+            },
             gains,
-            gains_source: "the paper's gains".into(),
+            gains_version: 0,
             q,
             q_version: 0,
-            regions: None,
-            bounds: Vec::new(),
-            robust: None,
-            paper: None,
+            sliders,
+            design: DesignState {
+                job: Slot::new(Policy::Supersede),
+                regions: None,
+                bounds: Vec::new(),
+                robust: None,
+                robust_error: None,
+                paper: None,
+            },
             animation: AnimationState {
-                trajectory: None,
+                job: Slot::new(Policy::Coalesce),
                 playing: true,
+                looping: false,
                 time: 0.0,
                 speed: 1.0,
                 initial_angle_deg: mc.initial_angle_deg,
                 nonlinear: true,
                 ghosts: true,
-                version: 0,
             },
             swarm: SwarmState {
                 history: Vec::new(),
                 iteration: 0,
                 playing: false,
                 axes: (1, 2),
-                heatmap: None,
+                heat: Slot::new(Policy::Coalesce),
                 heat_key: None,
-                heat_version: 0,
                 heat_ms: 0.0,
                 resolution: 128,
-                map: None,
+                map: Slot::new(Policy::Supersede),
                 show_map: true,
                 map_key: None,
-                map_version: 0,
-                map_cancel: Arc::new(AtomicBool::new(false)),
             },
             robustness: RobustnessState {
-                snapshot: None,
+                job: Slot::new(Policy::Supersede),
                 draws: 100,
-                variation: {
-                    // The middle of the configured variations (20 % of the paper's 5, 20, 100).
-                    let v = &problem.config.compare.variations;
-                    v[v.len() / 2]
-                },
+                variation,
                 signal: 0,
                 pole_zoom: 5.0,
-                version: 0,
+                display: TraceDisplay::Responses,
                 compute_ms: 0.0,
             },
             comparison: ComparisonState {
-                runs: None,
-                table: None,
-                variation: 20.0,
-                version: 0,
-                key: None,
-                table_running: false,
+                controllers: Slot::new(Policy::Coalesce),
+                controllers_for: None,
+                runs: Slot::new(Policy::Coalesce),
+                runs_key: None,
+                table: Slot::new(Policy::Supersede),
+                table_key: None,
+                table_wanted: false,
+                variation,
             },
             messages: Vec::new(),
             frame_ms: 0.0,
             adapter: String::new(),
             file_path: "hipso.toml".into(),
-            add_param: 0,
-            cancel: Arc::new(AtomicBool::new(false)),
+            scenario: None,
+            overlays: Overlays::default(),
             screenshot_requested: None,
             show_timings: execution == Execution::Background,
             execution,
             worker: Worker::default(),
-            in_flight: InFlight::default(),
             problem,
         };
         app.start_design();
         app.request_robustness();
         app.request_animation();
+        app.ensure_visible();
         Ok(app)
     }
 
@@ -257,7 +445,20 @@ impl HipsoApp {
         self.worker.set_waker(w);
     }
 
-    fn submit(&mut self, job: Job) {
+    pub fn say(&mut self, message: impl Into<String>) {
+        self.messages.push(message.into());
+        if self.messages.len() > MESSAGES_KEPT {
+            self.messages.remove(0);
+        }
+    }
+
+    fn submit(&mut self, kind: JobKind, ticket: jobs::Ticket, work: Work) {
+        let job = Job {
+            kind,
+            version: ticket.version,
+            cancel: ticket.cancel,
+            work,
+        };
         match self.execution {
             Execution::Background => self.worker.submit(job),
             Execution::Blocking => {
@@ -275,20 +476,42 @@ impl HipsoApp {
         }
     }
 
+    /// Some job runs or waits.
+    pub fn busy(&self) -> bool {
+        self.design.job.busy()
+            || self.animation.job.busy()
+            || self.swarm.heat.busy()
+            || self.swarm.map.busy()
+            || self.robustness.job.busy()
+            || self.comparison.controllers.busy()
+            || self.comparison.runs.busy()
+            || self.comparison.table.busy()
+    }
+
+    /// Whether the next frame must follow at once: only playback needs continuous frames; jobs
+    /// wake the window when they reply.
+    pub fn wants_frames(&self) -> bool {
+        (self.animation.playing && self.animation.trajectory().is_some())
+            || (self.swarm.playing && !self.swarm.history.is_empty())
+    }
+
+    // ----- requests -------------------------------------------------------------------------
+
     pub fn start_design(&mut self) {
-        self.cancel
-            .store(true, std::sync::atomic::Ordering::Relaxed);
-        self.cancel = Arc::new(AtomicBool::new(false));
+        let Some(t) = self.design.job.request() else {
+            return;
+        };
         self.swarm.history.clear();
         self.swarm.iteration = 0;
         self.swarm.heat_key = None;
-        self.robust = None;
-        self.paper = None;
-        let job = Job::Design {
+        self.swarm.map_key = None;
+        self.design.robust = None;
+        self.design.robust_error = None;
+        self.design.paper = None;
+        let work = Work::Design {
             problem: self.problem.clone(),
-            cancel: self.cancel.clone(),
         };
-        self.submit(job);
+        self.submit(JobKind::Design, t, work);
     }
 
     pub fn mc_settings(&self) -> MonteCarloSettings {
@@ -303,90 +526,156 @@ impl HipsoApp {
         s
     }
 
+    /// Why a job that needs gains cannot run.
+    fn no_gains_reason(&self) -> String {
+        match self.design.job.stale() {
+            Some(s) => format!("no gains for this loop: the design {}", s.reason()),
+            None => "no gains for this loop yet: waiting for the design".into(),
+        }
+    }
+
     pub fn request_robustness(&mut self) {
-        if self.in_flight.robustness {
-            self.in_flight.robustness_dirty = true;
+        if self.gains.is_empty() {
+            let why = self.no_gains_reason();
+            self.robustness.job.block(why);
             return;
         }
-        self.in_flight.robustness = self.execution == Execution::Background;
-        self.robustness.version += 1;
-        let job = Job::Robustness {
+        let Some(t) = self.robustness.job.request() else {
+            return;
+        };
+        let work = Work::Robustness {
             problem: self.problem.clone(),
             gains: self.gains.clone(),
             center: self.q.clone(),
             settings: self.mc_settings(),
-            version: self.robustness.version,
         };
-        self.submit(job);
+        self.submit(JobKind::Robustness, t, work);
     }
 
-    pub fn request_animation(&mut self) {
-        if self.in_flight.animation {
-            self.in_flight.animation_dirty = true;
-            return;
-        }
-        self.in_flight.animation = self.execution == Execution::Background;
-        self.animation.version += 1;
-        let settings = SimSettings {
+    fn animation_settings(&self) -> SimSettings {
+        SimSettings {
             horizon: 20.0,
             dt: 1.0 / 60.0,
             initial_angle_rad: self.animation.initial_angle_deg.to_radians(),
             nonlinear: self.animation.nonlinear,
+        }
+    }
+
+    pub fn request_animation(&mut self) {
+        if self.gains.is_empty() {
+            let why = self.no_gains_reason();
+            self.animation.job.block(why);
+            return;
+        }
+        let Some(t) = self.animation.job.request() else {
+            return;
         };
-        let job = Job::Animation {
+        let mut settings = self.animation_settings();
+        let ghosts = self.animation.ghosts.then(|| self.mc_settings());
+        if ghosts.is_some() {
+            // The ghosts share the animation's sample times (every 1/30 s is plenty for them).
+            settings.dt = 1.0 / 60.0;
+        }
+        let work = Work::Animation {
             problem: self.problem.clone(),
             gains: self.gains.clone(),
             q: self.q.clone(),
             settings,
-            version: self.animation.version,
+            ghosts,
         };
-        self.submit(job);
+        self.submit(JobKind::Animation, t, work);
     }
 
-    /// The five controllers' responses at the sliders' q, if not already computed for it.
+    /// The four standard designs of the comparison, once per configuration. Returns them when
+    /// ready; otherwise asks for them (once) and returns None.
+    fn standard_controllers(&mut self) -> Option<Arc<StandardControllers>> {
+        let c = &mut self.comparison;
+        if c.controllers_for == Some(self.config_version) {
+            return c.controllers.result().cloned();
+        }
+        if self.gains.is_empty() {
+            let why = self.no_gains_reason();
+            self.comparison.controllers.block(why);
+            return None;
+        }
+        c.controllers_for = Some(self.config_version);
+        c.controllers.clear();
+        if let Some(t) = c.controllers.request() {
+            let work = Work::Controllers {
+                problem: self.problem.clone(),
+                gains: self.gains.clone(),
+            };
+            self.submit(JobKind::Controllers, t, work);
+        }
+        self.comparison.controllers.result().cloned()
+    }
+
+    /// The five controllers' responses at the sliders' q, if not already asked for.
     pub fn request_comparison(&mut self) {
-        let key = (
-            self.q_version,
-            self.gains.len() + self.animation.version as usize,
-        );
-        if self.comparison.key == Some(key) {
+        let key = (self.config_version, self.q_version, self.gains_version);
+        if self.comparison.runs_key == Some(key) {
             return;
         }
-        self.comparison.key = Some(key);
-        self.comparison.version += 1;
+        let Some(set) = self.standard_controllers() else {
+            return;
+        };
+        let Some(t) = self.comparison.runs.request() else {
+            return;
+        };
+        self.comparison.runs_key = Some(key);
         let settings = SimSettings {
             horizon: 20.0,
             dt: 0.01,
             initial_angle_rad: 0.0,
             nonlinear: false,
         };
-        let job = Job::Compare {
+        let work = Work::Compare {
             problem: self.problem.clone(),
+            set,
             gains: self.gains.clone(),
             q: self.q.clone(),
             settings,
-            version: self.comparison.version,
         };
-        self.submit(job);
+        self.submit(JobKind::Compare, t, work);
     }
 
     /// The comparison table for the chosen variation (`[montecarlo]`'s draws and sampling).
     pub fn request_comparison_table(&mut self) {
-        if self.comparison.table_running {
+        self.comparison.table_wanted = true;
+        let Some(set) = self.standard_controllers() else {
             return;
-        }
-        self.comparison.table_running = self.execution == Execution::Background;
+        };
+        self.comparison.table_wanted = false;
+        let Some(t) = self.comparison.table.request() else {
+            return;
+        };
+        self.comparison.table_key = Some((
+            self.config_version,
+            self.gains_version,
+            self.comparison.variation.to_bits(),
+        ));
         let mut settings = MonteCarloSettings::from_config(&self.problem.config);
         settings.variation = self.comparison.variation;
-        let job = Job::CompareTable {
+        let work = Work::CompareTable {
             problem: self.problem.clone(),
+            set,
             gains: self.gains.clone(),
             settings,
         };
-        self.submit(job);
+        self.submit(JobKind::CompareTable, t, work);
     }
 
-    /// Certify the cells of the swarm's plane over Q (coarse to fine, on the pool).
+    /// Whether the table shown was computed for the gains, configuration and variation of now.
+    pub fn table_is_for_now(&self) -> bool {
+        self.comparison.table_key
+            == Some((
+                self.config_version,
+                self.gains_version,
+                self.comparison.variation.to_bits(),
+            ))
+    }
+
+    /// Certify the cells of the swarm's plane over Q (coarse to fine, on the heavy pool).
     pub fn request_stability_map(&mut self) {
         if !self.swarm.show_map {
             return;
@@ -394,153 +683,520 @@ impl HipsoApp {
         let Some(rec) = self.swarm.history.get(self.swarm.iteration) else {
             return;
         };
-        let key = (self.swarm.axes, self.swarm.iteration);
+        let key = (self.swarm.axes, self.swarm.iteration, self.config_version);
         if self.swarm.map_key == Some(key) {
             return;
         }
         let (ax, ay) = self.swarm.axes;
-        if ax >= self.bounds.len() || ay >= self.bounds.len() {
+        let b = &self.design.bounds;
+        if ax >= b.len() || ay >= b.len() {
             return;
         }
-        self.swarm.map_key = Some(key);
-        self.swarm
-            .map_cancel
-            .store(true, std::sync::atomic::Ordering::Relaxed);
-        self.swarm.map_cancel = Arc::new(AtomicBool::new(false));
-        self.swarm.map_version += 1;
-        let spec = crate::core::analysis::stability_map::MapSpec {
-            space: crate::core::analysis::stability_map::MapSpace::Eps,
+        let spec = MapSpec {
+            space: MapSpace::Eps,
             axes: [ax, ay],
-            ranges: [self.bounds[ax], self.bounds[ay]],
+            ranges: [b[ax], b[ay]],
             base: rec.global_best.clone(),
             resolution: [24, 24],
             max_boxes: 300,
         };
-        let job = Job::StabilityMap {
+        let Some(t) = self.swarm.map.request() else {
+            return;
+        };
+        self.swarm.map_key = Some(key);
+        let work = Work::StabilityMap {
             problem: self.problem.clone(),
             spec,
-            version: self.swarm.map_version,
-            cancel: self.swarm.map_cancel.clone(),
         };
-        self.submit(job);
+        self.submit(JobKind::StabilityMap, t, work);
     }
 
     /// Recompute the cost surface if the plane, the iteration or q changed.
     pub fn request_heatmap(&mut self) {
         self.request_stability_map();
-        let Some(ctx) = self.regions.clone() else {
+        let Some(ctx) = self.design.regions.clone() else {
             return;
         };
         let Some(rec) = self.swarm.history.get(self.swarm.iteration) else {
             return;
         };
-        let key = (self.swarm.axes, self.swarm.iteration, self.q_version);
+        let key = (
+            self.swarm.axes,
+            self.swarm.iteration,
+            self.q_version,
+            self.config_version,
+        );
         if self.swarm.heat_key == Some(key) {
             return;
         }
-        if self.in_flight.heatmap {
-            self.in_flight.heatmap_dirty = true;
-            return;
-        }
         let (ax, ay) = self.swarm.axes;
-        if ax >= self.bounds.len() || ay >= self.bounds.len() {
+        let b = &self.design.bounds;
+        if ax >= b.len() || ay >= b.len() {
             return;
         }
-        self.in_flight.heatmap = self.execution == Execution::Background;
-        self.swarm.heat_key = Some(key);
-        self.swarm.heat_version += 1;
         let n = self.swarm.resolution;
         let plane = Plane {
             axes: (ax, ay),
-            ranges: [self.bounds[ax], self.bounds[ay]],
+            ranges: [b[ax], b[ay]],
             base: rec.global_best.clone(),
             resolution: (n, n),
         };
-        let job = Job::Heatmap {
+        let Some(t) = self.swarm.heat.request() else {
+            return;
+        };
+        self.swarm.heat_key = Some(key);
+        let work = Work::Heatmap {
             problem: self.problem.clone(),
             ctx,
             q: self.q.clone(),
             plane,
-            version: self.swarm.heat_version,
         };
-        self.submit(job);
+        self.submit(JobKind::Heatmap, t, work);
+    }
+
+    /// Ask for what the visible views show and do not have yet.
+    fn ensure_visible(&mut self) {
+        if self.view.shows_swarm() {
+            self.request_heatmap();
+        }
+        if self.view == View::Comparison {
+            self.request_comparison();
+        }
+        if self.comparison.table_wanted {
+            self.request_comparison_table();
+        }
+    }
+
+    /// Send the request a slot kept waiting.
+    fn resend(&mut self, kind: JobKind) {
+        match kind {
+            JobKind::Design => self.start_design(),
+            JobKind::Heatmap => {
+                self.swarm.heat_key = None;
+                self.request_heatmap();
+            }
+            JobKind::StabilityMap => {
+                self.swarm.map_key = None;
+                self.request_stability_map();
+            }
+            JobKind::Robustness => self.request_robustness(),
+            JobKind::Animation => self.request_animation(),
+            JobKind::Controllers => {
+                self.comparison.controllers_for = None;
+                self.standard_controllers();
+            }
+            JobKind::Compare => {
+                self.comparison.runs_key = None;
+                self.request_comparison();
+            }
+            JobKind::CompareTable => self.request_comparison_table(),
+        }
+    }
+
+    fn slot(&mut self, kind: JobKind) -> &mut dyn jobs::SlotControl {
+        match kind {
+            JobKind::Design => &mut self.design.job,
+            JobKind::Heatmap => &mut self.swarm.heat,
+            JobKind::StabilityMap => &mut self.swarm.map,
+            JobKind::Robustness => &mut self.robustness.job,
+            JobKind::Animation => &mut self.animation.job,
+            JobKind::Controllers => &mut self.comparison.controllers,
+            JobKind::Compare => &mut self.comparison.runs,
+            JobKind::CompareTable => &mut self.comparison.table,
+        }
+    }
+
+    /// The status of the job feeding a panel, for its stale mark.
+    pub fn status(&self, kind: JobKind) -> Status {
+        match kind {
+            JobKind::Design => self.design.job.status(),
+            JobKind::Heatmap => self.swarm.heat.status(),
+            JobKind::StabilityMap => self.swarm.map.status(),
+            JobKind::Robustness => self.robustness.job.status(),
+            JobKind::Animation => self.animation.job.status(),
+            JobKind::Controllers => self.comparison.controllers.status(),
+            JobKind::Compare => self.comparison.runs.status(),
+            JobKind::CompareTable => self.comparison.table.status(),
+        }
     }
 
     fn handle(&mut self, r: Reply) {
-        match r {
-            Reply::Regions { ctx, bounds } => {
-                self.regions = Some(ctx);
-                self.bounds = bounds;
+        let Reply {
+            kind,
+            version,
+            body,
+        } = r;
+        let last = body.is_final();
+        let latest = version == self.slot(kind).version();
+        match body {
+            Body::Failed(reason) => {
+                if latest {
+                    self.say(format!("{} failed: {reason}", kind.name()));
+                }
+                self.slot(kind).fail(version, reason);
             }
-            Reply::Iteration(rec) => self.swarm.history.push(*rec),
-            Reply::RobustDesign(d) => {
-                self.robust = Some(Arc::from(d));
-                self.swarm.iteration = self.swarm.history.len().saturating_sub(1);
-                self.request_heatmap();
-            }
-            Reply::PaperDesign(d) => {
-                self.paper = Some(Arc::from(d));
-            }
-            Reply::Heatmap {
+            Body::Cancelled => self.slot(kind).cancelled(version, "by the user".into()),
+            Body::Progress { done, total, what } => self.slot(kind).progress(
                 version,
+                Progress {
+                    done,
+                    total,
+                    what: what.into(),
+                },
+            ),
+            Body::Regions { ctx, bounds } if latest => {
+                self.design.regions = Some(ctx);
+                self.design.bounds = bounds;
+            }
+            Body::Iteration(rec) if latest => self.swarm.history.push(*rec),
+            Body::RobustDesign(d) if latest => match d {
+                Ok(d) => {
+                    self.design.robust = Some(Arc::from(d));
+                    self.swarm.iteration = self.swarm.history.len().saturating_sub(1);
+                    if self.gains.is_empty() {
+                        self.use_design(Mode::Robust);
+                    }
+                }
+                Err(e) => {
+                    self.say(format!("robust-mode design failed: {e}"));
+                    self.design.robust_error = Some(e);
+                }
+            },
+            Body::PaperDesign(d) => {
+                if latest {
+                    self.design.paper = Some(Arc::from(d));
+                }
+                self.design.job.offer(version, ());
+            }
+            Body::Heatmap {
                 plane,
                 values,
                 elapsed_s,
             } => {
-                self.in_flight.heatmap = false;
-                if version == self.swarm.heat_version {
+                let h = panels::HeatData {
+                    heatmap: Arc::new(panels::heatmap_from_costs(&plane, &values, version)),
+                    plane,
+                    costs: values,
+                };
+                if self.swarm.heat.offer(version, h) {
                     self.swarm.heat_ms = elapsed_s * 1e3;
-                    self.swarm.heatmap = Some(Arc::new(panels::heatmap_from_costs(
-                        &plane, &values, version,
-                    )));
                 }
-                if std::mem::take(&mut self.in_flight.heatmap_dirty) {
+            }
+            Body::StabilityMap { map, .. } => {
+                self.swarm.map.offer(version, *map);
+            }
+            Body::Robustness(s) => {
+                let ms = s.elapsed_s * 1e3;
+                if self.robustness.job.offer(version, *s) {
+                    self.robustness.compute_ms = ms;
+                }
+            }
+            Body::Animation(a) => {
+                self.animation.job.offer(version, *a);
+                let end = self.animation.end();
+                self.animation.time = self.animation.time.min(end);
+            }
+            Body::Controllers(c) => {
+                self.comparison.controllers.offer(version, *c);
+            }
+            Body::Compare(runs) => {
+                self.comparison.runs.offer(version, runs);
+            }
+            Body::CompareTable(t) => {
+                self.comparison.table.offer(version, *t);
+            }
+            // Parts of a superseded design.
+            Body::Regions { .. } | Body::Iteration(_) | Body::RobustDesign(_) => {}
+        }
+        if last && self.slot(kind).finish(version) {
+            self.resend(kind);
+        }
+        if last && kind == JobKind::Design && self.gains.is_empty() {
+            // Nothing to run the loop with: say so in the panels that need gains.
+            self.request_robustness();
+            self.request_animation();
+        }
+        self.ensure_visible();
+    }
+
+    // ----- commands -------------------------------------------------------------------------
+
+    /// Carry out what the views asked for.
+    pub fn apply_all(&mut self, commands: Vec<Command>) {
+        for c in commands {
+            self.apply(c);
+        }
+    }
+
+    pub fn apply(&mut self, c: Command) {
+        match c {
+            Command::SetView(v) => self.view = v,
+            Command::SetQ { index, value } => self.set_q(index, value),
+            Command::Nominal => {
+                self.q = self.problem.qbox.nominal_q();
+                self.q_changed();
+            }
+            Command::SetVariation(v) => {
+                if v.is_finite() && v >= 0.0 {
+                    self.robustness.variation = v;
+                    self.request_robustness();
+                    self.request_animation();
+                } else {
+                    self.refuse("± %", v, "must be a finite percentage of at least 0");
+                }
+            }
+            Command::SetDraws(n) => {
+                if n.is_finite() && n >= 1.0 && n <= MAX_DRAWS as f64 {
+                    self.robustness.draws = n.round() as usize;
+                    self.request_robustness();
+                    self.request_animation();
+                } else {
+                    self.refuse(
+                        "N",
+                        n,
+                        &format!("must be a whole number from 1 to {MAX_DRAWS}"),
+                    );
+                }
+            }
+            Command::MakeUncertain(name) => self.make_uncertain(&name),
+            Command::LoadScenario(i) => self.load_scenario(i),
+            Command::UsePaperGains => self.use_paper_gains(),
+            Command::UseDesign(m) => self.use_design(m),
+            Command::Redesign => self.start_design(),
+            Command::CancelDesign => {
+                if self.design.job.busy() {
+                    self.design.job.cancel();
+                    self.say("design cancelled");
+                }
+            }
+            Command::TogglePlay => self.set_playing(!self.animation.playing),
+            Command::SetPlaying(p) => self.set_playing(p),
+            Command::SetLooping(l) => self.animation.looping = l,
+            Command::Restart => {
+                self.animation.time = 0.0;
+                self.animation.playing = true;
+            }
+            Command::SetTime(t) => {
+                let end = self.animation.end();
+                if t.is_finite() && (0.0..=end).contains(&t) {
+                    self.animation.time = t;
+                } else {
+                    self.refuse("t", t, &format!("must lie in the horizon, 0 to {end} s"));
+                }
+            }
+            Command::SetSpeed(v) => {
+                if v.is_finite() && v > 0.0 && v <= 100.0 {
+                    self.animation.speed = v;
+                } else {
+                    self.refuse("speed", v, "must lie in (0, 100]");
+                }
+            }
+            Command::SetInitialAngle(deg) => {
+                if deg.is_finite() && deg.abs() < 90.0 {
+                    self.animation.initial_angle_deg = deg;
+                    self.animation.time = 0.0;
+                    self.request_animation();
+                } else {
+                    self.refuse("φ0", deg, "must lie strictly between −90° and 90°");
+                }
+            }
+            Command::SetNonlinear(n) => {
+                self.animation.nonlinear = n;
+                self.request_animation();
+            }
+            Command::SetGhosts(g) => {
+                self.animation.ghosts = g;
+                self.request_animation();
+            }
+            Command::SwarmPlaying(p) => {
+                if p && self.swarm.iteration + 1 >= self.swarm.history.len() {
+                    self.swarm.iteration = 0;
+                }
+                self.swarm.playing = p;
+            }
+            Command::StepSwarm(d) => self.step_swarm(d),
+            Command::SetIteration(i) => {
+                if i < self.swarm.history.len() {
+                    self.swarm.iteration = i;
                     self.request_heatmap();
                 }
             }
-            Reply::Robustness { version, snapshot } => {
-                self.in_flight.robustness = false;
-                if version == self.robustness.version {
-                    self.robustness.compute_ms = snapshot.elapsed_s * 1e3;
-                    self.robustness.snapshot = Some(Arc::from(snapshot));
-                }
-                if std::mem::take(&mut self.in_flight.robustness_dirty) {
-                    self.request_robustness();
+            Command::SetAxes(x, y) => {
+                if x != y && x < self.design.bounds.len() && y < self.design.bounds.len() {
+                    self.swarm.axes = (x, y);
+                    self.request_heatmap();
+                } else {
+                    self.say("the two axes of the swarm's plane must differ");
                 }
             }
-            Reply::Animation {
-                version,
-                trajectory,
-            } => {
-                self.in_flight.animation = false;
-                if version == self.animation.version {
-                    self.animation.trajectory = Some(Arc::from(trajectory));
+            Command::ShowMap(s) => {
+                self.swarm.show_map = s;
+                if !s {
+                    self.swarm.map.cancel();
                 }
-                if std::mem::take(&mut self.in_flight.animation_dirty) {
-                    self.request_animation();
-                }
+                self.swarm.map_key = None;
+                self.request_stability_map();
             }
-            Reply::Compare { version, runs } => {
-                if version == self.comparison.version {
-                    self.comparison.runs = Some(Arc::new(runs));
+            Command::SetSignal(s) => {
+                if s < self.problem.plant.signals().len() {
+                    self.robustness.signal = s;
                 }
             }
-            Reply::StabilityMap { version, map } => {
-                if version == self.swarm.map_version {
-                    self.swarm.map = Some(Arc::from(map));
+            Command::SetPoleZoom(z) => {
+                if z.is_finite() && z > 0.0 {
+                    self.robustness.pole_zoom = z;
+                } else {
+                    self.refuse("pole zoom", z, "must be a positive number");
                 }
             }
-            Reply::CompareTable(t) => {
-                self.comparison.table_running = false;
-                self.comparison.table = Some(Arc::from(t));
+            Command::SetTraceDisplay(d) => self.robustness.display = d,
+            Command::SetCompareVariation(v) => self.comparison.variation = v,
+            Command::ComputeTable => self.request_comparison_table(),
+            Command::CancelTable => {
+                self.comparison.table_wanted = false;
+                self.comparison.table.cancel();
             }
-            Reply::Failed { what, message } => {
-                self.in_flight = InFlight::default();
-                self.messages.push(format!("{what}: {message}"));
-                if self.messages.len() > 5 {
-                    self.messages.remove(0);
+            Command::SetFilePath(p) => self.file_path = p,
+            Command::Load => {
+                let path = self.file_path.clone();
+                let msg = self.load_file(&path).unwrap_or_else(|e| e);
+                self.say(msg);
+            }
+            Command::SaveConfig => {
+                let path = self.file_path.clone();
+                let msg = self
+                    .save_config(&path)
+                    .map(|()| format!("configuration saved to {path}"))
+                    .unwrap_or_else(|e| e);
+                self.say(msg);
+            }
+            Command::SaveDesign => {
+                let path = design_path(&self.file_path);
+                let msg = self
+                    .save_design(&path)
+                    .map(|()| format!("design saved to {path}"))
+                    .unwrap_or_else(|e| e);
+                self.say(msg);
+            }
+            Command::SaveBoth => {
+                let path = self.file_path.clone();
+                let design = design_path(&path);
+                let msg = self
+                    .save_config(&path)
+                    .and_then(|()| self.save_design(&design))
+                    .map(|()| format!("saved {path} and {design}"))
+                    .unwrap_or_else(|e| e);
+                self.say(msg);
+            }
+            Command::ExportTraces => {
+                let path = csv_path(&self.file_path);
+                let msg = match self.export_traces(&path) {
+                    Ok(()) => format!("traces written to {path}"),
+                    Err(e) => e,
+                };
+                self.say(msg);
+            }
+            Command::Screenshot => self.request_screenshot(),
+            Command::Reset => {
+                self.animation.time = 0.0;
+                self.swarm.iteration = 0;
+                self.request_heatmap();
+            }
+            Command::ToggleHelp => self.overlays.help = !self.overlays.help,
+            Command::ShowHelp(s) => self.overlays.help = s,
+            Command::ShowMessages(s) => self.overlays.messages = s,
+            Command::ToggleControls => self.overlays.hide_controls = !self.overlays.hide_controls,
+        }
+        self.ensure_visible();
+    }
+
+    fn refuse(&mut self, what: &str, value: f64, why: &str) {
+        self.say(format!("{what} = {} refused: {why}", format::number(value)));
+    }
+
+    fn set_playing(&mut self, p: bool) {
+        if p && self.animation.time >= self.animation.end() {
+            self.animation.time = 0.0;
+        }
+        self.animation.playing = p;
+    }
+
+    /// A value for slider `index`: taken when the model accepts it (the slider widens to
+    /// show it), refused with the reason otherwise; never clamped.
+    fn set_q(&mut self, index: usize, value: f64) {
+        let Some(u) = self.problem.qbox.params.get(index) else {
+            return;
+        };
+        let name = u.name;
+        let mut q = self.q.clone();
+        q[index] = value;
+        match check_point(&self.problem, &q, &self.gains, &self.animation_settings()) {
+            Ok(()) => {
+                let widened = self.sliders.get_mut(index).and_then(|s| {
+                    (value < s.lo || value > s.hi).then(|| {
+                        s.include(value);
+                        (s.lo, s.hi)
+                    })
+                });
+                if let Some((lo, hi)) = widened {
+                    self.say(format!(
+                        "{name} = {} is outside the slider; the slider now spans {} to {}",
+                        format::number(value),
+                        format::number(lo),
+                        format::number(hi)
+                    ));
                 }
+                self.q = q;
+                self.q_changed();
             }
+            Err(e) => {
+                let kept = format::number(self.q[index]);
+                self.say(format!(
+                    "{name} = {} refused ({e}); kept {kept}",
+                    format::number(value)
+                ));
+            }
+        }
+    }
+
+    /// Lay scenario `i` over the paper's configuration and show the paper's printed gains on
+    /// it (where they fit): how the paper's design fares there.
+    fn load_scenario(&mut self, i: usize) {
+        let Some(sc) = scenarios::SCENARIOS.get(i) else {
+            return;
+        };
+        let loaded = sc
+            .config()
+            .and_then(|c| self.set_config(c))
+            .map_err(|e| e.to_string());
+        match loaded {
+            Ok(()) => {
+                self.scenario = Some(i);
+                if let Some(f) = paper_gains_for(&self.problem) {
+                    self.gains = f;
+                    self.gains_source = "the paper's printed gains".into();
+                    self.gains_changed();
+                }
+                self.say(format!("scenario: {} ({})", sc.title, sc.summary));
+            }
+            Err(e) => self.say(format!("scenario {} not loaded: {e}", sc.id)),
+        }
+    }
+
+    fn make_uncertain(&mut self, name: &str) {
+        let Some(i) = self.problem.plant.parameter_index(name) else {
+            return;
+        };
+        let nom = self.problem.qbox.nominal[i];
+        let mut cfg = self.problem.config.clone();
+        cfg.uncertainty
+            .insert(name.to_string(), vec![0.8 * nom, 1.2 * nom]);
+        match self.set_config(cfg) {
+            Ok(()) => self.say(format!(
+                "{name} is now uncertain, ±20 % about {}",
+                format::number(nom)
+            )),
+            Err(e) => self.say(e.to_string()),
         }
     }
 
@@ -549,13 +1205,26 @@ impl HipsoApp {
         self.q_version += 1;
         self.request_robustness();
         self.request_animation();
-        self.request_heatmap();
+        self.ensure_visible();
+    }
+
+    fn gains_changed(&mut self) {
+        self.gains_version += 1;
+        self.request_robustness();
+        self.request_animation();
+        self.ensure_visible();
     }
 
     /// Swap in another configuration (loaded, or with one more uncertain parameter).
     pub fn set_config(&mut self, config: Config) -> crate::core::error::Result<()> {
         let problem = Arc::new(Problem::new(config)?);
         self.q = problem.qbox.nominal_q();
+        self.sliders = problem
+            .qbox
+            .params
+            .iter()
+            .map(|u| SliderRange::around(u.lo, u.hi))
+            .collect();
         if self.gains.len() != problem.gains_dim() {
             // The gains in use do not fit the new loop: fall back to the paper's where they
             // fit, and otherwise wait for the design rather than run an arbitrary loop.
@@ -571,7 +1240,18 @@ impl HipsoApp {
             }
         }
         self.problem = problem;
-        self.regions = None;
+        self.config_version += 1;
+        self.gains_version += 1;
+        self.design.regions = None;
+        self.design.bounds.clear();
+        // What was computed for the old configuration no longer applies.
+        self.swarm.heat.clear();
+        self.swarm.map.clear();
+        self.robustness.job.clear();
+        self.animation.job.clear();
+        self.comparison.runs.clear();
+        self.comparison.table.clear();
+        self.swarm.playing = false;
         self.start_design();
         self.q_changed();
         Ok(())
@@ -580,14 +1260,19 @@ impl HipsoApp {
     /// Use the designed gains of one mode in the views.
     pub fn use_design(&mut self, mode: Mode) {
         let d = match mode {
-            Mode::Robust => self.robust.clone(),
-            Mode::Paper => self.paper.clone(),
+            Mode::Robust => self.design.robust.clone(),
+            Mode::Paper => self.design.paper.clone(),
         };
-        if let Some(d) = d {
-            self.gains = d.gains.clone();
-            self.gains_source = format!("the {}-mode design", mode.as_str());
-            self.request_robustness();
-            self.request_animation();
+        match d {
+            Some(d) => {
+                self.gains = d.gains.clone();
+                self.gains_source = format!("the {}-mode PSO design", mode.as_str());
+                self.gains_changed();
+            }
+            None => self.say(format!(
+                "no {}-mode design yet (it is computing, or it failed)",
+                mode.as_str()
+            )),
         }
     }
 
@@ -596,10 +1281,9 @@ impl HipsoApp {
         if let Some(f) = paper_gains_for(&self.problem) {
             self.gains = f;
             self.gains_source = "the paper's printed gains".into();
-            self.request_robustness();
-            self.request_animation();
+            self.gains_changed();
         } else {
-            self.messages.push(format!(
+            self.say(format!(
                 "the paper's gains have {} entries; this loop needs {}",
                 PAPER_GAINS.len(),
                 self.problem.gains_dim()
@@ -607,18 +1291,26 @@ impl HipsoApp {
         }
     }
 
-    /// Advance the animation and the swarm playback by `dt` seconds of wall time.
+    /// Advance the animation and the swarm playback by `dt` seconds of wall time. The
+    /// animation stops at the end of its horizon unless it loops.
     pub fn advance(&mut self, dt: f64) {
-        if self.animation.playing {
-            let end = self
-                .animation
-                .trajectory
-                .as_ref()
-                .and_then(|t| t.t.last().copied())
-                .unwrap_or(0.0);
+        if self.animation.playing && self.animation.trajectory().is_some() {
+            let end = self.animation.end();
             self.animation.time += dt * self.animation.speed;
-            if self.animation.time > end {
-                self.animation.time = 0.0;
+            if self.animation.time >= end {
+                if self.animation.looping && end > 0.0 {
+                    self.animation.time %= end;
+                } else {
+                    self.animation.time = end;
+                    self.animation.playing = false;
+                }
+            }
+        }
+        if self.swarm.playing {
+            if self.swarm.iteration + 1 >= self.swarm.history.len() {
+                self.swarm.playing = false;
+            } else {
+                self.step_swarm(1);
             }
         }
     }
@@ -667,12 +1359,12 @@ impl HipsoApp {
                 .map_err(|e| format!("{path}: {e}"))?;
             self.gains = f;
             self.gains_source = format!("{path} ({})", d.source);
-            self.request_robustness();
-            self.request_animation();
+            self.gains_changed();
             return Ok(format!("loaded the design in {path}"));
         }
         let cfg = Config::from_toml_str(&text, path).map_err(|e| e.to_string())?;
         self.set_config(cfg).map_err(|e| e.to_string())?;
+        self.scenario = None;
         Ok(format!("loaded the configuration in {path}"))
     }
 
@@ -689,7 +1381,7 @@ impl HipsoApp {
     }
 
     pub fn export_traces(&self, path: &str) -> Result<(), String> {
-        let Some(s) = &self.robustness.snapshot else {
+        let Some(s) = self.robustness.snapshot() else {
             return Err("no traces yet".into());
         };
         let mut out = String::from("run,t");
@@ -714,6 +1406,22 @@ impl HipsoApp {
             }
         }
         std::fs::write(path, out).map_err(|e| format!("cannot write {path}: {e}"))
+    }
+}
+
+/// `<stem>-design.toml` beside the file field's path.
+pub fn design_path(p: &str) -> String {
+    match p.rsplit_once('.') {
+        Some((stem, _)) => format!("{stem}-design.toml"),
+        None => format!("{p}-design.toml"),
+    }
+}
+
+/// `<stem>-traces.csv` beside the file field's path.
+pub fn csv_path(p: &str) -> String {
+    match p.rsplit_once('.') {
+        Some((stem, _)) => format!("{stem}-traces.csv"),
+        None => format!("{p}-traces.csv"),
     }
 }
 
@@ -742,4 +1450,11 @@ fn paper_gains_for(problem: &Problem) -> Option<Vec<f64>> {
         &problem.reference,
     )
     .ok()
+}
+
+impl Stale {
+    /// One line for a panel's stale mark.
+    pub fn mark(&self) -> String {
+        format!("stale: {}", self.reason())
+    }
 }

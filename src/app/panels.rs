@@ -1,18 +1,53 @@
 //! Scenes for the wgpu panels, built from the app's state: mapping data to drawing coordinates
-//! and colours, nothing more. (The numbers themselves come from the core, on the worker.)
+//! and colours, choosing what a chart's legend says, nothing more. (The numbers themselves
+//! come from the core, on the worker.)
 
-use super::HipsoApp;
-use crate::core::analysis::explore::Plane;
+use super::chart::{ChartData, LegendEntry, Mark};
+use super::{HipsoApp, TraceDisplay, format};
+use crate::core::analysis::compare::ControllerKind;
+use crate::core::analysis::explore::{Plane, RobustnessSnapshot};
+use crate::core::analysis::stability_map::CellClass;
 use crate::render::scene::Rgba;
 use crate::render::{Heatmap, Prim, Scene};
 use glam::Vec2;
+use std::sync::Arc;
 
-pub const BG: Rgba = [0.10, 0.10, 0.12, 1.0];
+pub const BG: Rgba = super::chart::BG;
 pub const GRID: Rgba = [0.25, 0.25, 0.28, 1.0];
 pub const FG: Rgba = [0.85, 0.85, 0.88, 1.0];
 pub const ACCENT: Rgba = [1.0, 0.55, 0.1, 1.0];
 pub const TRACE: Rgba = [0.35, 0.65, 1.0, 0.25];
+pub const BAND: Rgba = [0.35, 0.65, 1.0, 0.22];
+pub const NOMINAL: Rgba = [0.97, 0.97, 0.97, 1.0];
 pub const BAD: Rgba = [0.95, 0.25, 0.25, 0.9];
+/// A diverging draw's trace: red, light enough that the stable ones stay visible.
+const BAD_TRACE: Rgba = [0.95, 0.25, 0.25, 0.45];
+pub const BAR: Rgba = [0.3, 0.5, 0.8, 1.0];
+const CERT_STABLE: Rgba = [0.2, 0.9, 0.3, 0.10];
+const CERT_UNSTABLE: Rgba = [1.0, 0.15, 0.15, 0.30];
+const CERT_UNDECIDED: Rgba = [0.7, 0.7, 0.7, 0.35];
+
+/// A computed cost surface: the texture, and the costs behind it (for the hover readout).
+pub struct HeatData {
+    pub heatmap: Arc<Heatmap>,
+    pub plane: Plane,
+    pub costs: Vec<f64>,
+}
+
+impl HeatData {
+    /// The cost of the cell under ε = (x, y), if inside the plane.
+    pub fn cost_at(&self, x: f64, y: f64) -> Option<f64> {
+        let (nx, ny) = self.plane.resolution;
+        let [rx, ry] = self.plane.ranges;
+        let fx = (x - rx[0]) / (rx[1] - rx[0]);
+        let fy = (y - ry[0]) / (ry[1] - ry[0]);
+        if !(0.0..1.0).contains(&fx) || !(0.0..1.0).contains(&fy) {
+            return None;
+        }
+        let (i, j) = ((fx * nx as f64) as usize, (fy * ny as f64) as usize);
+        self.costs.get(j * nx + i).copied()
+    }
+}
 
 /// The cost surface as texture values: log10 of the ISE mapped to [0, 1]; −1 where unstable.
 pub fn heatmap_from_costs(plane: &Plane, costs: &[f64], version: u64) -> Heatmap {
@@ -57,15 +92,20 @@ pub fn heatmap_from_costs(plane: &Plane, costs: &[f64], version: u64) -> Heatmap
     }
 }
 
-fn sample(t: &[f64], v: &[f64], time: f64) -> f64 {
-    if t.is_empty() || v.is_empty() {
-        return 0.0;
+/// The sample of `v` at `time` (the last sample at or before it).
+pub fn sample(t: &[f64], v: &[f64], time: f64) -> f64 {
+    match index_at(t, time) {
+        Some(i) if i < v.len() => v[i],
+        _ => 0.0,
     }
-    let i = t
-        .partition_point(|&x| x <= time)
-        .saturating_sub(1)
-        .min(v.len() - 1);
-    v[i]
+}
+
+/// Index of the last sample at or before `time` (the first when before it).
+pub fn index_at(t: &[f64], time: f64) -> Option<usize> {
+    if t.is_empty() {
+        return None;
+    }
+    Some(t.partition_point(|&x| x <= time).saturating_sub(1))
 }
 
 fn pressure_color(p: f64, scale: f64) -> Rgba {
@@ -77,11 +117,38 @@ fn pressure_color(p: f64, scale: f64) -> Rgba {
     }
 }
 
-/// The cart, pendulum and cylinder at the current animation time. `aspect` = height/width.
+/// What the animation shows at its time, for the labels around it.
+#[derive(Debug, Clone, Default)]
+pub struct AnimationReadout {
+    pub time: f64,
+    pub phi: f64,
+    pub pl: f64,
+    pub x: f64,
+    pub pmax: f64,
+    pub diverged: bool,
+    /// The data rectangle drawn (x0, x1, y0, y1), to place labels.
+    pub view: [f32; 4],
+    /// Rail ticks (metres) inside the view, and where the rail is (y).
+    pub rail_ticks: Vec<f64>,
+    pub rail_y: f32,
+    /// The stroke, ± half of it about the centre, and whether the piston is beyond it.
+    pub stroke: f64,
+    pub beyond_stroke: bool,
+    /// The range of cart positions over the whole run (for the overview strip).
+    pub x_range: [f64; 2],
+}
+
+/// The rail, the cylinder with its piston, the cart and pendulum at the current animation
+/// time. `aspect` = height/width. The cylinder is fixed to the ground; its piston rod drives
+/// the cart, so the piston moves with it, and its stroke is marked.
 pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout) {
     let a = &app.animation;
-    let mut readout = AnimationReadout::default();
-    let (xc, phi, pl, pscale) = match &a.trajectory {
+    let stroke = app.problem.config.app.cylinder_stroke;
+    let mut r = AnimationReadout {
+        stroke,
+        ..AnimationReadout::default()
+    };
+    let (xc, phi, pl, pscale) = match a.trajectory() {
         Some(t) => {
             let time = a.time;
             let x = t
@@ -92,100 +159,126 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
             let pmax = t
                 .signal("P_L")
                 .map_or(1.0, |v| v.iter().fold(0.0f64, |m, x| m.max(x.abs())));
-            readout = AnimationReadout {
-                time,
-                phi,
-                pl,
-                x,
-                pmax,
-                diverged: t.diverged,
-            };
+            r.x_range = t.signal("cart_position").map_or([0.0, 0.0], |v| {
+                v.iter()
+                    .fold([0.0f64, 0.0f64], |[lo, hi], x| [lo.min(*x), hi.max(*x)])
+            });
+            r.time = time;
+            r.phi = phi;
+            r.pl = pl;
+            r.x = x;
+            r.pmax = pmax;
+            r.diverged = t.diverged;
             (x, phi, pl, pmax.max(1.0))
         }
         None => (0.0, 0.0, 0.0, 1.0),
     };
-    let width = 2.6f32;
+    // The camera follows the cart, with room on its left for the cylinder.
+    let width = 3.2f32;
     let height = width * aspect.max(0.1);
     let cx = xc as f32;
     let view = [
-        cx - 0.5 * width,
-        cx + 0.5 * width,
+        cx - 0.62 * width,
+        cx + 0.38 * width,
         -0.25 * height,
         0.75 * height,
     ];
+    r.view = view;
     let mut s = Scene::new(view);
     s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
-    // Ground and rail ticks every 0.25 m, so the motion reads against them.
+    // Ground and rail, with a tick every 0.25 m and a longer one every metre.
+    let rail_y = -0.02f32;
+    r.rail_y = rail_y;
     s.push(Prim::rect(
         [view[0], view[2]],
-        [view[1], -0.02],
+        [view[1], rail_y],
         [0.16, 0.16, 0.18, 1.0],
     ));
-    s.push(Prim::segment([view[0], -0.02], [view[1], -0.02], 2.0, GRID));
+    s.push(Prim::segment(
+        [view[0], rail_y],
+        [view[1], rail_y],
+        2.0,
+        GRID,
+    ));
     let first = (view[0] / 0.25).floor() as i64;
-    for k in first..first + 14 {
+    let last = (view[1] / 0.25).ceil() as i64;
+    for k in first..=last {
         let x = k as f32 * 0.25;
-        s.push(Prim::segment([x, -0.02], [x, -0.06], 1.0, GRID));
-    }
-    // Ghosts: the Monte Carlo draws' pendulums at the same time, on our cart.
-    let pivot = Vec2::new(cx, 0.12);
-    let rod = 0.6f32;
-    // The rod's direction at angle φ from upright: φ > 0 leans to −x (the cart accelerating
-    // right tips it back).
-    let rod_tip = |phi: f32| pivot + rod * Vec2::new(-phi.sin(), phi.cos());
-    if a.ghosts
-        && let Some(snap) = &app.robustness.snapshot
-    {
-        for run in &snap.report.runs {
-            if let Some(t) = &run.trajectory
-                && let Some(v) = t.signal("phi")
-            {
-                let tip = rod_tip(sample(&t.t, v, a.time) as f32);
-                s.push(Prim::segment(
-                    pivot.to_array(),
-                    tip.to_array(),
-                    2.0,
-                    [0.6, 0.7, 0.9, 0.10],
-                ));
-            }
+        let major = k % 4 == 0;
+        let len = if major { 0.07 } else { 0.035 };
+        s.push(Prim::segment(
+            [x, rail_y],
+            [x, rail_y - len],
+            if major { 1.5 } else { 1.0 },
+            GRID,
+        ));
+        if major {
+            r.rail_ticks.push(k as f64 * 0.25);
         }
     }
-    // Cylinder on the cart's left: two chambers coloured by pressure, with a level bar each.
-    let (c0, c1, y0, y1) = (cx - 0.75, cx - 0.2, 0.03, 0.11);
-    let piston = 0.5 * (c0 + c1);
+    // The cylinder, fixed left of the cart's start; the piston follows the cart one to one.
+    // The rod is longer than the stroke, so the cart clears the cylinder at either limit.
+    let half = 0.5 * stroke as f32;
+    let rod = 2.0 * half + 0.13;
+    let centre = -0.15 - rod;
+    let (y0, y1) = (0.03f32, 0.11f32);
+    let (c0, c1) = (centre - half - 0.03, centre + half + 0.03);
+    let head_free = centre + cx;
+    let piston = head_free.clamp(centre - half, centre + half);
+    r.beyond_stroke = (head_free - piston).abs() > 1e-6;
     let pa = 0.5 * pl;
     let pb = -0.5 * pl;
-    s.push(Prim::rect(
-        [c0, y0],
-        [piston - 0.01, y1],
-        pressure_color(pa, 0.5 * pscale),
-    ));
-    s.push(Prim::rect(
-        [piston + 0.01, y0],
-        [c1, y1],
-        pressure_color(pb, 0.5 * pscale),
-    ));
+    if piston - 0.01 > c0 {
+        s.push(Prim::rect(
+            [c0, y0],
+            [piston - 0.01, y1],
+            pressure_color(pa, 0.5 * pscale),
+        ));
+    }
+    if c1 > piston + 0.01 {
+        s.push(Prim::rect(
+            [piston + 0.01, y0],
+            [c1, y1],
+            pressure_color(pb, 0.5 * pscale),
+        ));
+    }
     for (lo, hi, p) in [(c0, piston - 0.01, pa), (piston + 0.01, c1, pb)] {
+        if hi - lo < 0.03 {
+            continue;
+        }
         let level = (p.abs() / (0.5 * pscale)).clamp(0.0, 1.0) as f32;
         s.push(Prim::rect(
             [lo + 0.01, y0],
             [lo + 0.025, y0 + level * (y1 - y0)],
             FG,
         ));
-        let _ = hi;
     }
     s.outline([c0, y0], [c1, y1], 2.0, FG);
+    // The stroke's limits: where the piston head can go.
+    for x in [centre - half, centre + half] {
+        s.push(Prim::segment([x, y0 - 0.025], [x, y1 + 0.025], 2.0, ACCENT));
+    }
+    let steel = [0.7, 0.7, 0.72, 1.0];
+    let head = if r.beyond_stroke { BAD } else { steel };
     s.push(Prim::rect(
         [piston - 0.01, y0 - 0.005],
         [piston + 0.01, y1 + 0.005],
-        [0.7, 0.7, 0.72, 1.0],
+        head,
     ));
-    s.push(Prim::segment(
-        [piston, 0.07],
-        [cx - 0.15, 0.07],
-        4.0,
-        [0.7, 0.7, 0.72, 1.0],
-    ));
+    // The rod, from the piston to the cart; dashed red while the piston cannot follow.
+    let rod_end = cx - 0.15;
+    if r.beyond_stroke {
+        let n = 24;
+        for k in (0..n).step_by(2) {
+            let f0 = k as f32 / n as f32;
+            let f1 = (k + 1) as f32 / n as f32;
+            let xa = piston + f0 * (rod_end - piston);
+            let xb = piston + f1 * (rod_end - piston);
+            s.push(Prim::segment([xa, 0.07], [xb, 0.07], 3.0, BAD));
+        }
+    } else {
+        s.push(Prim::segment([piston, 0.07], [rod_end, 0.07], 4.0, steel));
+    }
     // Cart with wheels.
     s.push(Prim::rect(
         [cx - 0.15, 0.02],
@@ -194,6 +287,28 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
     ));
     s.push(Prim::disc([cx - 0.09, 0.015], 5.0, FG));
     s.push(Prim::disc([cx + 0.09, 0.015], 5.0, FG));
+    // Ghosts: the Monte Carlo draws' pendulums at the same time, on our cart, from the same
+    // initial angle.
+    let pivot = Vec2::new(cx, 0.12);
+    let rod_len = 0.6f32;
+    // The rod's direction at angle φ from upright: φ > 0 leans to −x (the cart accelerating
+    // right tips it back).
+    let rod_tip = |phi: f32| pivot + rod_len * Vec2::new(-phi.sin(), phi.cos());
+    if a.ghosts
+        && let Some(run) = a.job.result()
+    {
+        for t in &run.ghosts {
+            if let Some(v) = t.signal("phi") {
+                let tip = rod_tip(sample(&t.t, v, a.time) as f32);
+                s.push(Prim::segment(
+                    pivot.to_array(),
+                    tip.to_array(),
+                    2.0,
+                    [0.6, 0.7, 0.9, 0.12],
+                ));
+            }
+        }
+    }
     // Pendulum.
     let tip = rod_tip(phi as f32).to_array();
     s.push(Prim::segment(pivot.to_array(), tip, 5.0, ACCENT));
@@ -219,24 +334,14 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
         3.0,
         FG,
     ));
-    (s, readout)
+    (s, r)
 }
 
-#[derive(Debug, Clone, Copy, Default)]
-pub struct AnimationReadout {
-    pub time: f64,
-    pub phi: f64,
-    pub pl: f64,
-    pub x: f64,
-    pub pmax: f64,
-    pub diverged: bool,
-}
-
-/// Particles over the cost surface in the plane of two ε axes.
-pub fn swarm_scene(app: &HipsoApp) -> Option<Scene> {
+/// Particles over the cost surface in the plane of two ε axes, with the certified map.
+pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
     let (ax, ay) = app.swarm.axes;
-    let bx = *app.bounds.get(ax)?;
-    let by = *app.bounds.get(ay)?;
+    let bx = *app.design.bounds.get(ax)?;
+    let by = *app.design.bounds.get(ay)?;
     let mx = 0.05 * (bx[1] - bx[0]).max(1e-30);
     let my = 0.05 * (by[1] - by[0]).max(1e-30);
     let view = [
@@ -247,7 +352,60 @@ pub fn swarm_scene(app: &HipsoApp) -> Option<Scene> {
     ];
     // No background rectangle here: primitives draw over the heat map.
     let mut s = Scene::new(view);
-    s.heatmap = app.swarm.heatmap.clone();
+    s.heatmap = app.swarm.heat.result().map(|h| h.heatmap.clone());
+    let mut legend = vec![
+        LegendEntry::new("particle", [1.0, 1.0, 1.0, 1.0], Mark::Dot),
+        LegendEntry::new("velocity", [1.0, 0.9, 0.3, 0.9], Mark::Line),
+        LegendEntry::new("personal best", [0.8, 0.8, 0.8, 0.9], Mark::Ring),
+        LegendEntry::new("global best", [1.0, 0.2, 0.2, 1.0], Mark::Ring),
+        LegendEntry::new(
+            "unstable at q (hatched)",
+            [0.8, 0.25, 0.25, 1.0],
+            Mark::Band,
+        ),
+    ];
+    // The certified map over Q, as tints: green certified stable, red proven unstable
+    // somewhere in Q, grey undecided.
+    if app.swarm.show_map
+        && let Some(m) = app.swarm.map.result()
+    {
+        let (wx, wy) = ((bx[1] - bx[0]) / m.nx as f64, (by[1] - by[0]) / m.ny as f64);
+        for j in 0..m.ny {
+            for i in 0..m.nx {
+                let color = match m.cell(i, j).class {
+                    CellClass::Stable => CERT_STABLE,
+                    CellClass::Unstable => CERT_UNSTABLE,
+                    CellClass::Undecided => CERT_UNDECIDED,
+                    CellClass::Invalid => continue,
+                };
+                let a = [
+                    (bx[0] + i as f64 * wx) as f32,
+                    (by[0] + j as f64 * wy) as f32,
+                ];
+                let b = [
+                    (bx[0] + (i + 1) as f64 * wx) as f32,
+                    (by[0] + (j + 1) as f64 * wy) as f32,
+                ];
+                s.push(Prim::rect(a, b, color));
+            }
+        }
+        let [st, un, und, _] = m.counts();
+        legend.push(LegendEntry::new(
+            format!("certified stable over Q ({st})"),
+            [0.2, 0.9, 0.3, 1.0],
+            Mark::Band,
+        ));
+        legend.push(LegendEntry::new(
+            format!("unstable somewhere in Q ({un})"),
+            [1.0, 0.3, 0.3, 1.0],
+            Mark::Band,
+        ));
+        legend.push(LegendEntry::new(
+            format!("undecided ({und})"),
+            [0.7, 0.7, 0.7, 1.0],
+            Mark::Band,
+        ));
+    }
     s.outline(
         [bx[0] as f32, by[0] as f32],
         [bx[1] as f32, by[1] as f32],
@@ -275,118 +433,239 @@ pub fn swarm_scene(app: &HipsoApp) -> Option<Scene> {
             };
             s.push(Prim::disc([x[ax] as f32, x[ay] as f32], 4.0, color));
         }
-        // The certified map over Q, as tints: green certified stable, red proven unstable
-        // somewhere in Q, grey undecided.
-        if app.swarm.show_map
-            && let Some(m) = &app.swarm.map
-        {
-            use crate::core::analysis::stability_map::CellClass;
-            let (wx, wy) = ((bx[1] - bx[0]) / m.nx as f64, (by[1] - by[0]) / m.ny as f64);
-            for j in 0..m.ny {
-                for i in 0..m.nx {
-                    let color = match m.cell(i, j).class {
-                        CellClass::Stable => [0.2, 0.9, 0.3, 0.10],
-                        CellClass::Unstable => [1.0, 0.15, 0.15, 0.30],
-                        CellClass::Undecided => [0.7, 0.7, 0.7, 0.35],
-                        CellClass::Invalid => continue,
-                    };
-                    let a = [
-                        (bx[0] + i as f64 * wx) as f32,
-                        (by[0] + j as f64 * wy) as f32,
-                    ];
-                    let b = [
-                        (bx[0] + (i + 1) as f64 * wx) as f32,
-                        (by[0] + (j + 1) as f64 * wy) as f32,
-                    ];
-                    s.push(Prim::rect(a, b, color));
-                }
-            }
-        }
         let g = [rec.global_best[ax] as f32, rec.global_best[ay] as f32];
         s.push(Prim::ring(g, 9.0, [1.0, 0.2, 0.2, 1.0]));
         s.push(Prim::disc(g, 3.0, [1.0, 0.2, 0.2, 1.0]));
     }
-    Some(s)
+    let mut c = ChartData::new(s, format!("ε{}", ax + 1), format!("ε{}", ay + 1));
+    c.legend = legend;
+    c.no_background = true;
+    if let Some(rec) = app.swarm.history.get(app.swarm.iteration) {
+        c.notes.push((
+            format!(
+                "iteration {} of {}, best cost {}",
+                app.swarm.iteration,
+                app.swarm.history.len().saturating_sub(1),
+                format::number_sig(rec.global_best_cost, 5)
+            ),
+            FG,
+        ));
+    }
+    Some(c)
 }
 
-/// Monte Carlo traces of one signal against the reference. Returns the scene and its y range.
-pub fn traces_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2], String)> {
-    let snap = app.robustness.snapshot.as_ref()?;
-    let sig = app.robustness.signal;
-    let name = app
-        .problem
-        .plant
-        .signals()
-        .get(sig)
-        .map_or("?", |s| s.name)
-        .to_string();
-    let mut lo = f64::INFINITY;
-    let mut hi = f64::NEG_INFINITY;
-    let mut tmax: f64 = 1.0;
-    for run in &snap.report.runs {
-        if let Some(t) = &run.trajectory
-            && let Some(v) = t.signals.get(sig)
-        {
-            for &x in v.iter().filter(|x| x.is_finite()) {
-                lo = lo.min(x);
-                hi = hi.max(x);
-            }
-            tmax = tmax.max(t.t.last().copied().unwrap_or(1.0));
-            if sig == 0 {
-                for &x in &t.y_ref {
-                    lo = lo.min(x);
-                    hi = hi.max(x);
-                }
-            }
-        }
+/// Samples of a series taken about every `step`-th, keeping its first and last.
+fn decimated(len: usize, step: usize) -> impl Iterator<Item = usize> {
+    let step = step.max(1);
+    (0..len)
+        .step_by(step)
+        .chain((len > 0 && !(len - 1).is_multiple_of(step)).then(|| len - 1))
+}
+
+/// The step that leaves about one sample per `px` points of a plot `width_px` wide.
+fn step_for(len: usize, width_px: f32, px: f32) -> usize {
+    let target = (width_px.max(100.0) / px) as usize;
+    len.div_ceil(target.max(1)).max(1)
+}
+
+/// Points per sample for single curves (nominal, reference, the comparison's five).
+const CURVE_PX: f32 = 2.0;
+/// Points per sample for the many draws' traces: on a software rasteriser each segment costs
+/// its setup, and a hundred smooth responses need no more (the envelope keeps every peak).
+const DRAW_PX: f32 = 6.0;
+
+/// The signal's name and unit for titles: "phi [rad]".
+fn titled(name: &str, unit: &str) -> String {
+    if unit.is_empty() {
+        name.to_string()
+    } else {
+        format!("{name} [{unit}]")
     }
-    if !lo.is_finite() || !hi.is_finite() {
+}
+
+/// The Monte Carlo traces of the chosen signal: every draw, the envelope of the stable draws,
+/// the nominal response at q and the reference; or each draw's deviation from the nominal
+/// response. Diverging draws do not set the range: they are drawn clipped, in red, and counted.
+pub fn traces_chart(app: &HipsoApp, width_px: f32) -> Option<ChartData> {
+    let snap = app.robustness.snapshot()?;
+    let k = app.robustness.signal;
+    let sig = app.problem.plant.signals().get(k)?;
+    let spread = snap.spread.get(k)?;
+    let dev = app.robustness.display == TraceDisplay::Deviation;
+    let nominal = snap.nominal.as_ref();
+    let nom_series = nominal.and_then(|t| t.signals.get(k));
+    if dev && nom_series.is_none() {
         return None;
     }
-    let pad = 0.05 * (hi - lo).max(1e-12);
-    let (lo, hi) = (lo - pad, hi + pad);
+    let range = if dev { spread.dev_range } else { spread.range };
+    let [lo, hi] = format::padded(range[0], range[1], 0.06);
+    let times: &[f64] = nominal.map(|t| t.t.as_slice()).or_else(|| {
+        snap.report
+            .runs
+            .iter()
+            .filter_map(|r| r.trajectory.as_ref())
+            .map(|t| t.t.as_slice())
+            .max_by_key(|t| t.len())
+    })?;
+    let tmax = times.last().copied().unwrap_or(1.0).max(1e-9);
     let view = [0.0, tmax as f32, lo as f32, hi as f32];
+    // Values far outside the view are pulled in to its edge: the panel clips them there,
+    // and f32 stays finite.
+    let span = hi - lo;
+    let clip = |v: f64| v.clamp(lo - span, hi + span) as f32;
     let mut s = Scene::new(view);
-    s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
-    s.push(Prim::segment([0.0, 0.0], [tmax as f32, 0.0], 1.0, GRID));
-    let mut reference = None;
+    let step = step_for(times.len(), width_px, CURVE_PX);
+    let draw_step = step_for(times.len(), width_px, DRAW_PX);
+    // The envelope, bucket by bucket so no peak is lost.
+    let (elo, ehi) = if dev {
+        (&spread.dev_lo, &spread.dev_hi)
+    } else {
+        (&spread.lo, &spread.hi)
+    };
+    let mut prev: Option<[f32; 3]> = None;
+    let n = elo.len().min(times.len());
+    for start in (0..n).step_by(step) {
+        let end = (start + step).min(n);
+        let (bl, bh) = (start..end).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), i| {
+            (a.min(elo[i]), b.max(ehi[i]))
+        });
+        if !(bl.is_finite() && bh.is_finite()) {
+            prev = None;
+            continue;
+        }
+        let cur = [times[start] as f32, clip(bl), clip(bh)];
+        if let Some(p) = prev {
+            s.push(Prim::band(
+                [p[0], p[1], p[2]],
+                [cur[0], cur[1], cur[2]],
+                BAND,
+            ));
+        }
+        prev = Some(cur);
+    }
+    let mut shown = 0;
     for run in &snap.report.runs {
         let Some(t) = &run.trajectory else { continue };
-        let Some(v) = t.signals.get(sig) else {
+        let Some(v) = t.signals.get(k) else {
             continue;
         };
-        // At most ~500 vertices per trace: more than a panel has pixels across.
-        let step = (t.t.len() / 500).max(1);
-        let pts: Vec<[f32; 2]> =
-            t.t.iter()
-                .zip(v)
-                .step_by(step)
-                .map(|(a, b)| [*a as f32, *b as f32])
+        let bounded = RobustnessSnapshot::is_bounded(run);
+        let mut pts: Vec<[f32; 2]> = Vec::new();
+        for i in decimated(t.t.len().min(v.len()), draw_step) {
+            let y = match (dev, nom_series.and_then(|n| n.get(i))) {
+                (false, _) => v[i],
+                (true, Some(n)) => v[i] - n,
+                (true, None) => break,
+            };
+            if !y.is_finite() {
+                break;
+            }
+            pts.push([t.t[i] as f32, clip(y)]);
+            // A diverging draw is drawn up to where it leaves the chart, then stops there.
+            if !bounded && !(lo..=hi).contains(&y) {
+                break;
+            }
+        }
+        s.polyline(&pts, 1.0, if bounded { TRACE } else { BAD_TRACE });
+        shown += 1;
+    }
+    let mut legend = vec![
+        LegendEntry::new(format!("{shown} draws"), [0.35, 0.65, 1.0, 1.0], Mark::Line),
+        LegendEntry::new("envelope (min–max)", [0.35, 0.65, 1.0, 0.6], Mark::Band),
+    ];
+    if let Some(nv) = nom_series {
+        let t = &nominal?.t;
+        let pts: Vec<[f32; 2]> = decimated(t.len().min(nv.len()), step)
+            .map(|i| [t[i] as f32, if dev { 0.0 } else { clip(nv[i]) }])
+            .collect();
+        s.polyline(&pts, 2.0, NOMINAL);
+        legend.push(LegendEntry::new("nominal at q", NOMINAL, Mark::Line));
+        if k == 0 && !dev {
+            let yr = &nominal?.y_ref;
+            let pts: Vec<[f32; 2]> = decimated(t.len().min(yr.len()), step)
+                .map(|i| [t[i] as f32, clip(yr[i])])
                 .collect();
-        s.polyline(&pts, 1.0, if run.stable { TRACE } else { BAD });
-        if reference.is_none() && sig == 0 {
-            reference = Some(
-                t.t.iter()
-                    .zip(&t.y_ref)
-                    .map(|(a, b)| [*a as f32, *b as f32])
-                    .collect::<Vec<_>>(),
-            );
+            s.polyline(&pts, 2.0, ACCENT);
+            legend.push(LegendEntry::new("reference y_r", ACCENT, Mark::Line));
         }
     }
-    if let Some(r) = reference {
-        s.polyline(&r, 2.5, ACCENT);
+    if snap.diverged > 0 {
+        legend.push(LegendEntry::new(
+            format!("{} unstable or diverging (clipped)", snap.diverged),
+            BAD,
+            Mark::Line,
+        ));
     }
-    Some((s, [lo, hi], name))
+    let y_title = if dev {
+        titled(&format!("{} − nominal", sig.name), sig.unit)
+    } else {
+        titled(sig.name, sig.unit)
+    };
+    let mut c = ChartData::new(s, "t [s]", y_title);
+    c.legend = legend;
+    if dev {
+        let m = spread.dev_range[0].abs().max(spread.dev_range[1].abs());
+        c.notes.push((
+            format!("largest deviation {}", format::with_unit(m, sig.unit)),
+            FG,
+        ));
+    }
+    Some(c)
+}
+
+/// The readout of the traces chart at time `t`: nominal, envelope and reference there.
+pub fn traces_readout(app: &HipsoApp, t: f64) -> Vec<String> {
+    let Some(snap) = app.robustness.snapshot() else {
+        return Vec::new();
+    };
+    let k = app.robustness.signal;
+    let Some(sig) = app.problem.plant.signals().get(k) else {
+        return Vec::new();
+    };
+    let Some(sp) = snap.spread.get(k) else {
+        return Vec::new();
+    };
+    let Some(nom) = snap.nominal.as_ref() else {
+        return vec![format!("t = {} s", format::number_sig(t, 4))];
+    };
+    let Some(i) = index_at(&nom.t, t) else {
+        return Vec::new();
+    };
+    let u = sig.unit;
+    let dev = app.robustness.display == TraceDisplay::Deviation;
+    let mut lines = vec![format!("t = {} s", format::number_sig(nom.t[i], 4))];
+    if let Some(v) = nom.signals.get(k).and_then(|v| v.get(i)) {
+        lines.push(format!("nominal {}", format::with_unit_sig(*v, u, 5)));
+    }
+    let (lo, hi) = if dev {
+        (sp.dev_lo.get(i), sp.dev_hi.get(i))
+    } else {
+        (sp.lo.get(i), sp.hi.get(i))
+    };
+    if let (Some(lo), Some(hi)) = (lo, hi) {
+        let what = if dev { "deviation" } else { "draws" };
+        lines.push(format!(
+            "{what} {} to {}",
+            format::with_unit_sig(*lo, u, 4),
+            format::with_unit_sig(*hi, u, 4)
+        ));
+    }
+    if k == 0
+        && !dev
+        && let Some(r) = nom.y_ref.get(i)
+    {
+        lines.push(format!("reference {}", format::with_unit_sig(*r, u, 5)));
+    }
+    lines
 }
 
 /// Closed-loop poles of every draw on the s-plane, zoomed on [−zoom, zoom/5] × ±zoom·aspect.
-pub fn poles_scene(app: &HipsoApp, aspect: f32) -> Option<Scene> {
-    let snap = app.robustness.snapshot.as_ref()?;
-    let z = app.robustness.pole_zoom.max(1e-3) as f32;
+pub fn poles_chart(app: &HipsoApp, aspect: f32) -> Option<ChartData> {
+    let snap = app.robustness.snapshot()?;
+    let z = app.robustness.pole_zoom.max(1e-9) as f32;
     let h = z * 1.2 * aspect.max(0.1) * 0.5;
     let view = [-z, 0.2 * z, -h, h];
     let mut s = Scene::new(view);
-    s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
     s.push(Prim::segment([view[0], 0.0], [view[1], 0.0], 1.0, GRID));
     s.push(Prim::segment([0.0, view[2]], [0.0, view[3]], 1.5, FG));
     let worst = snap.max_real_part as f32;
@@ -398,17 +677,57 @@ pub fn poles_scene(app: &HipsoApp, aspect: f32) -> Option<Scene> {
             ACCENT,
         ));
     }
+    let clip = |v: f32, lo: f32, hi: f32| v.clamp(lo - (hi - lo), hi + (hi - lo));
+    let mut bad = 0;
     for (poles, run) in snap.poles.iter().zip(&snap.report.runs) {
+        let stable = RobustnessSnapshot::is_bounded(run);
+        bad += usize::from(!stable);
         for &(re, im) in poles {
-            let color = if run.stable {
-                [0.5, 0.8, 1.0, 0.6]
-            } else {
-                BAD
-            };
-            s.push(Prim::disc([re as f32, im as f32], 2.5, color));
+            let color = if stable { [0.5, 0.8, 1.0, 0.6] } else { BAD };
+            let p = [
+                clip(re as f32, view[0], view[1]),
+                clip(im as f32, view[2], view[3]),
+            ];
+            s.push(Prim::disc(p, if stable { 2.5 } else { 3.5 }, color));
         }
     }
-    Some(s)
+    let mut c = ChartData::new(s, "Re [1/s]", "Im [1/s]");
+    c.legend = vec![
+        LegendEntry::new(
+            format!("poles of {} stable draws", snap.poles.len() - bad),
+            [0.5, 0.8, 1.0, 1.0],
+            Mark::Dot,
+        ),
+        LegendEntry::new(format!("{bad} unstable draws"), BAD, Mark::Dot),
+        LegendEntry::new(
+            format!(
+                "worst Re = {} 1/s",
+                format::number_sig(snap.max_real_part, 3)
+            ),
+            ACCENT,
+            Mark::Line,
+        ),
+    ];
+    Some(c)
+}
+
+/// The pole nearest the pointer (within `reach` screen points), as (draw, re, im).
+pub fn pole_near(
+    snap: &RobustnessSnapshot,
+    plot: &super::chart::Plot,
+    pos: egui::Pos2,
+    reach: f32,
+) -> Option<(usize, f64, f64)> {
+    let mut best: Option<(f32, usize, f64, f64)> = None;
+    for (i, poles) in snap.poles.iter().enumerate() {
+        for &(re, im) in poles {
+            let d = plot.to_screen(re, im).distance(pos);
+            if d <= reach && best.is_none_or(|b| d < b.0) {
+                best = Some((d, i, re, im));
+            }
+        }
+    }
+    best.map(|(_, i, re, im)| (i, re, im))
 }
 
 /// One colour per controller of the comparison, in `ControllerKind::ALL` order.
@@ -420,14 +739,28 @@ pub const COMPARE_COLORS: [Rgba; 5] = [
     [1.0, 0.85, 0.3, 1.0],
 ];
 
-/// The five controllers' φ responses at the sliders' q, with the reference.
-pub fn comparison_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2])> {
-    let runs = app.comparison.runs.as_ref()?;
+fn compare_color(kind: ControllerKind) -> Rgba {
+    let k = ControllerKind::ALL
+        .iter()
+        .position(|c| *c == kind)
+        .unwrap_or(0);
+    COMPARE_COLORS[k % COMPARE_COLORS.len()]
+}
+
+/// The five controllers' output responses at the sliders' q, with the reference.
+pub fn comparison_chart(app: &HipsoApp, width_px: f32) -> Option<ChartData> {
+    let runs = app.comparison.runs.result()?;
+    let sig = app.problem.plant.signals().first()?;
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     let mut tmax: f64 = 1.0;
-    for (_, r) in runs.iter() {
+    let mut unstable = Vec::new();
+    for (kind, r) in runs.iter() {
         let t = &r.trajectory;
+        if !r.stable || t.diverged {
+            unstable.push(kind.id());
+            continue;
+        }
         if let Some(v) = t.signals.first() {
             for &x in v.iter().chain(t.y_ref.iter()).filter(|x| x.is_finite()) {
                 lo = lo.min(x);
@@ -439,41 +772,72 @@ pub fn comparison_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2])> {
     if !lo.is_finite() {
         return None;
     }
-    let pad = 0.05 * (hi - lo).max(1e-12);
-    let (lo, hi) = (lo - pad, hi + pad);
+    let [lo, hi] = format::padded(lo, hi, 0.06);
+    let span = hi - lo;
+    let clip = |v: f64| v.clamp(lo - span, hi + span) as f32;
     let view = [0.0, tmax as f32, lo as f32, hi as f32];
     let mut s = Scene::new(view);
-    s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
-    s.push(Prim::segment([0.0, 0.0], [tmax as f32, 0.0], 1.0, GRID));
+    let mut legend = Vec::new();
     if let Some((_, r)) = runs.first() {
         let t = &r.trajectory;
-        let pts: Vec<[f32; 2]> =
-            t.t.iter()
-                .zip(&t.y_ref)
-                .map(|(a, b)| [*a as f32, *b as f32])
-                .collect();
+        let step = step_for(t.t.len(), width_px, CURVE_PX);
+        let pts: Vec<[f32; 2]> = decimated(t.t.len().min(t.y_ref.len()), step)
+            .map(|i| [t.t[i] as f32, clip(t.y_ref[i])])
+            .collect();
         s.polyline(&pts, 2.5, ACCENT);
+        legend.push(LegendEntry::new("reference y_r", ACCENT, Mark::Line));
     }
     for (kind, r) in runs.iter() {
-        let k = crate::core::analysis::compare::ControllerKind::ALL
-            .iter()
-            .position(|c| c == kind)
-            .unwrap_or(0);
         let t = &r.trajectory;
+        let color = compare_color(*kind);
         if let Some(v) = t.signals.first() {
-            let pts: Vec<[f32; 2]> =
-                t.t.iter()
-                    .zip(v)
-                    .map(|(a, b)| [*a as f32, *b as f32])
-                    .collect();
-            s.polyline(&pts, 1.5, COMPARE_COLORS[k % COMPARE_COLORS.len()]);
+            let step = step_for(t.t.len(), width_px, CURVE_PX);
+            let pts: Vec<[f32; 2]> = decimated(t.t.len().min(v.len()), step)
+                .filter(|&i| v[i].is_finite())
+                .map(|i| [t.t[i] as f32, clip(v[i])])
+                .collect();
+            s.polyline(&pts, 1.5, color);
         }
+        let label = if r.stable && !t.diverged {
+            kind.title().to_string()
+        } else {
+            format!("{} (unstable, clipped)", kind.title())
+        };
+        legend.push(LegendEntry::new(label, color, Mark::Line));
     }
-    Some((s, [lo, hi]))
+    let mut c = ChartData::new(s, "t [s]", titled(sig.name, sig.unit));
+    c.legend = legend;
+    if !unstable.is_empty() {
+        c.notes
+            .push((format!("unstable here: {}", unstable.join(", ")), BAD));
+    }
+    Some(c)
 }
 
-/// Best and mean cost per PSO iteration. Returns the scene, its y range and the last iteration.
-pub fn history_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2], usize)> {
+/// The readout of the comparison chart at time `t`: every controller's output there.
+pub fn comparison_readout(app: &HipsoApp, t: f64) -> Vec<String> {
+    let Some(runs) = app.comparison.runs.result() else {
+        return Vec::new();
+    };
+    let unit = app.problem.plant.signals().first().map_or("", |s| s.unit);
+    let mut lines = vec![format!("t = {} s", format::number_sig(t, 4))];
+    for (kind, r) in runs.iter() {
+        let tr = &r.trajectory;
+        if let (Some(i), Some(v)) = (index_at(&tr.t, t), tr.signals.first())
+            && let Some(y) = v.get(i)
+        {
+            lines.push(format!(
+                "{:<9}{}",
+                kind.id(),
+                format::with_unit_sig(*y, unit, 4)
+            ));
+        }
+    }
+    lines
+}
+
+/// Best and mean cost per PSO iteration, with the iteration shown in the swarm view.
+pub fn history_chart(app: &HipsoApp, cost_unit: &str) -> Option<ChartData> {
     let h = &app.swarm.history;
     if h.is_empty() {
         return None;
@@ -495,51 +859,90 @@ pub fn history_scene(app: &HipsoApp) -> Option<(Scene, [f64; 2], usize)> {
     if !lo.is_finite() {
         return None;
     }
-    let pad = 0.05 * (hi - lo).max(1e-12);
+    let [lo, hi] = format::padded(lo, hi, 0.06);
     let n = h.len() - 1;
-    let view = [
-        -0.5,
-        n.max(1) as f32 + 0.5,
-        (lo - pad) as f32,
-        (hi + pad) as f32,
-    ];
+    let view = [-0.5, n.max(1) as f32 + 0.5, lo as f32, hi as f32];
     let mut s = Scene::new(view);
-    s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
     let to32 = |v: &[[f64; 2]]| {
         v.iter()
             .map(|p| [p[0] as f32, p[1] as f32])
             .collect::<Vec<_>>()
     };
-    s.polyline(&to32(&mean), 1.5, [0.35, 0.65, 1.0, 1.0]);
+    let mean_color = [0.35, 0.65, 1.0, 1.0];
+    s.polyline(&to32(&mean), 1.5, mean_color);
     s.polyline(&to32(&best), 2.0, ACCENT);
     let it = app.swarm.iteration as f32;
-    s.push(Prim::segment([it, view[2]], [it, view[3]], 1.0, GRID));
-    Some((s, [lo - pad, hi + pad], n))
+    s.push(Prim::segment([it, view[2]], [it, view[3]], 1.0, FG));
+    let mut c = ChartData::new(s, "iteration", format!("cost (ISE) [{cost_unit}]"));
+    c.legend = vec![
+        LegendEntry::new("best", ACCENT, Mark::Line),
+        LegendEntry::new("mean of the swarm", mean_color, Mark::Line),
+        LegendEntry::new("iteration shown", FG, Mark::Line),
+    ];
+    if let Some(last) = best.last() {
+        c.notes
+            .push((format!("final best {}", format::number_sig(last[1], 5)), FG));
+    }
+    Some(c)
 }
 
-/// One bar per value (non-finite values drawn as short red stubs), `highlight` in orange.
-pub fn bars_scene(values: &[f64], highlight: Option<usize>) -> (Scene, [f64; 2]) {
+/// One bar per value on a value axis fitted to the finite values (not from zero), so costs
+/// that differ by a fraction of a percent differ visibly; values that are not finite (the
+/// candidate is unstable somewhere) are red crosses at the top, counted in the legend;
+/// `highlight` (the chosen candidate) in orange, with its value in a note.
+pub fn bars_chart(
+    values: &[f64],
+    highlight: Option<usize>,
+    x_title: &str,
+    y_title: &str,
+    value_name: &str,
+) -> ChartData {
     let finite = values.iter().copied().filter(|v| v.is_finite());
-    let hi = finite.fold(0.0f64, f64::max).max(1e-300) * 1.05;
-    let view = [-0.5, values.len().max(1) as f32 - 0.5, 0.0, hi as f32];
+    let (lo, hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let [lo, hi] = if lo.is_finite() {
+        format::padded(lo, hi, 0.08)
+    } else {
+        [0.0, 1.0]
+    };
+    let view = [-0.5, values.len().max(1) as f32 - 0.5, lo as f32, hi as f32];
     let mut s = Scene::new(view);
-    s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
+    let mut failed = 0;
     for (i, v) in values.iter().enumerate() {
         let x = i as f32;
         if v.is_finite() {
-            let color = if Some(i) == highlight {
-                ACCENT
-            } else {
-                [0.3, 0.5, 0.8, 1.0]
-            };
-            s.push(Prim::rect([x - 0.35, 0.0], [x + 0.35, *v as f32], color));
-        } else {
+            let color = if Some(i) == highlight { ACCENT } else { BAR };
             s.push(Prim::rect(
-                [x - 0.35, 0.0],
-                [x + 0.35, 0.05 * hi as f32],
-                BAD,
+                [x - 0.35, view[2]],
+                [x + 0.35, *v as f32],
+                color,
+            ));
+        } else {
+            failed += 1;
+            let (y0, y1) = (
+                view[3] - 0.09 * (view[3] - view[2]),
+                view[3] - 0.01 * (view[3] - view[2]),
+            );
+            s.push(Prim::segment([x - 0.4, y0], [x + 0.4, y1], 2.0, BAD));
+            s.push(Prim::segment([x - 0.4, y1], [x + 0.4, y0], 2.0, BAD));
+        }
+    }
+    let mut c = ChartData::new(s, x_title, y_title);
+    c.legend = vec![LegendEntry::new(value_name, BAR, Mark::Bar)];
+    if let Some(h) = highlight {
+        c.legend.push(LegendEntry::new("chosen", ACCENT, Mark::Bar));
+        if let Some(v) = values.get(h) {
+            c.notes.push((
+                format!("chosen: case {h}, {}", format::number_sig(*v, 5)),
+                ACCENT,
             ));
         }
     }
-    (s, [0.0, hi])
+    c.legend.push(LegendEntry::new(
+        format!("unstable, no finite cost ({failed})"),
+        BAD,
+        Mark::Cross,
+    ));
+    c
 }

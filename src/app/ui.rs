@@ -1,10 +1,14 @@
-//! The egui layout: controls, tables and labels around the wgpu panels. It reads the app's
-//! state, draws, and turns user input into requests to the worker; it does no math.
+//! The egui layout: controls, tables and labels around the wgpu panels. Views read the app's
+//! state and return what the user asked for as [`Command`]s, which `app_ui` hands to
+//! [`HipsoApp::apply`]; no view changes the state or sends a job itself, and none does math.
 
-use super::panels::{self, animation_scene, poles_scene, swarm_scene, traces_scene};
-use super::{HipsoApp, View};
+use super::format;
+use super::jobs::Status;
+use super::panels::{self, animation_scene};
+use super::worker::JobKind;
+use super::{Command, HipsoApp, TraceDisplay, View, chart, scenarios};
+use crate::core::analysis::explore::RobustnessSnapshot;
 use crate::core::design::modes::Mode;
-use crate::render::Scene;
 use crate::render::bridge::panel_shape;
 use egui::{Color32, RichText, Ui};
 use std::sync::Arc;
@@ -18,292 +22,575 @@ const PANEL_HISTORY: u64 = 6;
 const PANEL_CASES: u64 = 7;
 const PANEL_AVERAGES: u64 = 8;
 
-/// The whole window's contents.
+/// What the views asked for this frame.
+type Out = Vec<Command>;
+
+/// The whole window's contents; then what the user asked for is carried out.
 pub fn app_ui(app: &mut HipsoApp, ui: &mut Ui) {
-    keyboard(app, ui);
-    egui::Panel::top("top").show(ui, |ui| top_bar(app, ui));
-    egui::Panel::bottom("status").show(ui, |ui| status_bar(app, ui));
-    egui::Panel::left("controls")
-        .default_size(260.0)
-        .show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| controls(app, ui));
-        });
+    let commands = window_ui(app, ui);
+    app.apply_all(commands);
+}
+
+/// Below this central width (points) the "all" view stacks its panels in a scroll area.
+const ALL_GRID_MIN: egui::Vec2 = egui::vec2(900.0, 560.0);
+/// The height each panel of the stacked "all" view gets at least.
+const STACKED_MIN_H: f32 = 380.0;
+
+/// Draw the window from the state and return the user's commands.
+pub fn window_ui(app: &HipsoApp, ui: &mut Ui) -> Out {
+    let mut out = Out::new();
+    keyboard(app, ui, &mut out);
+    egui::Panel::top("top").show(ui, |ui| top_bar(app, ui, &mut out));
+    egui::Panel::bottom("status").show(ui, |ui| status_bar(app, ui, &mut out));
+    if !app.overlays.hide_controls {
+        let narrow = ui.available_width() < 1000.0;
+        egui::Panel::left("controls")
+            .default_size(if narrow { 220.0 } else { 260.0 })
+            .resizable(true)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| controls(app, ui, &mut out));
+            });
+    }
     egui::CentralPanel::default_margins().show(ui, |ui| match app.view {
-        View::Animation => animation_view(app, ui),
-        View::Swarm => swarm_view(app, ui),
-        View::Robustness => robustness_view(app, ui),
-        View::Convergence => convergence_view(app, ui),
-        View::Comparison => comparison_view(app, ui),
-        View::All => {
-            // A 2×2 grid of the four views, each in its own clipped child ui.
-            let full = ui.available_rect_before_wrap();
-            let w = 0.5 * full.width();
-            let h = 0.5 * full.height();
-            let views: [fn(&mut HipsoApp, &mut Ui); 4] = [
-                animation_view,
-                swarm_view,
-                robustness_view,
-                convergence_view,
-            ];
-            for (k, view) in views.iter().enumerate() {
-                let min = full.min + egui::vec2((k % 2) as f32 * w, (k / 2) as f32 * h);
-                let rect = egui::Rect::from_min_size(min, egui::vec2(w - 6.0, h - 6.0));
+        View::Animation => animation_view(app, ui, &mut out),
+        View::Swarm => swarm_view(app, ui, &mut out),
+        View::Robustness => robustness_view(app, ui, &mut out),
+        View::Convergence => convergence_view(app, ui, &mut out),
+        View::Comparison => comparison_view(app, ui, &mut out),
+        View::All => all_view(app, ui, &mut out),
+    });
+    help_window(app, ui, &mut out);
+    messages_window(app, ui, &mut out);
+    out
+}
+
+/// The four views: a 2×2 grid when the window is large enough, otherwise stacked at a
+/// readable height in a scroll area.
+fn all_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    let views: [fn(&HipsoApp, &mut Ui, &mut Out); 4] = [
+        animation_view,
+        swarm_view,
+        robustness_view,
+        convergence_view,
+    ];
+    let full = ui.available_rect_before_wrap();
+    if full.width() >= ALL_GRID_MIN.x && full.height() >= ALL_GRID_MIN.y {
+        let w = 0.5 * full.width();
+        let h = 0.5 * full.height();
+        for (k, view) in views.iter().enumerate() {
+            let min = full.min + egui::vec2((k % 2) as f32 * w, (k / 2) as f32 * h);
+            let rect = egui::Rect::from_min_size(min, egui::vec2(w - 6.0, h - 6.0));
+            ui.scope_builder(egui::UiBuilder::new().max_rect(rect), |ui| {
+                ui.set_clip_rect(rect.intersect(ui.clip_rect()));
+                view(app, ui, out);
+            });
+        }
+        ui.allocate_rect(full, egui::Sense::hover());
+        return;
+    }
+    let h = (0.6 * full.height()).max(STACKED_MIN_H);
+    egui::ScrollArea::vertical()
+        .id_salt("all-stacked")
+        .auto_shrink([false, false])
+        .show(ui, |ui| {
+            for view in views {
+                let (rect, _) = ui
+                    .allocate_exact_size(egui::vec2(ui.available_width(), h), egui::Sense::hover());
                 ui.scope_builder(egui::UiBuilder::new().max_rect(rect), |ui| {
-                    ui.set_clip_rect(rect);
-                    view(app, ui);
+                    ui.set_clip_rect(rect.intersect(ui.clip_rect()));
+                    view(app, ui, out);
                 });
+                ui.separator();
             }
-            ui.allocate_rect(full, egui::Sense::hover());
+        });
+}
+
+/// The keyboard shortcuts, as the help lists them.
+pub const SHORTCUTS: [(&str, &str); 9] = [
+    (
+        "Space",
+        "play or pause (the animation; the swarm in its view)",
+    ),
+    ("Right / Left", "the swarm one iteration on / back"),
+    ("R", "the animation and the swarm back to their start"),
+    (
+        "Ctrl+S",
+        "save the configuration and the design beside the file field's path",
+    ),
+    (
+        "F12",
+        "screenshot of the window (PNG) beside the file field's path",
+    ),
+    ("F1 or ?", "this help"),
+    ("Esc", "close this help"),
+    ("Enter", "in a number: take the typed value"),
+    ("Tab", "move between controls"),
+];
+
+fn help_window(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    if !app.overlays.help {
+        return;
+    }
+    let mut open = true;
+    egui::Window::new("help: keyboard shortcuts")
+        .open(&mut open)
+        .collapsible(false)
+        .resizable(false)
+        .anchor(egui::Align2::CENTER_CENTER, egui::Vec2::ZERO)
+        .show(ui.ctx(), |ui| {
+            egui::Grid::new("shortcuts").striped(true).show(ui, |ui| {
+                for (k, what) in SHORTCUTS {
+                    ui.label(RichText::new(k).monospace().strong());
+                    ui.label(what);
+                    ui.end_row();
+                }
+            });
+            ui.separator();
+            ui.label("Shortcuts with Ctrl or a function key work whatever has focus; plain keys work while no text field is being edited.");
+            ui.label("Hover a chart for the values under the pointer; hover a control for what it does.");
+        });
+    if !open {
+        out.push(Command::ShowHelp(false));
+    }
+}
+
+fn messages_window(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    if !app.overlays.messages {
+        return;
+    }
+    let mut open = true;
+    egui::Window::new("messages")
+        .open(&mut open)
+        .default_width(520.0)
+        .show(ui.ctx(), |ui| {
+            egui::ScrollArea::vertical()
+                .max_height(360.0)
+                .stick_to_bottom(true)
+                .show(ui, |ui| {
+                    for m in &app.messages {
+                        ui.add(egui::Label::new(m).wrap());
+                        ui.separator();
+                    }
+                });
+        });
+    if !open {
+        out.push(Command::ShowMessages(false));
+    }
+}
+
+/// Shortcuts. Those with a modifier or a function key work whatever has focus; plain keys
+/// only while no text field takes the keyboard.
+fn keyboard(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    use egui::{Key, KeyboardShortcut, Modifiers};
+    let ctx = ui.ctx().clone();
+    let typing = ctx.egui_wants_keyboard_input();
+    ctx.input_mut(|i| {
+        if i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::S)) {
+            out.push(Command::SaveBoth);
+        }
+        if i.consume_key(Modifiers::NONE, Key::F12) {
+            out.push(Command::Screenshot);
+        }
+        if i.consume_key(Modifiers::NONE, Key::F1) {
+            out.push(Command::ToggleHelp);
+        }
+        if i.key_pressed(Key::Escape) && app.overlays.help {
+            out.push(Command::ShowHelp(false));
+        }
+        if typing {
+            return;
+        }
+        if i.consume_key(Modifiers::NONE, Key::Space) {
+            out.push(if app.view == View::Swarm {
+                Command::SwarmPlaying(!app.swarm.playing)
+            } else {
+                Command::TogglePlay
+            });
+        }
+        if i.consume_key(Modifiers::NONE, Key::ArrowRight) {
+            out.push(Command::StepSwarm(1));
+        }
+        if i.consume_key(Modifiers::NONE, Key::ArrowLeft) {
+            out.push(Command::StepSwarm(-1));
+        }
+        if i.consume_key(Modifiers::NONE, Key::R) {
+            out.push(Command::Reset);
+        }
+        let question = i
+            .events
+            .iter()
+            .any(|e| matches!(e, egui::Event::Text(t) if t == "?"));
+        if question {
+            out.push(Command::ToggleHelp);
         }
     });
 }
 
-fn keyboard(app: &mut HipsoApp, ui: &mut Ui) {
-    let (space, right, left, r, save, shot) = ui.input(|i| {
-        (
-            i.key_pressed(egui::Key::Space),
-            i.key_pressed(egui::Key::ArrowRight),
-            i.key_pressed(egui::Key::ArrowLeft),
-            i.key_pressed(egui::Key::R) && !i.modifiers.command,
-            i.key_pressed(egui::Key::S) && i.modifiers.command,
-            i.key_pressed(egui::Key::F12),
-        )
-    });
-    if shot {
-        app.request_screenshot();
-    }
-    if ui.ctx().egui_wants_keyboard_input() {
-        return;
-    }
-    if space {
-        app.animation.playing = !app.animation.playing;
-        app.swarm.playing = !app.swarm.playing && app.view == View::Swarm;
-    }
-    if right {
-        app.step_swarm(1);
-    }
-    if left {
-        app.step_swarm(-1);
-    }
-    if r {
-        app.animation.time = 0.0;
-        app.swarm.iteration = 0;
-        app.request_heatmap();
-    }
-    if save {
-        let path = app.file_path.clone();
-        let msg = app
-            .save_design(&design_path(&path))
-            .and_then(|()| app.save_config(&path));
-        app.messages.push(
-            msg.map(|()| format!("saved {path} and its design"))
-                .unwrap_or_else(|e| e),
-        );
-    }
-}
-
-fn top_bar(app: &mut HipsoApp, ui: &mut Ui) {
-    ui.horizontal(|ui| {
+fn top_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    ui.horizontal_wrapped(|ui| {
         ui.label(RichText::new("hipso").strong());
         ui.separator();
         for v in View::ALL {
-            ui.selectable_value(&mut app.view, v, v.name());
+            if ui
+                .selectable_label(app.view == v, v.name())
+                .on_hover_text(v.describe())
+                .clicked()
+            {
+                out.push(Command::SetView(v));
+            }
         }
         ui.separator();
         let label = ui.label("file:");
-        ui.add(egui::TextEdit::singleline(&mut app.file_path).desired_width(140.0))
-            .labelled_by(label.id);
-        if ui.button("load").clicked() {
-            let path = app.file_path.clone();
-            let msg = app.load_file(&path).unwrap_or_else(|e| e);
-            app.messages.push(msg);
+        let mut path = app.file_path.clone();
+        let r = ui
+            .add(egui::TextEdit::singleline(&mut path).desired_width(140.0))
+            .labelled_by(label.id)
+            .on_hover_text(
+                "the file that load, save and export use (screenshot and CSV beside it)",
+            );
+        if r.changed() {
+            out.push(Command::SetFilePath(path));
         }
-        if ui.button("save config").clicked() {
-            let path = app.file_path.clone();
-            let msg = app
-                .save_config(&path)
-                .map(|()| format!("configuration saved to {path}"))
-                .unwrap_or_else(|e| e);
-            app.messages.push(msg);
+        // Enter ends the edit, and the keyboard goes back to the shortcuts.
+        if r.lost_focus() || (r.has_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter))) {
+            r.surrender_focus();
         }
-        if ui.button("save design").clicked() {
-            let path = design_path(&app.file_path);
-            let msg = app
-                .save_design(&path)
-                .map(|()| format!("design saved to {path}"))
-                .unwrap_or_else(|e| e);
-            app.messages.push(msg);
+        if ui
+            .button("load")
+            .on_hover_text("read the file: a design (gains) or a configuration")
+            .clicked()
+        {
+            out.push(Command::Load);
         }
-        if ui.button("export traces (CSV)").clicked() {
-            let path = csv_path(&app.file_path);
-            let msg = match app.export_traces(&path) {
-                Ok(()) => format!("traces written to {path}"),
-                Err(e) => e,
-            };
-            app.messages.push(msg);
+        if ui
+            .button("save config")
+            .on_hover_text("write the configuration to the file")
+            .clicked()
+        {
+            out.push(Command::SaveConfig);
         }
-        if ui.button("screenshot (PNG)").clicked() {
-            app.request_screenshot();
+        if ui
+            .button("save design")
+            .on_hover_text("write the gains in use to <stem>-design.toml")
+            .clicked()
+        {
+            out.push(Command::SaveDesign);
         }
-    });
-}
-
-fn design_path(p: &str) -> String {
-    match p.rsplit_once('.') {
-        Some((stem, _)) => format!("{stem}-design.toml"),
-        None => format!("{p}-design.toml"),
-    }
-}
-
-fn csv_path(p: &str) -> String {
-    match p.rsplit_once('.') {
-        Some((stem, _)) => format!("{stem}-traces.csv"),
-        None => format!("{p}-traces.csv"),
-    }
-}
-
-fn status_bar(app: &mut HipsoApp, ui: &mut Ui) {
-    ui.horizontal(|ui| {
-        if app.show_timings {
-            ui.label(format!("frame {:.1} ms", app.frame_ms));
-            ui.separator();
-            let budget = if app.robustness.compute_ms <= 1000.0 / 60.0 {
-                "fits a 60 fps frame"
-            } else {
-                "over one 60 fps frame"
-            };
-            ui.label(format!(
-                "{} draws computed in {:.1} ms ({budget})",
-                app.robustness.draws, app.robustness.compute_ms
-            ));
-            ui.separator();
-            ui.label(format!("heat map {:.1} ms", app.swarm.heat_ms));
-        } else {
-            ui.label(format!(
-                "{} draws; timings hidden in headless renders",
-                app.robustness.draws
-            ));
+        if ui
+            .button("export CSV")
+            .on_hover_text("write every draw's trajectory to <stem>-traces.csv")
+            .clicked()
+        {
+            out.push(Command::ExportTraces);
+        }
+        if ui
+            .button("screenshot")
+            .on_hover_text(
+                "save the window as <stem>-screenshot.png beside the file field's path (F12)",
+            )
+            .clicked()
+        {
+            out.push(Command::Screenshot);
         }
         ui.separator();
-        ui.label(&app.adapter);
-        if let Some(m) = app.messages.last() {
-            ui.separator();
-            ui.label(RichText::new(m).color(Color32::LIGHT_YELLOW));
+        if ui
+            .selectable_label(!app.overlays.hide_controls, "controls")
+            .on_hover_text("the side panel with the sliders and the design")
+            .clicked()
+        {
+            out.push(Command::ToggleControls);
+        }
+        if ui
+            .button("help")
+            .on_hover_text("the keyboard shortcuts")
+            .clicked()
+        {
+            out.push(Command::ToggleHelp);
         }
     });
 }
 
-/// Slider range for one uncertain parameter: past Q on both sides, log when Q spans a decade.
-fn slider_range(lo: f64, hi: f64) -> (f64, f64, bool) {
-    if lo > 0.0 && hi / lo >= 10.0 {
-        (lo / 3.0, hi * 3.0, true)
-    } else {
-        let w = hi - lo;
-        (
-            (lo - 0.5 * w).max(if lo > 0.0 { lo * 0.1 } else { 0.0 }),
-            hi + 0.5 * w,
-            false,
-        )
-    }
+fn status_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    ui.horizontal(|ui| {
+        if app.show_timings {
+            ui.label(format!("frame {:.1} ms", app.frame_ms))
+                .on_hover_text("the last frame's time on the UI thread");
+            ui.separator();
+            ui.label(format!(
+                "{} draws in {:.1} ms",
+                app.robustness.draws, app.robustness.compute_ms
+            ))
+            .on_hover_text("the last robustness job's time on the live pool");
+            ui.separator();
+        } else {
+            ui.label("timings hidden (headless)");
+            ui.separator();
+        }
+        // What runs in the background.
+        let mut busy = Vec::new();
+        for k in [
+            JobKind::Design,
+            JobKind::Robustness,
+            JobKind::Animation,
+            JobKind::Heatmap,
+            JobKind::StabilityMap,
+            JobKind::Controllers,
+            JobKind::Compare,
+            JobKind::CompareTable,
+        ] {
+            if let Status::Computing(p) = app.status(k) {
+                busy.push(match p {
+                    Some(p) => format!("{} ({} {}/{})", k.name(), p.what, p.done, p.total),
+                    None => k.name().to_string(),
+                });
+            }
+        }
+        if !busy.is_empty() {
+            ui.label(
+                RichText::new(format!("computing: {}", busy.join(", "))).color(Color32::LIGHT_BLUE),
+            );
+            ui.separator();
+        }
+        if let Some(m) = app.messages.last() {
+            let r = ui
+                .add(
+                    egui::Label::new(RichText::new(m).color(Color32::LIGHT_YELLOW))
+                        .truncate()
+                        .sense(egui::Sense::click()),
+                )
+                .on_hover_text(format!("{m}\n\n(click for every message)"));
+            if r.clicked() {
+                out.push(Command::ShowMessages(true));
+            }
+        }
+    });
 }
 
-fn controls(app: &mut HipsoApp, ui: &mut Ui) {
+/// A slider for a value the app checks: typed values are not clamped (the app takes or
+/// refuses them and says so). Returns the new value when the user changed it.
+fn checked_slider(
+    ui: &mut Ui,
+    value: f64,
+    range: std::ops::RangeInclusive<f64>,
+    log: bool,
+    text: &str,
+    tip: &str,
+) -> Option<f64> {
+    let mut v = value;
+    // One block of known width, so a wrapping row moves the whole slider to the next line.
+    let font = egui::TextStyle::Body.resolve(ui.style());
+    let text_w = ui
+        .painter()
+        .layout_no_wrap(text.to_string(), font, Color32::WHITE)
+        .size()
+        .x;
+    let width = ui.spacing().slider_width + 64.0 + text_w + 2.0 * ui.spacing().item_spacing.x;
+    let r = ui
+        .allocate_ui(egui::vec2(width, ui.spacing().interact_size.y), |ui| {
+            ui.add(
+                egui::Slider::new(&mut v, range)
+                    .logarithmic(log)
+                    .clamping(egui::SliderClamping::Never)
+                    .text(text)
+                    .custom_formatter(|v, _| format::number_sig(v, 4))
+                    .custom_parser(|s| s.trim().parse::<f64>().ok()),
+            )
+        })
+        .inner
+        .on_hover_text(tip);
+    // A NaN typed in compares unequal to itself: report it too.
+    (r.changed() && (v != value || v.is_nan())).then_some(v)
+}
+
+fn controls(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    ui.horizontal_wrapped(|ui| {
+        ui.label("scenario:");
+        let current = app
+            .scenario
+            .and_then(|i| scenarios::SCENARIOS.get(i))
+            .map_or("(as started)", |s| s.title);
+        egui::ComboBox::new("scenario", "")
+            .selected_text(current)
+            .width(190.0)
+            .show_ui(ui, |ui| {
+                for (i, s) in scenarios::SCENARIOS.iter().enumerate() {
+                    if ui
+                        .selectable_label(app.scenario == Some(i), s.title)
+                        .on_hover_text(s.summary)
+                        .clicked()
+                    {
+                        out.push(Command::LoadScenario(i));
+                    }
+                }
+            })
+            .response
+            .on_hover_text("a built-in configuration laid over the paper's, shown with the paper's printed gains");
+    });
     ui.heading("uncertainty q");
-    let mut changed = false;
-    let params = app.problem.qbox.params.clone();
-    for (k, u) in params.iter().enumerate() {
-        let (a, b, log) = slider_range(u.lo, u.hi);
-        ui.label(format!("{} (Q: {:.3e} .. {:.3e})", u.name, u.lo, u.hi));
-        let r = ui.add(
-            egui::Slider::new(&mut app.q[k], a..=b)
-                .logarithmic(log)
-                .text(u.name)
-                .custom_formatter(|v, _| format!("{v:.4e}")),
+    let specs = app.problem.plant.parameters();
+    for (k, u) in app.problem.qbox.params.iter().enumerate() {
+        let unit = specs.get(u.index).map_or("", |s| s.unit);
+        let r = app
+            .sliders
+            .get(k)
+            .copied()
+            .unwrap_or(super::SliderRange::around(u.lo, u.hi));
+        ui.label(format!(
+            "{} [{unit}]  Q: {} to {}",
+            u.name,
+            format::number(u.lo),
+            format::number(u.hi)
+        ));
+        let tip = format!(
+            "{}: drag, or click the number and type a value (Enter). Values outside the slider are taken when the model accepts them.",
+            specs.get(u.index).map_or(u.name, |s| s.description)
         );
-        changed |= r.changed();
-        range_bar(ui, a, b, u.lo, u.hi, app.q[k], log);
+        if let Some(v) = checked_slider(ui, app.q[k], r.lo..=r.hi, r.log, u.name, &tip) {
+            out.push(Command::SetQ { index: k, value: v });
+        }
+        range_bar(ui, r.lo, r.hi, u.lo, u.hi, app.q[k], r.log);
     }
-    if ui.button("back to nominal").clicked() {
-        app.q = app.problem.qbox.nominal_q();
-        changed = true;
-    }
-    if changed {
-        app.q_changed();
+    if ui
+        .button("back to nominal")
+        .on_hover_text("every slider to its nominal value")
+        .clicked()
+    {
+        out.push(Command::Nominal);
     }
     ui.separator();
     ui.label("draws about q:");
-    let mut rchanged = false;
-    rchanged |= ui
-        .add(egui::Slider::new(&mut app.robustness.variation, 0.0..=100.0).text("± %"))
-        .changed();
-    rchanged |= ui
-        .add(egui::Slider::new(&mut app.robustness.draws, 1..=500).text("N"))
-        .changed();
-    if rchanged {
-        app.request_robustness();
+    if let Some(v) = checked_slider(
+        ui,
+        app.robustness.variation,
+        0.0..=100.0,
+        false,
+        "± %",
+        "spread of the Monte Carlo draws about the sliders' q, in percent of each value",
+    ) {
+        out.push(Command::SetVariation(v));
+    }
+    if let Some(n) = checked_slider(
+        ui,
+        app.robustness.draws as f64,
+        1.0..=500.0,
+        false,
+        "N",
+        "number of Monte Carlo draws",
+    ) {
+        out.push(Command::SetDraws(n));
     }
     ui.separator();
     // Make another plant parameter uncertain (±20 % about its nominal value).
-    let certain: Vec<&'static str> = app
-        .problem
-        .plant
-        .parameters()
+    let certain: Vec<&'static str> = specs
         .iter()
         .filter(|s| !app.problem.qbox.params.iter().any(|u| u.name == s.name))
         .map(|s| s.name)
         .collect();
     if !certain.is_empty() {
-        app.add_param = app.add_param.min(certain.len() - 1);
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
+            let id = egui::Id::unique("add_param");
+            let mut pick: usize = ui
+                .data(|d| d.get_temp(id))
+                .unwrap_or(0)
+                .min(certain.len() - 1);
             egui::ComboBox::new("add_param", "parameter")
-                .selected_text(certain[app.add_param])
+                .selected_text(certain[pick])
                 .show_ui(ui, |ui| {
                     for (i, n) in certain.iter().enumerate() {
-                        ui.selectable_value(&mut app.add_param, i, *n);
+                        ui.selectable_value(&mut pick, i, *n);
                     }
-                });
-            if ui.button("make uncertain ±20 %").clicked() {
-                let name = certain[app.add_param];
-                let mut cfg = app.problem.config.clone();
-                if let Some(i) = app.problem.plant.parameter_index(name) {
-                    let nom = app.problem.qbox.nominal[i];
-                    cfg.uncertainty
-                        .insert(name.to_string(), vec![0.8 * nom, 1.2 * nom]);
-                    if let Err(e) = app.set_config(cfg) {
-                        app.messages.push(e.to_string());
-                    }
-                }
+                })
+                .response
+                .on_hover_text("a plant parameter that is certain now");
+            ui.data_mut(|d| d.insert_temp(id, pick));
+            if ui
+                .button("make uncertain ±20 %")
+                .on_hover_text("add it to Q, ±20 % about its nominal value; the design reruns")
+                .clicked()
+            {
+                out.push(Command::MakeUncertain(certain[pick].to_string()));
             }
         });
     }
     ui.separator();
     ui.heading("design");
     ui.label(format!("in use: {}", app.gains_source));
-    for (i, g) in app.gains.iter().enumerate() {
-        ui.monospace(format!("f{} = {:+.5e}", i + 1, g));
+    let gains: Vec<String> = app.gains.iter().map(|g| format::exact(*g)).collect();
+    for (i, g) in gains.iter().enumerate() {
+        ui.monospace(format!("f{} = {g}", i + 1));
     }
-    ui.horizontal(|ui| {
-        if ui.button("redesign").clicked() {
-            app.start_design();
-        }
-        if ui.button("cancel").clicked() {
-            app.cancel.store(true, std::sync::atomic::Ordering::Relaxed);
-        }
-    });
-    ui.horizontal(|ui| {
+    if !gains.is_empty()
+        && ui
+            .button("copy gains")
+            .on_hover_text("copy them as f1,…,fn, the form `hipso evaluate --gains` reads")
+            .clicked()
+    {
+        ui.ctx().copy_text(gains.join(","));
+    }
+    ui.label("use:");
+    ui.horizontal_wrapped(|ui| {
         if ui
-            .add_enabled(app.robust.is_some(), egui::Button::new("use robust"))
+            .button("paper's printed gains")
+            .on_hover_text("the gains printed in the paper (Section 5)")
             .clicked()
         {
-            app.use_design(Mode::Robust);
+            out.push(Command::UsePaperGains);
         }
         if ui
-            .add_enabled(app.paper.is_some(), egui::Button::new("use paper"))
+            .add_enabled(
+                app.design.paper.is_some(),
+                egui::Button::new("paper-mode PSO design"),
+            )
+            .on_hover_text(
+                "hipso's run of the paper's method: one PSO per grid case, then the best average",
+            )
+            .on_disabled_hover_text("the paper-mode design is computing or failed")
             .clicked()
         {
-            app.use_design(Mode::Paper);
+            out.push(Command::UseDesign(Mode::Paper));
+        }
+        if ui
+            .add_enabled(
+                app.design.robust.is_some(),
+                egui::Button::new("robust-mode design"),
+            )
+            .on_hover_text(
+                "one PSO on the mean cost over the grid, unstable anywhere costs infinity",
+            )
+            .on_disabled_hover_text("the robust-mode design is computing or failed")
+            .clicked()
+        {
+            out.push(Command::UseDesign(Mode::Robust));
         }
     });
+    ui.horizontal_wrapped(|ui| {
+        if ui
+            .button("redesign")
+            .on_hover_text("run both designs again on this configuration")
+            .clicked()
+        {
+            out.push(Command::Redesign);
+        }
+        if ui
+            .add_enabled(app.design.job.busy(), egui::Button::new("cancel"))
+            .on_hover_text("stop the running design")
+            .clicked()
+        {
+            out.push(Command::CancelDesign);
+        }
+    });
+    match app.design.job.status() {
+        Status::Computing(p) => {
+            let what = p.map_or("starting".to_string(), |p| {
+                format!("{} {} of {}", p.what, p.done, p.total)
+            });
+            ui.label(RichText::new(format!("designing: {what}")).color(Color32::LIGHT_BLUE));
+        }
+        Status::Stale(s) => {
+            ui.label(RichText::new(format!("design {}", s.reason())).color(STALE));
+        }
+        Status::Current => {}
+    }
     let ms = |d: &crate::core::design::modes::Design| {
         if app.show_timings {
             format!(", {:.0} ms", d.elapsed_s * 1e3)
@@ -311,18 +598,28 @@ fn controls(app: &mut HipsoApp, ui: &mut Ui) {
             String::new()
         }
     };
-    if let Some(d) = &app.paper {
+    if let Some(d) = &app.design.paper {
         ui.label(format!(
-            "paper mode: mean ISE {:.5e}, {} evaluations{}",
-            d.mean_ise,
+            "paper mode: mean ISE {}, {} evaluations{}",
+            format::number_sig(d.mean_ise, 5),
             d.evaluations,
             ms(d)
         ));
     }
-    if let Some(d) = &app.robust {
-        ui.label(format!("robust mode: mean ISE {:.5e}{}", d.mean_ise, ms(d)));
+    if let Some(d) = &app.design.robust {
+        ui.label(format!(
+            "robust mode: mean ISE {}{}",
+            format::number_sig(d.mean_ise, 5),
+            ms(d)
+        ));
+    }
+    if let Some(e) = &app.design.robust_error {
+        ui.label(RichText::new(format!("robust mode failed: {e}")).color(STALE));
     }
 }
+
+/// The colour of stale marks and refusals.
+const STALE: Color32 = Color32::from_rgb(255, 170, 90);
 
 /// A bar under a slider: its range, Q highlighted, and the current value.
 fn range_bar(ui: &mut Ui, a: f64, b: f64, lo: f64, hi: f64, v: f64, log: bool) {
@@ -352,143 +649,282 @@ fn range_bar(ui: &mut Ui, a: f64, b: f64, lo: f64, hi: f64, v: f64, log: bool) {
     );
 }
 
-/// Allocate a panel of `size`, draw `scene` in it with our pipelines, and label its corners.
-fn panel(
-    ui: &mut Ui,
-    id: u64,
-    scene: Scene,
-    size: egui::Vec2,
-    labels: [String; 4],
-) -> egui::Response {
-    let (rect, resp) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
-    ui.painter().add(panel_shape(rect, id, Arc::new(scene)));
-    let font = egui::FontId::monospace(10.0);
-    let col = Color32::from_gray(190);
-    let p = ui.painter();
-    p.text(
-        rect.left_bottom() + egui::vec2(3.0, -3.0),
-        egui::Align2::LEFT_BOTTOM,
-        &labels[0],
-        font.clone(),
-        col,
-    );
-    p.text(
-        rect.right_bottom() + egui::vec2(-3.0, -3.0),
-        egui::Align2::RIGHT_BOTTOM,
-        &labels[1],
-        font.clone(),
-        col,
-    );
-    p.text(
-        rect.left_top() + egui::vec2(3.0, 3.0),
-        egui::Align2::LEFT_TOP,
-        &labels[2],
-        font.clone(),
-        col,
-    );
-    p.text(
-        rect.right_top() + egui::vec2(-3.0, 3.0),
-        egui::Align2::RIGHT_TOP,
-        &labels[3],
-        font,
-        col,
-    );
-    resp
+/// Mark of the job feeding a panel: Some(reason) when its latest request failed or was
+/// cancelled (the result shown is older), None otherwise.
+fn stale_mark(app: &HipsoApp, kinds: &[JobKind]) -> Option<String> {
+    kinds.iter().find_map(|k| match app.status(*k) {
+        Status::Stale(s) => Some(format!("{}: {}", k.name(), s.mark())),
+        _ => None,
+    })
+}
+
+/// A line saying a panel waits for its job, with the progress if there is some.
+fn waiting_ui(app: &HipsoApp, ui: &mut Ui, size: egui::Vec2, kind: JobKind, what: &str) {
+    let text = match app.status(kind) {
+        Status::Stale(s) => RichText::new(format!("{what}: {}", s.reason())).color(STALE),
+        Status::Computing(Some(p)) => RichText::new(format!(
+            "{what}: computing ({} {} of {})…",
+            p.what, p.done, p.total
+        )),
+        _ => RichText::new(format!("{what}: computing…")),
+    };
+    ui.allocate_ui(size, |ui| {
+        ui.add(egui::Label::new(text).wrap());
+    });
 }
 
 fn panel_size(ui: &Ui, reserve_y: f32) -> egui::Vec2 {
     let a = ui.available_size();
-    egui::vec2(a.x.max(50.0), (a.y - reserve_y).max(50.0))
+    egui::vec2(a.x.max(60.0), (a.y - reserve_y).max(60.0))
 }
 
-fn animation_view(app: &mut HipsoApp, ui: &mut Ui) {
+/// One screen point in data units at the plot's scale: data → screen for overlays.
+fn world_to_screen(rect: egui::Rect, view: [f32; 4], x: f32, y: f32) -> egui::Pos2 {
+    egui::pos2(
+        rect.left() + (x - view[0]) / (view[1] - view[0]) * rect.width(),
+        rect.bottom() - (y - view[2]) / (view[3] - view[2]) * rect.height(),
+    )
+}
+
+fn animation_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    let a = &app.animation;
     ui.label(RichText::new("cart-pendulum (animation)").strong());
     ui.horizontal_wrapped(|ui| {
+        let label = if a.playing { "pause" } else { "play" };
         if ui
-            .button(if app.animation.playing {
-                "pause"
-            } else {
-                "play"
-            })
+            .button(label)
+            .on_hover_text("play or pause the animation (Space)")
             .clicked()
         {
-            app.animation.playing = !app.animation.playing;
+            out.push(Command::TogglePlay);
         }
-        if ui.button("restart").clicked() {
-            app.animation.time = 0.0;
+        if ui
+            .button("restart")
+            .on_hover_text("back to t = 0 and play")
+            .clicked()
+        {
+            out.push(Command::Restart);
         }
-        let end = app
-            .animation
-            .trajectory
-            .as_ref()
-            .and_then(|t| t.t.last().copied())
-            .unwrap_or(20.0);
-        ui.add(
-            egui::Slider::new(&mut app.animation.time, 0.0..=end)
-                .text("t [s]")
-                .fixed_decimals(2),
-        );
-        ui.add(egui::Slider::new(&mut app.animation.speed, 0.1..=4.0).text("speed"));
-        let mut again = ui
-            .add(
-                egui::Slider::new(&mut app.animation.initial_angle_deg, -15.0..=15.0)
-                    .text("φ0 [°]"),
+        let mut looping = a.looping;
+        if ui
+            .checkbox(&mut looping, "loop")
+            .on_hover_text("start again at the end instead of stopping")
+            .changed()
+        {
+            out.push(Command::SetLooping(looping));
+        }
+        let end = a.end();
+        if let Some(t) = checked_slider(
+            ui,
+            a.time,
+            0.0..=end.max(1e-3),
+            false,
+            "t [s]",
+            "the animation's time; drag to scrub",
+        ) {
+            out.push(Command::SetTime(t));
+        }
+        if let Some(v) = checked_slider(
+            ui,
+            a.speed,
+            0.1..=4.0,
+            false,
+            "speed",
+            "playback speed (1 = real time)",
+        ) {
+            out.push(Command::SetSpeed(v));
+        }
+        if let Some(v) = checked_slider(
+            ui,
+            a.initial_angle_deg,
+            -15.0..=15.0,
+            false,
+            "φ0 [°]",
+            "initial pendulum angle from upright; the ghosts start from it too",
+        ) {
+            out.push(Command::SetInitialAngle(v));
+        }
+        let mut nonlinear = a.nonlinear;
+        if ui
+            .checkbox(&mut nonlinear, "nonlinear")
+            .on_hover_text("simulate the full nonlinear plant (else the linear model)")
+            .changed()
+        {
+            out.push(Command::SetNonlinear(nonlinear));
+        }
+        let mut ghosts = a.ghosts;
+        if ui
+            .checkbox(&mut ghosts, "ghosts")
+            .on_hover_text(
+                "the Monte Carlo draws' pendulums, faint, from the same φ0 (linear model)",
             )
-            .changed();
-        again |= ui
-            .checkbox(&mut app.animation.nonlinear, "nonlinear")
-            .changed();
-        ui.checkbox(&mut app.animation.ghosts, "ghosts");
-        if again {
-            app.request_animation();
+            .changed()
+        {
+            out.push(Command::SetGhosts(ghosts));
         }
     });
     let size = panel_size(ui, 4.0);
-    let (scene, r) = animation_scene(app, size.y / size.x);
-    let status = if r.diverged {
-        "DIVERGED".to_string()
-    } else {
-        String::new()
+    let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
+    let (scene, r) = animation_scene(app, rect.height() / rect.width());
+    let view = r.view;
+    let painter = ui.painter_at(rect);
+    painter.add(panel_shape(rect, PANEL_ANIMATION, Arc::new(scene)));
+    let font = egui::FontId::proportional(10.5);
+    let col = Color32::from_gray(200);
+    // The rail in metres.
+    for x in &r.rail_ticks {
+        let p = world_to_screen(rect, view, *x as f32, r.rail_y - 0.08);
+        painter.text(
+            p,
+            egui::Align2::CENTER_TOP,
+            format!("{} m", format::number(*x)),
+            font.clone(),
+            col,
+        );
+    }
+    let mono = egui::FontId::monospace(11.0);
+    let lines = [
+        format!("t = {} s", format::number_sig(r.time, 4)),
+        format!("x = {} m", format::number_sig(r.x, 4)),
+        format!("φ = {} rad", format::number_sig(r.phi, 4)),
+        format!(
+            "P_L = {} (scale ±{})",
+            format::with_unit(r.pl, "Pa"),
+            format::with_unit(r.pmax, "Pa")
+        ),
+    ];
+    for (i, l) in lines.iter().enumerate() {
+        painter.text(
+            rect.left_top() + egui::vec2(6.0, 4.0 + 14.0 * i as f32),
+            egui::Align2::LEFT_TOP,
+            l,
+            mono.clone(),
+            col,
+        );
+    }
+    let mut warn_y = rect.top() + 8.0 + 14.0 * lines.len() as f32;
+    let mut warn = |text: String| {
+        let g = painter.layout(
+            text,
+            mono.clone(),
+            Color32::from_rgb(255, 110, 110),
+            rect.width() - 100.0,
+        );
+        let h = g.size().y;
+        painter.galley(egui::pos2(rect.left() + 6.0, warn_y), g, col);
+        warn_y += h + 2.0;
     };
-    panel(
-        ui,
-        PANEL_ANIMATION,
-        scene,
-        size,
+    if r.beyond_stroke {
+        warn(format!(
+            "piston beyond its stroke (±{} m): cart at {} m",
+            format::number(0.5 * r.stroke),
+            format::number_sig(r.x, 3)
+        ));
+    }
+    if r.diverged {
+        warn("the simulation diverged".into());
+    }
+    if let Some(m) = stale_mark(app, &[JobKind::Animation]) {
+        warn(m);
+    }
+    // The gauge's scale, beside it.
+    let g = world_to_screen(rect, view, view[1] - 0.04, 0.47);
+    painter.text(
+        g,
+        egui::Align2::RIGHT_BOTTOM,
+        format!("P_L ±{}", format::with_unit(r.pmax, "Pa")),
+        font.clone(),
+        col,
+    );
+    overview_strip(ui, rect, &r);
+}
+
+/// A strip along the animation's bottom: the whole run's range of cart positions, the
+/// stroke, and the cart now, in metres.
+fn overview_strip(ui: &Ui, rect: egui::Rect, r: &panels::AnimationReadout) {
+    let half = 0.5 * r.stroke;
+    let lo = r.x_range[0].min(-half) - 0.1;
+    let hi = r.x_range[1].max(half) + 0.1;
+    let strip = egui::Rect::from_min_max(
+        egui::pos2(rect.left() + 40.0, rect.bottom() - 16.0),
+        egui::pos2(rect.right() - 40.0, rect.bottom() - 10.0),
+    );
+    if strip.width() < 60.0 {
+        return;
+    }
+    let map = |x: f64| strip.left() + ((x - lo) / (hi - lo)) as f32 * strip.width();
+    let p = ui.painter_at(rect);
+    p.rect_filled(strip, 2.0, Color32::from_gray(45));
+    let s = egui::Rect::from_x_y_ranges(map(-half)..=map(half), strip.y_range());
+    p.rect_filled(s, 2.0, Color32::from_rgb(150, 90, 30));
+    let x = map(r.x);
+    p.line_segment(
         [
-            format!("t = {:.2} s  x = {:+.3} m", r.time, r.x),
-            format!("P_L = {:+.3e} Pa (scale ±{:.2e})", r.pl, r.pmax),
-            format!("φ = {:+.4} rad", r.phi),
-            status,
+            egui::pos2(x, strip.top() - 3.0),
+            egui::pos2(x, strip.bottom() + 3.0),
         ],
+        egui::Stroke::new(2.0, Color32::WHITE),
+    );
+    let font = egui::FontId::proportional(10.0);
+    let col = Color32::from_gray(170);
+    p.text(
+        egui::pos2(strip.left() - 4.0, strip.center().y),
+        egui::Align2::RIGHT_CENTER,
+        format!("{} m", format::number(lo)),
+        font.clone(),
+        col,
+    );
+    p.text(
+        egui::pos2(strip.right() + 4.0, strip.center().y),
+        egui::Align2::LEFT_CENTER,
+        format!("{} m", format::number(hi)),
+        font.clone(),
+        col,
+    );
+    p.text(
+        egui::pos2(strip.center().x, strip.top() - 2.0),
+        egui::Align2::CENTER_BOTTOM,
+        "whole run: cart positions (white: now), stroke (orange)",
+        font,
+        col,
     );
 }
 
-fn swarm_view(app: &mut HipsoApp, ui: &mut Ui) {
+fn swarm_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     ui.label(RichText::new("swarm over the cost surface (robust-mode PSO)").strong());
     let n = app.swarm.history.len();
-    let dims = app.bounds.len();
+    let dims = app.design.bounds.len();
     ui.horizontal_wrapped(|ui| {
+        let label = if app.swarm.playing { "pause" } else { "run" };
         if ui
-            .button(if app.swarm.playing { "pause" } else { "run" })
+            .button(label)
+            .on_hover_text("play the recorded iterations (Space in this view)")
             .clicked()
         {
-            app.swarm.playing = !app.swarm.playing;
+            out.push(Command::SwarmPlaying(!app.swarm.playing));
         }
-        if ui.button("< step back").clicked() {
-            app.step_swarm(-1);
+        if ui
+            .button("< step back")
+            .on_hover_text("one iteration back (Left arrow)")
+            .clicked()
+        {
+            out.push(Command::StepSwarm(-1));
         }
-        if ui.button("step >").clicked() {
-            app.step_swarm(1);
+        if ui
+            .button("step >")
+            .on_hover_text("one iteration on (Right arrow)")
+            .clicked()
+        {
+            out.push(Command::StepSwarm(1));
         }
         let mut it = app.swarm.iteration;
         if n > 0
             && ui
                 .add(egui::Slider::new(&mut it, 0..=n - 1).text("iteration"))
+                .on_hover_text("the iteration shown")
                 .changed()
         {
-            app.swarm.iteration = it;
-            app.request_heatmap();
+            out.push(Command::SetIteration(it));
         }
         let mut axes = app.swarm.axes;
         for (label, axis) in [("x", &mut axes.0), ("y", &mut axes.1)] {
@@ -498,306 +934,421 @@ fn swarm_view(app: &mut HipsoApp, ui: &mut Ui) {
                     for k in 0..dims {
                         ui.selectable_value(axis, k, format!("ε{}", k + 1));
                     }
-                });
+                })
+                .response
+                .on_hover_text(
+                    "the ε coordinate along this axis; the others stay at the global best",
+                );
         }
+        if axes != app.swarm.axes {
+            out.push(Command::SetAxes(axes.0, axes.1));
+        }
+        let mut show = app.swarm.show_map;
         if ui
-            .checkbox(&mut app.swarm.show_map, "certified map")
+            .checkbox(&mut show, "certified map")
+            .on_hover_text("tint each cell by its certificate over all of Q")
             .changed()
         {
-            app.swarm.map_key = None;
-            app.request_stability_map();
-        }
-        if axes != app.swarm.axes && axes.0 != axes.1 {
-            app.swarm.axes = axes;
-            app.request_heatmap();
+            out.push(Command::ShowMap(show));
         }
     });
     let size = panel_size(ui, 4.0);
-    match swarm_scene(app) {
-        Some(scene) => {
-            let (ax, ay) = app.swarm.axes;
-            let b = |i: usize| app.bounds.get(i).copied().unwrap_or([0.0, 0.0]);
-            let best = app
-                .swarm
-                .history
-                .get(app.swarm.iteration)
-                .map_or(f64::NAN, |r| r.global_best_cost);
-            panel(
-                ui,
-                PANEL_SWARM,
-                scene,
-                size,
-                [
-                    format!("ε{} ∈ [{:.2e}, {:.2e}]", ax + 1, b(ax)[0], b(ax)[1]),
-                    format!(
-                        "it {}/{}  best {:.5e}",
-                        app.swarm.iteration,
-                        n.saturating_sub(1),
-                        best
-                    ),
-                    format!("ε{} ∈ [{:.2e}, {:.2e}]", ay + 1, b(ay)[0], b(ay)[1]),
-                    "hatch: unstable at q; tint: certified map".to_string(),
-                ],
+    match panels::swarm_chart(app) {
+        Some(c) => {
+            let stale = stale_mark(
+                app,
+                &[JobKind::Design, JobKind::Heatmap, JobKind::StabilityMap],
             );
-        }
-        None => {
-            ui.label("waiting for the design…");
-        }
-    }
-}
-
-fn robustness_view(app: &mut HipsoApp, ui: &mut Ui) {
-    ui.label(RichText::new("robustness (Monte Carlo about the sliders' q)").strong());
-    let names: Vec<&'static str> = app.problem.plant.signals().iter().map(|s| s.name).collect();
-    ui.horizontal_wrapped(|ui| {
-        egui::ComboBox::new("signal", "signal")
-            .selected_text(names.get(app.robustness.signal).copied().unwrap_or("?"))
-            .show_ui(ui, |ui| {
-                for (i, n) in names.iter().enumerate() {
-                    ui.selectable_value(&mut app.robustness.signal, i, *n);
+            let readout = |x: f64, y: f64, _: &chart::Plot| {
+                let (ax, ay) = app.swarm.axes;
+                let mut l = vec![
+                    format!("ε{} = {}", ax + 1, format::number_sig(x, 4)),
+                    format!("ε{} = {}", ay + 1, format::number_sig(y, 4)),
+                ];
+                if let Some(h) = app.swarm.heat.result()
+                    && let Some(c) = h.cost_at(x, y)
+                {
+                    l.push(if c.is_finite() {
+                        format!("cost at q = {}", format::number_sig(c, 4))
+                    } else {
+                        "unstable at q".into()
+                    });
                 }
-            });
-        ui.add(
-            egui::Slider::new(&mut app.robustness.pole_zoom, 0.5..=20000.0)
-                .logarithmic(true)
-                .text("pole zoom"),
-        );
-    });
-    let avail = ui.available_size();
-    let table_h = 70.0;
-    let w = avail.x.max(100.0);
-    let h = (avail.y - table_h).max(60.0);
-    ui.horizontal(|ui| {
-        let size = egui::vec2(w * 0.6 - 4.0, h);
-        match traces_scene(app) {
-            Some((scene, yr, name)) => {
-                panel(
-                    ui,
-                    PANEL_TRACES,
-                    scene,
-                    size,
-                    [
-                        "0 s".into(),
-                        name.clone(),
-                        format!("{:.3e}", yr[1]),
-                        format!("min {:.3e}", yr[0]),
-                    ],
-                );
-            }
-            None => {
-                ui.allocate_ui(size, |ui| ui.label("computing draws…"));
-            }
+                l
+            };
+            chart::chart(ui, PANEL_SWARM, size, c, stale.as_deref(), &readout);
         }
-        let size = egui::vec2(w * 0.4 - 4.0, h);
-        match poles_scene(app, size.y / size.x) {
-            Some(scene) => {
-                let worst = app
-                    .robustness
-                    .snapshot
-                    .as_ref()
-                    .map_or(f64::NAN, |s| s.max_real_part);
-                let z = app.robustness.pole_zoom;
-                panel(
-                    ui,
-                    PANEL_POLES,
-                    scene,
-                    size,
-                    [
-                        format!("Re −{z:.3}"),
-                        format!("worst Re {worst:+.4}"),
-                        "s-plane".into(),
-                        String::new(),
-                    ],
-                );
-            }
-            None => {
-                ui.allocate_ui(size, |ui| ui.label("…"));
-            }
-        }
-    });
-    if let Some(s) = &app.robustness.snapshot {
-        let a = &s.report.average;
-        egui::Grid::new("metrics").striped(true).show(ui, |ui| {
-            for h in [
-                "draws",
-                "unstable",
-                "steady-state err",
-                "time to peak",
-                "settling",
-                "rise (10-90%)",
-                "ISE",
-            ] {
-                ui.label(RichText::new(h).strong());
-            }
-            ui.end_row();
-            ui.label(format!("{}", s.report.runs.len()));
-            ui.label(format!("{}", s.report.unstable_runs));
-            ui.label(format!("{:.2e} rad", a.steady_state_error));
-            ui.label(format!("{:.4} s", a.time_to_peak));
-            ui.label(format!("{:.3} s", a.settling_time));
-            ui.label(format!("{:.4} s", a.rise_time));
-            ui.label(format!("{:.4e}", a.ise));
-            ui.end_row();
-        });
+        None => waiting_ui(app, ui, size, JobKind::Design, "the swarm"),
     }
 }
 
-fn convergence_view(app: &mut HipsoApp, ui: &mut Ui) {
-    ui.label(RichText::new("convergence").strong());
-    let avail = ui.available_size();
-    let h = (avail.y / 3.0 - 18.0).max(30.0);
-    let size = egui::vec2(avail.x.max(50.0), h);
-    ui.label("robust PSO: best (orange) and mean (blue) cost per iteration");
-    if let Some((scene, yr, n)) = panels::history_scene(app) {
-        panel(
-            ui,
-            PANEL_HISTORY,
-            scene,
-            size,
-            [
-                "0".into(),
-                format!("iteration {n}"),
-                format!("{:.4e}", yr[1]),
-                format!("{:.4e}", yr[0]),
-            ],
-        );
-    } else {
-        ui.allocate_ui(size, |ui| ui.label("PSO running…"));
-    }
-    let Some(d) = app.paper.clone() else {
-        ui.label("paper-mode design running…");
-        return;
-    };
-    ui.label("paper mode: best cost of each grid case (Figs. 3, 6)");
-    let (scene, yr) = panels::bars_scene(&d.case_best_costs, None);
-    panel(
-        ui,
-        PANEL_CASES,
-        scene,
-        size,
-        [
-            "case 0".into(),
-            format!("case {}", d.case_best_costs.len().saturating_sub(1)),
-            format!("{:.4e}", yr[1]),
-            format!("{:.4e}", yr[0]),
-        ],
-    );
+fn robustness_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    let rb = &app.robustness;
     ui.label(
-        "average over all cases of each case's best gains (Figs. 4, 7); the chosen one in orange",
+        RichText::new(format!(
+            "robustness: {} draws ±{} % about the sliders' q, gains: {}",
+            rb.draws,
+            format::number(rb.variation),
+            app.gains_source
+        ))
+        .strong(),
     );
-    let (scene, yr) = panels::bars_scene(&d.candidate_mean_costs, d.chosen_case);
-    panel(
-        ui,
-        PANEL_AVERAGES,
-        scene,
-        size,
-        [
-            "case 0".into(),
-            format!(
-                "chosen: case {}",
-                d.chosen_case.map_or("-".into(), |c| c.to_string())
-            ),
-            format!("{:.4e}", yr[1]),
-            format!("{:.4e}", yr[0]),
-        ],
-    );
-}
-
-fn comparison_view(app: &mut HipsoApp, ui: &mut Ui) {
-    app.request_comparison();
-    ui.label(
-        RichText::new("comparison: five controllers at the sliders' q (linear plant)").strong(),
-    );
+    let signals = app.problem.plant.signals();
     ui.horizontal_wrapped(|ui| {
-        ui.label("table at variation:");
-        let variations = app.problem.config.compare.variations.clone();
-        for v in variations {
-            ui.selectable_value(&mut app.comparison.variation, v, format!("{v} %"));
+        let mut sig = rb.signal;
+        egui::ComboBox::new("signal", "signal")
+            .selected_text(signals.get(sig).map_or("?", |s| s.name))
+            .show_ui(ui, |ui| {
+                for (i, s) in signals.iter().enumerate() {
+                    ui.selectable_value(&mut sig, i, format!("{} [{}]", s.name, s.unit));
+                }
+            })
+            .response
+            .on_hover_text("the signal plotted");
+        if sig != rb.signal {
+            out.push(Command::SetSignal(sig));
         }
-        let label = if app.comparison.table_running {
-            "computing…".to_string()
-        } else {
-            format!(
-                "compute table ({} draws)",
-                app.problem.config.montecarlo.runs
-            )
-        };
+        let dev = rb.display == TraceDisplay::Deviation;
         if ui
-            .add_enabled(!app.comparison.table_running, egui::Button::new(label))
+            .selectable_label(!dev, "responses")
+            .on_hover_text("every draw, their envelope, the nominal response at q")
             .clicked()
         {
-            app.request_comparison_table();
+            out.push(Command::SetTraceDisplay(TraceDisplay::Responses));
+        }
+        if ui
+            .selectable_label(dev, "deviation from nominal")
+            .on_hover_text("each draw minus the nominal response: small spreads become visible")
+            .clicked()
+        {
+            out.push(Command::SetTraceDisplay(TraceDisplay::Deviation));
+        }
+        if let Some(z) = checked_slider(
+            ui,
+            rb.pole_zoom,
+            0.5..=20000.0,
+            true,
+            "pole zoom [1/s]",
+            "the s-plane shown: Re from −zoom to zoom/5",
+        ) {
+            out.push(Command::SetPoleZoom(z));
         }
     });
     let avail = ui.available_size();
-    let size = egui::vec2(avail.x.max(100.0), (avail.y - 150.0).max(60.0));
-    match panels::comparison_scene(app) {
-        Some((scene, yr)) => {
-            panel(
-                ui,
-                PANEL_COMPARE,
-                scene,
-                size,
-                [
-                    "0 s".into(),
-                    "phi against y_r (orange)".into(),
-                    format!("{:.3e}", yr[1]),
-                    format!("min {:.3e}", yr[0]),
-                ],
-            );
+    let table_h = 128.0f32.min(avail.y * 0.4);
+    let w = avail.x.max(100.0);
+    let h = (avail.y - table_h).max(80.0);
+    let stale = stale_mark(app, &[JobKind::Robustness]);
+    // Side by side when wide enough, else one above the other.
+    let side = w >= 420.0;
+    let (tw, th, pw, ph) = if side {
+        (w * 0.6 - 6.0, h, w * 0.4 - 6.0, h)
+    } else {
+        (w, 0.55 * h, w, 0.45 * h - 6.0)
+    };
+    let draw = |ui: &mut Ui| {
+        let size = egui::vec2(tw, th);
+        match panels::traces_chart(app, tw) {
+            Some(c) => {
+                let readout = |t: f64, _: f64, _: &chart::Plot| panels::traces_readout(app, t);
+                ui.vertical(|ui| {
+                    ui.set_width(tw);
+                    chart::chart(ui, PANEL_TRACES, size, c, stale.as_deref(), &readout);
+                });
+            }
+            None => waiting_ui(app, ui, size, JobKind::Robustness, "the draws"),
         }
-        None => {
-            ui.allocate_ui(size, |ui| ui.label("designing the five controllers…"));
+        let size = egui::vec2(pw, ph);
+        match panels::poles_chart(app, ph / pw) {
+            Some(c) => {
+                let readout =
+                    |_: f64, _: f64, plot: &chart::Plot| pole_readout(app, plot, ui_pointer(plot));
+                ui.vertical(|ui| {
+                    ui.set_width(pw);
+                    chart::chart(ui, PANEL_POLES, size, c, stale.as_deref(), &readout);
+                });
+            }
+            None => waiting_ui(app, ui, size, JobKind::Robustness, "the poles"),
+        }
+    };
+    if side {
+        ui.horizontal_top(|ui| draw(ui));
+    } else {
+        draw(ui);
+    }
+    metrics_table(app, ui);
+}
+
+/// Where the pointer is, read back from the plot's crosshair position (set by `chart`).
+fn ui_pointer(plot: &chart::Plot) -> egui::Pos2 {
+    plot.pointer.unwrap_or(plot.rect.center())
+}
+
+/// The pole under the pointer: its draw, Re, Im and the draw's q.
+fn pole_readout(app: &HipsoApp, plot: &chart::Plot, pos: egui::Pos2) -> Vec<String> {
+    let Some(snap) = app.robustness.snapshot() else {
+        return Vec::new();
+    };
+    let (re, im) = plot.to_data(pos);
+    let Some((i, pre, pim)) = panels::pole_near(snap, plot, pos, 10.0) else {
+        return vec![
+            format!("Re = {} 1/s", format::number_sig(re, 3)),
+            format!("Im = {} 1/s", format::number_sig(im, 3)),
+        ];
+    };
+    let mut l = vec![
+        format!("draw {i}"),
+        format!("Re = {} 1/s", format::number_sig(pre, 4)),
+        format!("Im = {} 1/s", format::number_sig(pim, 4)),
+    ];
+    let specs = app.problem.plant.parameters();
+    if let Some(run) = snap.report.runs.get(i) {
+        for (u, v) in app.problem.qbox.params.iter().zip(&run.q) {
+            let unit = specs.get(u.index).map_or("", |s| s.unit);
+            l.push(format!(
+                "{} = {}",
+                u.name,
+                format::with_unit_sig(*v, unit, 4)
+            ));
+        }
+        if !RobustnessSnapshot::is_bounded(run) {
+            l.push("unstable".into());
         }
     }
-    ui.horizontal_wrapped(|ui| {
-        for (k, c) in panels::COMPARE_COLORS.iter().enumerate() {
-            let name = crate::core::analysis::compare::ControllerKind::ALL
-                .get(k)
-                .map_or("?", |c| c.id());
-            let col = Color32::from_rgb(
-                (c[0] * 255.0) as u8,
-                (c[1] * 255.0) as u8,
-                (c[2] * 255.0) as u8,
-            );
-            ui.label(RichText::new(format!("— {name}")).color(col));
-        }
-    });
-    if let Some(t) = &app.comparison.table {
-        ui.label(format!(
-            "Tables 2–4 layout: {} % variation, {} draws",
-            t.variation, t.runs
-        ));
-        egui::Grid::new("compare-table")
-            .striped(true)
-            .show(ui, |ui| {
-                for h in [
-                    "controller",
-                    "SS error",
-                    "time to peak",
-                    "settling",
-                    "rise",
-                    "unstable",
-                    "mean ISE",
-                ] {
+    l
+}
+
+/// Table 2's metrics: at q itself, the mean of the draws, and their least and greatest.
+fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
+    let Some(s) = app.robustness.snapshot() else {
+        return;
+    };
+    let unit = app.problem.plant.signals().first().map_or("", |s| s.unit);
+    let ise_unit = format!("{unit}² s");
+    let cols: [(&str, &str, usize); 5] = [
+        ("steady-state error", unit, 3),
+        ("time to peak", "s", 5),
+        ("settling", "s", 5),
+        ("rise (10–90 %)", "s", 5),
+        ("ISE", &ise_unit, 5),
+    ];
+    let fields = |m: &crate::core::analysis::metrics::StepMetrics| {
+        [
+            m.steady_state_error,
+            m.time_to_peak,
+            m.settling_time,
+            m.rise_time,
+            m.ise,
+        ]
+    };
+    egui::ScrollArea::both()
+        .id_salt("metrics-scroll")
+        .auto_shrink([false, true])
+        .show(ui, |ui| {
+            egui::Grid::new("metrics").striped(true).show(ui, |ui| {
+                ui.label(
+                    RichText::new(format!(
+                        "{} draws, {} unstable",
+                        s.report.runs.len(),
+                        s.report.unstable_runs
+                    ))
+                    .strong(),
+                );
+                for (h, _, _) in cols {
                     ui.label(RichText::new(h).strong());
                 }
                 ui.end_row();
-                for r in &t.rows {
-                    ui.label(r.controller.id());
-                    let a = &r.average;
-                    ui.label(format!("{:.2e}", a.steady_state_error));
-                    ui.label(format!("{:.4}", a.time_to_peak));
-                    ui.label(format!("{:.3}", a.settling_time));
-                    ui.label(format!("{:.4}", a.rise_time));
-                    ui.label(if r.robust() {
-                        "0".to_string()
-                    } else {
-                        format!("not robust ({} of {})", r.unstable_runs, r.runs)
-                    });
-                    ui.label(format!("{:.4e}", a.ise));
+                let mut row = |name: &str, v: Option<[f64; 5]>| {
+                    ui.label(name);
+                    for (j, (_, u, sig)) in cols.iter().enumerate() {
+                        ui.label(v.map_or("—".into(), |v| format::with_unit_sig(v[j], u, *sig)));
+                    }
                     ui.end_row();
-                }
+                };
+                row("at q", s.metrics.nominal.as_ref().map(fields));
+                row("mean of draws", Some(fields(&s.report.average)));
+                row("least", Some(fields(&s.metrics.min)));
+                row("greatest", Some(fields(&s.metrics.max)));
             });
+        });
+}
+
+fn convergence_view(app: &HipsoApp, ui: &mut Ui, _out: &mut Out) {
+    ui.label(RichText::new("convergence").strong());
+    let unit = app.problem.plant.signals().first().map_or("", |s| s.unit);
+    let cost_unit = format!("{unit}² s");
+    let avail = ui.available_size();
+    // Three charts when there is room for them, else the history and Figs. 4/7.
+    let all_three = avail.y >= 420.0;
+    let n = if all_three { 3.0 } else { 2.0 };
+    let h = (avail.y / n - 8.0).max(110.0);
+    let size = egui::vec2(avail.x.max(60.0), h);
+    let stale = stale_mark(app, &[JobKind::Design]);
+    match panels::history_chart(app, &cost_unit) {
+        Some(mut c) => {
+            c.title = Some("robust-mode PSO: cost per iteration".into());
+            let readout = |x: f64, _: f64, _: &chart::Plot| {
+                let i = x.round().max(0.0) as usize;
+                app.swarm.history.get(i).map_or(Vec::new(), |r| {
+                    vec![
+                        format!("iteration {}", r.iteration),
+                        format!("best {}", format::number_sig(r.global_best_cost, 5)),
+                        format!("mean {}", format::number_sig(r.mean_cost(), 5)),
+                    ]
+                })
+            };
+            chart::chart(ui, PANEL_HISTORY, size, c, stale.as_deref(), &readout);
+        }
+        None => waiting_ui(app, ui, size, JobKind::Design, "the robust-mode PSO"),
     }
+    let Some(d) = app.design.paper.clone() else {
+        waiting_ui(app, ui, size, JobKind::Design, "the paper-mode design");
+        return;
+    };
+    if all_three {
+        let mut c = panels::bars_chart(
+            &d.case_best_costs,
+            d.chosen_case,
+            "grid case",
+            &format!("best ISE [{cost_unit}]"),
+            "the case's best cost at its q",
+        );
+        c.title = Some("paper mode: best cost of each grid case (Figs. 3, 6)".into());
+        let values = d.case_best_costs.clone();
+        let readout = move |x: f64, _: f64, _: &chart::Plot| bar_readout(&values, x);
+        chart::chart(ui, PANEL_CASES, size, c, stale.as_deref(), &readout);
+    }
+    let mut c = panels::bars_chart(
+        &d.candidate_mean_costs,
+        d.chosen_case,
+        "candidate (grid case)",
+        &format!("mean ISE [{cost_unit}]"),
+        "mean cost over the grid",
+    );
+    c.title = Some("each case's best gains averaged over all cases (Figs. 4, 7)".into());
+    let values = d.candidate_mean_costs.clone();
+    let readout = move |x: f64, _: f64, _: &chart::Plot| bar_readout(&values, x);
+    chart::chart(ui, PANEL_AVERAGES, size, c, stale.as_deref(), &readout);
+}
+
+fn bar_readout(values: &[f64], x: f64) -> Vec<String> {
+    let i = x.round().max(0.0) as usize;
+    match values.get(i) {
+        Some(v) if v.is_finite() => vec![format!("case {i}"), format::number_sig(*v, 5)],
+        Some(_) => vec![format!("case {i}"), "unstable: no finite cost".into()],
+        None => Vec::new(),
+    }
+}
+
+fn comparison_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    ui.label(
+        RichText::new("comparison: five controllers at the sliders' q (linear plant)").strong(),
+    );
+    let c = &app.comparison;
+    ui.horizontal_wrapped(|ui| {
+        ui.label("table at variation:");
+        for v in &app.problem.config.compare.variations {
+            if ui
+                .selectable_label(c.variation == *v, format!("{} %", format::number(*v)))
+                .on_hover_text("the variation of the table's draws (Tables 2–4)")
+                .clicked()
+            {
+                out.push(Command::SetCompareVariation(*v));
+            }
+        }
+        let running = c.table.busy();
+        let label = match c.table.progress() {
+            Some(p) if running => format!("computing… {} of {} runs", p.done, p.total),
+            _ if running || c.table_wanted => "computing…".to_string(),
+            _ => format!(
+                "compute table ({} draws)",
+                app.problem.config.montecarlo.runs
+            ),
+        };
+        if ui
+            .add_enabled(!running && !c.table_wanted, egui::Button::new(label))
+            .on_hover_text("the five controllers on the same seeded draws, in the background")
+            .clicked()
+        {
+            out.push(Command::ComputeTable);
+        }
+        if (running || c.table_wanted)
+            && ui
+                .button("cancel")
+                .on_hover_text("stop computing the table")
+                .clicked()
+        {
+            out.push(Command::CancelTable);
+        }
+    });
+    let avail = ui.available_size();
+    let size = egui::vec2(avail.x.max(100.0), (avail.y * 0.55).max(120.0));
+    let stale = stale_mark(app, &[JobKind::Controllers, JobKind::Compare]);
+    match panels::comparison_chart(app, size.x) {
+        Some(ch) => {
+            let readout = |t: f64, _: f64, _: &chart::Plot| panels::comparison_readout(app, t);
+            chart::chart(ui, PANEL_COMPARE, size, ch, stale.as_deref(), &readout);
+        }
+        None => {
+            let kind = if c.controllers.result().is_none() {
+                JobKind::Controllers
+            } else {
+                JobKind::Compare
+            };
+            waiting_ui(app, ui, size, kind, "the five controllers");
+        }
+    }
+    if let Some(m) = stale_mark(app, &[JobKind::CompareTable]) {
+        ui.add(egui::Label::new(RichText::new(m).color(STALE)).wrap());
+    }
+    let Some(t) = c.table.result() else {
+        return;
+    };
+    let note = if app.table_is_for_now() {
+        String::new()
+    } else {
+        " (for earlier gains or another variation: compute again)".into()
+    };
+    ui.label(format!(
+        "Tables 2–4 layout: {} % variation, {} draws{note}",
+        format::number(t.variation),
+        t.runs
+    ));
+    let unit = app.problem.plant.signals().first().map_or("", |s| s.unit);
+    egui::ScrollArea::both()
+        .id_salt("compare-table-scroll")
+        .auto_shrink([false, true])
+        .show(ui, |ui| {
+            egui::Grid::new("compare-table")
+                .striped(true)
+                .show(ui, |ui| {
+                    for h in [
+                        "controller",
+                        "SS error",
+                        "time to peak",
+                        "settling",
+                        "rise",
+                        "unstable",
+                        "mean ISE",
+                    ] {
+                        ui.label(RichText::new(h).strong());
+                    }
+                    ui.end_row();
+                    for r in &t.rows {
+                        ui.label(r.controller.title());
+                        let a = &r.average;
+                        ui.label(format::with_unit(a.steady_state_error, unit));
+                        ui.label(format::with_unit_sig(a.time_to_peak, "s", 5));
+                        ui.label(format::with_unit_sig(a.settling_time, "s", 5));
+                        ui.label(format::with_unit_sig(a.rise_time, "s", 5));
+                        ui.label(if r.robust() {
+                            "0".to_string()
+                        } else {
+                            format!("not robust ({} of {})", r.unstable_runs, r.runs)
+                        });
+                        ui.label(format::number_sig(a.ise, 5));
+                        ui.end_row();
+                    }
+                });
+        });
 }

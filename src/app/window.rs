@@ -10,8 +10,8 @@ use crate::render::{Gpu, RenderError};
 use std::sync::Arc;
 use std::time::Instant;
 use winit::application::ApplicationHandler;
-use winit::event::WindowEvent;
-use winit::event_loop::{ActiveEventLoop, EventLoop};
+use winit::event::{StartCause, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::window::{Window, WindowId};
 
 struct Running {
@@ -29,6 +29,8 @@ struct Shell {
     running: Option<Running>,
     error: Option<AppError>,
     last: Instant,
+    /// When egui asked to be painted again (a tooltip's delay), if it did.
+    repaint_at: Option<Instant>,
 }
 
 fn start(event_loop: &ActiveEventLoop, app: &HipsoApp) -> Result<Running, AppError> {
@@ -88,6 +90,24 @@ fn start(event_loop: &ActiveEventLoop, app: &HipsoApp) -> Result<Running, AppErr
 }
 
 impl ApplicationHandler for Shell {
+    fn new_events(&mut self, _event_loop: &ActiveEventLoop, cause: StartCause) {
+        if let StartCause::ResumeTimeReached { .. } = cause {
+            self.repaint_at = None;
+            if let Some(r) = &self.running {
+                r.window.request_redraw();
+            }
+        }
+    }
+
+    /// Idle means idle: wait for input, a job's reply or egui's own deadline; draw nothing in
+    /// between.
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        match self.repaint_at {
+            Some(t) => event_loop.set_control_flow(ControlFlow::WaitUntil(t)),
+            None => event_loop.set_control_flow(ControlFlow::Wait),
+        }
+    }
+
     fn resumed(&mut self, event_loop: &ActiveEventLoop) {
         if self.running.is_some() {
             return;
@@ -121,15 +141,16 @@ impl ApplicationHandler for Shell {
                 self.last = Instant::now();
                 self.app.poll();
                 self.app.advance(dt);
-                if self.app.swarm.playing {
-                    self.app.step_swarm(1);
-                }
                 let raw = r.state.take_egui_input(&r.window);
                 let ctx = r.state.egui_ctx().clone();
                 let out = ctx.run_ui(raw, |ui| app_ui(&mut self.app, ui));
                 r.state
                     .handle_platform_output(&r.window, out.platform_output.clone());
                 let size = [r.config.width, r.config.height];
+                let delay = out
+                    .viewport_output
+                    .get(&egui::ViewportId::ROOT)
+                    .map(|v| v.repaint_delay);
                 let shapes_only = egui::FullOutput {
                     shapes: out.shapes.clone(),
                     pixels_per_point: out.pixels_per_point,
@@ -143,6 +164,9 @@ impl ApplicationHandler for Shell {
                             .create_view(&wgpu::TextureViewDescriptor::default());
                         paint_frame(&r.gpu, &mut r.egui, &ctx, out, size, &view);
                         r.gpu.queue.present(frame);
+                        // Let wgpu reclaim what finished frames used (staging memory), so a
+                        // long session stays flat.
+                        let _ = r.gpu.device.poll(wgpu::PollType::Poll);
                     }
                     _ => {
                         r.surface.configure(&r.gpu.device, &r.config);
@@ -160,8 +184,15 @@ impl ApplicationHandler for Shell {
                     size,
                 );
                 self.app.frame_ms = start.elapsed().as_secs_f64() * 1e3;
-                if self.app.animation.playing || self.app.swarm.playing {
-                    r.window.request_redraw();
+                // Only playback, or egui itself, asks for the next frame; replies wake the
+                // window through the waker.
+                match delay {
+                    _ if self.app.wants_frames() => r.window.request_redraw(),
+                    Some(d) if d.is_zero() => r.window.request_redraw(),
+                    Some(d) if d < std::time::Duration::from_secs(3600) => {
+                        self.repaint_at = Some(Instant::now() + d);
+                    }
+                    _ => {}
                 }
             }
             _ => {}
@@ -222,6 +253,7 @@ pub fn run(config: Config) -> Result<(), AppError> {
         running: None,
         error: None,
         last: Instant::now(),
+        repaint_at: None,
     };
     event_loop
         .run_app(&mut shell)

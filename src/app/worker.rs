@@ -1,298 +1,425 @@
-//! The worker pool: jobs run on rayon threads and stream their results back over a channel,
+//! The worker: jobs run on two thread pools and stream their results back over a channel,
 //! then wake the UI. The UI thread never computes and never blocks; headless rendering runs
 //! the very same jobs synchronously, so its frames are deterministic.
+//!
+//! Two lanes keep the interactive work live under load:
+//! - **live** (the robustness draws: traces, poles and metrics): a pool of its own, so a
+//!   slider drag is answered while other jobs compute;
+//! - **heavy** (the design, the heat map, the certified map, the comparison study, and the
+//!   animation, whose nonlinear simulation takes a hundred times the draws' time): a second
+//!   pool whose threads run at a lower scheduling priority on Linux, so when both lanes want
+//!   the cores the live one gets them.
+//!
+//! Every reply names its job's kind and version; [`super::jobs::Slot`] decides what to do
+//! with it.
 
-use crate::core::analysis::compare::{
-    ControllerKind, ControllerRun, VariationTable, design_all, responses_at, run_variation,
+use crate::core::analysis::compare::{ControllerKind, ControllerRun, VariationTable};
+use crate::core::analysis::explore::{
+    Plane, RobustnessSnapshot, StandardControllers, comparison_responses, comparison_table,
+    cost_surface, ghosts_about, robustness_about,
 };
-use crate::core::analysis::explore::{Plane, RobustnessSnapshot, cost_surface, robustness_about};
 use crate::core::analysis::montecarlo::MonteCarloSettings;
 use crate::core::analysis::sim::{SimSettings, Trajectory, simulate};
 use crate::core::analysis::stability_map::{MapSpec, StabilityMap, stability_map};
 use crate::core::design::modes::{Design, Hooks, Mode, design};
 use crate::core::design::pso::{ChannelObserver, IterationRecord};
 use crate::core::design::regions::{RegionContext, design_bounds};
+use crate::core::error::HipsoError;
 use crate::core::model::problem::Problem;
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, Sender, channel, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-pub enum Job {
-    /// The robust-mode PSO (streamed iteration by iteration) then the paper pipeline.
+/// The kinds of job, one slot each in the app.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum JobKind {
+    /// The robust-mode PSO (streamed iteration by iteration), then the paper pipeline.
+    Design,
+    /// The cost surface of the swarm's plane.
+    Heatmap,
+    /// The certified stability map of the swarm's plane, coarse to fine.
+    StabilityMap,
+    /// The Monte Carlo draws about the sliders' q.
+    Robustness,
+    /// The animation's simulation and its ghosts.
+    Animation,
+    /// The comparison study's four standard designs (once per configuration).
+    Controllers,
+    /// The five controllers' responses at the sliders' q.
+    Compare,
+    /// The comparison table for one variation.
+    CompareTable,
+}
+
+/// Which pool a job runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Lane {
+    Live,
+    Heavy,
+}
+
+impl JobKind {
+    pub fn lane(self) -> Lane {
+        match self {
+            JobKind::Robustness => Lane::Live,
+            _ => Lane::Heavy,
+        }
+    }
+
+    /// What the job is, for messages ("design failed: …").
+    pub fn name(self) -> &'static str {
+        match self {
+            JobKind::Design => "design",
+            JobKind::Heatmap => "heat map",
+            JobKind::StabilityMap => "certified map",
+            JobKind::Robustness => "robustness draws",
+            JobKind::Animation => "animation",
+            JobKind::Controllers => "comparison designs",
+            JobKind::Compare => "comparison responses",
+            JobKind::CompareTable => "comparison table",
+        }
+    }
+}
+
+/// The animation's run at the sliders' q, and the draws' ghosts from the same initial angle.
+pub struct AnimationRun {
+    pub trajectory: Trajectory,
+    pub ghosts: Vec<Trajectory>,
+}
+
+pub struct Job {
+    pub kind: JobKind,
+    pub version: u64,
+    pub cancel: Arc<AtomicBool>,
+    pub work: Work,
+}
+
+pub enum Work {
     Design {
         problem: Arc<Problem>,
-        cancel: Arc<AtomicBool>,
     },
     Heatmap {
         problem: Arc<Problem>,
         ctx: Arc<RegionContext>,
         q: Vec<f64>,
         plane: Plane,
-        version: u64,
+    },
+    StabilityMap {
+        problem: Arc<Problem>,
+        spec: MapSpec,
     },
     Robustness {
         problem: Arc<Problem>,
         gains: Vec<f64>,
         center: Vec<f64>,
         settings: MonteCarloSettings,
-        version: u64,
     },
     Animation {
         problem: Arc<Problem>,
         gains: Vec<f64>,
         q: Vec<f64>,
         settings: SimSettings,
-        version: u64,
+        /// The draws to show as ghosts (simulated linear, from the same initial angle).
+        ghosts: Option<MonteCarloSettings>,
     },
-    /// The five controllers of the comparison study, designed at nominal, simulated at q.
+    Controllers {
+        problem: Arc<Problem>,
+        gains: Vec<f64>,
+    },
     Compare {
         problem: Arc<Problem>,
+        set: Arc<StandardControllers>,
         gains: Vec<f64>,
         q: Vec<f64>,
         settings: SimSettings,
-        version: u64,
     },
-    /// The certified stability map of a plane of the box, coarse to fine.
-    StabilityMap {
-        problem: Arc<Problem>,
-        spec: MapSpec,
-        version: u64,
-        cancel: Arc<AtomicBool>,
-    },
-    /// The comparison table (Tables 2–4 layout) for one variation.
     CompareTable {
         problem: Arc<Problem>,
+        set: Arc<StandardControllers>,
         gains: Vec<f64>,
         settings: MonteCarloSettings,
     },
 }
 
-pub enum Reply {
+pub struct Reply {
+    pub kind: JobKind,
+    pub version: u64,
+    pub body: Body,
+}
+
+pub enum Body {
     /// Stability regions and bounds, ready before the PSO starts.
     Regions {
         ctx: Arc<RegionContext>,
         bounds: Vec<[f64; 2]>,
     },
     Iteration(Box<IterationRecord>),
-    RobustDesign(Box<Design>),
+    Progress {
+        done: usize,
+        total: usize,
+        what: &'static str,
+    },
+    /// The robust-mode design, or why it failed (the paper pipeline runs next either way).
+    RobustDesign(Result<Box<Design>, String>),
     PaperDesign(Box<Design>),
     Heatmap {
-        version: u64,
         plane: Plane,
         values: Vec<f64>,
         elapsed_s: f64,
     },
-    Robustness {
-        version: u64,
-        snapshot: Box<RobustnessSnapshot>,
-    },
-    Animation {
-        version: u64,
-        trajectory: Box<Trajectory>,
-    },
-    Compare {
-        version: u64,
-        runs: Vec<(ControllerKind, ControllerRun)>,
-    },
-    CompareTable(Box<VariationTable>),
     StabilityMap {
-        version: u64,
         map: Box<StabilityMap>,
+        complete: bool,
     },
-    Failed {
-        what: &'static str,
-        message: String,
-    },
+    Robustness(Box<RobustnessSnapshot>),
+    Animation(Box<AnimationRun>),
+    Controllers(Box<StandardControllers>),
+    Compare(Vec<(ControllerKind, ControllerRun)>),
+    CompareTable(Box<VariationTable>),
+    Failed(String),
+    Cancelled,
 }
 
-/// Run one job, handing each result to `send` as it is ready.
-pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
-    match job {
-        Job::Design { problem, cancel } => {
-            let checks = problem.check_set();
-            let ctx = match RegionContext::new(&problem, &checks) {
-                Ok(c) => Arc::new(c),
-                Err(e) => {
-                    return send(Reply::Failed {
-                        what: "design",
-                        message: e.to_string(),
-                    });
-                }
-            };
-            match design_bounds(&problem, &ctx) {
-                Ok((bounds, _)) => send(Reply::Regions {
-                    ctx: ctx.clone(),
-                    bounds,
-                }),
-                Err(e) => {
-                    return send(Reply::Failed {
-                        what: "design",
-                        message: e.to_string(),
-                    });
-                }
-            }
-            // Stream the swarm through a bounded channel drained here, so no record is lost
-            // and the solver never blocks on the UI.
-            let (tx, rx) = sync_channel::<IterationRecord>(4096);
-            let robust = std::thread::scope(|scope| {
-                scope.spawn(|| {
-                    for rec in rx {
-                        send(Reply::Iteration(Box::new(rec)));
-                    }
-                });
-                let mut obs = ChannelObserver(tx);
-                let hooks = Hooks {
-                    cancel: Some(&cancel),
-                    observer: Some(&mut obs),
-                    ..Hooks::default()
-                };
-                design(&problem, Mode::Robust, hooks)
-                // `obs` (the sender) drops here, which ends the forwarding loop.
-            });
-            match robust {
-                Ok(d) => send(Reply::RobustDesign(Box::new(d))),
-                Err(e) => send(Reply::Failed {
-                    what: "robust design",
-                    message: e.to_string(),
-                }),
-            }
-            let hooks = Hooks {
-                cancel: Some(&cancel),
-                ..Hooks::default()
-            };
-            match design(&problem, Mode::Paper, hooks) {
-                Ok(d) => send(Reply::PaperDesign(Box::new(d))),
-                Err(e) => send(Reply::Failed {
-                    what: "paper design",
-                    message: e.to_string(),
-                }),
-            }
+impl Body {
+    /// The job's last reply.
+    pub fn is_final(&self) -> bool {
+        match self {
+            Body::Regions { .. }
+            | Body::Iteration(_)
+            | Body::Progress { .. }
+            | Body::RobustDesign(_) => false,
+            Body::StabilityMap { complete, .. } => *complete,
+            _ => true,
         }
-        Job::Heatmap {
+    }
+}
+
+fn outcome<T>(r: crate::core::error::Result<T>, ok: impl FnOnce(T) -> Body) -> Body {
+    match r {
+        Ok(v) => ok(v),
+        Err(HipsoError::Cancelled) => Body::Cancelled,
+        Err(e) => Body::Failed(e.to_string()),
+    }
+}
+
+/// Run one job, handing each reply to `send` as it is ready.
+pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
+    let Job {
+        kind,
+        version,
+        cancel,
+        work,
+    } = job;
+    let reply = |body: Body| {
+        send(Reply {
+            kind,
+            version,
+            body,
+        })
+    };
+    match work {
+        Work::Design { problem } => design_job(&problem, &cancel, &reply),
+        Work::Heatmap {
             problem,
             ctx,
             q,
             plane,
-            version,
         } => {
             let start = Instant::now();
             let values = cost_surface(&problem, &ctx, &q, &plane);
-            send(Reply::Heatmap {
-                version,
+            reply(Body::Heatmap {
                 plane,
                 values,
                 elapsed_s: start.elapsed().as_secs_f64(),
             });
         }
-        Job::Robustness {
+        Work::StabilityMap { problem, spec } => {
+            let mut update = |m: &StabilityMap| {
+                reply(Body::StabilityMap {
+                    map: Box::new(m.clone()),
+                    complete: false,
+                })
+            };
+            let r = stability_map(&problem, &spec, Some(&cancel), &mut update);
+            reply(outcome(r, |m| Body::StabilityMap {
+                map: Box::new(m),
+                complete: true,
+            }));
+        }
+        Work::Robustness {
             problem,
             gains,
             center,
             settings,
-            version,
-        } => match robustness_about(&problem, &gains, &center, &settings) {
-            Ok(s) => send(Reply::Robustness {
-                version,
-                snapshot: Box::new(s),
-            }),
-            Err(e) => send(Reply::Failed {
-                what: "robustness",
-                message: e.to_string(),
-            }),
-        },
-        Job::Compare {
+        } => {
+            let r = robustness_about(&problem, &gains, &center, &settings, Some(&cancel));
+            reply(outcome(r, |s| Body::Robustness(Box::new(s))));
+        }
+        Work::Animation {
             problem,
             gains,
             q,
             settings,
-            version,
+            ghosts,
         } => {
-            let runs = design_all(&problem, &problem.config.compare, &gains)
-                .and_then(|c| responses_at(&problem, &c, &q, &settings));
-            match runs {
-                Ok(runs) => send(Reply::Compare { version, runs }),
-                Err(e) => send(Reply::Failed {
-                    what: "comparison",
-                    message: e.to_string(),
-                }),
-            }
+            let r = simulate(&problem, &problem.qbox.point(&q), &gains, &settings).and_then(
+                |trajectory| {
+                    let ghosts = match &ghosts {
+                        Some(draws) => {
+                            let sim = SimSettings {
+                                nonlinear: false,
+                                ..settings
+                            };
+                            ghosts_about(&problem, &gains, &q, draws, &sim, Some(&cancel))?
+                        }
+                        None => Vec::new(),
+                    };
+                    Ok(AnimationRun { trajectory, ghosts })
+                },
+            );
+            reply(outcome(r, |a| Body::Animation(Box::new(a))));
         }
-        Job::StabilityMap {
+        Work::Controllers { problem, gains } => {
+            let r = StandardControllers::design(&problem, &gains);
+            reply(outcome(r, |c| Body::Controllers(Box::new(c))));
+        }
+        Work::Compare {
             problem,
-            spec,
-            version,
-            cancel,
+            set,
+            gains,
+            q,
+            settings,
         } => {
-            let mut update = |m: &StabilityMap| {
-                send(Reply::StabilityMap {
-                    version,
-                    map: Box::new(m.clone()),
+            let r = comparison_responses(&problem, &set, &gains, &q, &settings);
+            reply(outcome(r, Body::Compare));
+        }
+        Work::CompareTable {
+            problem,
+            set,
+            gains,
+            settings,
+        } => {
+            let progress = |done: usize, total: usize| {
+                reply(Body::Progress {
+                    done,
+                    total,
+                    what: "runs",
                 })
             };
-            // A cancelled map was superseded by a newer request: nothing to report.
-            match stability_map(&problem, &spec, Some(&cancel), &mut update) {
-                Ok(m) => send(Reply::StabilityMap {
-                    version,
-                    map: Box::new(m),
-                }),
-                Err(crate::core::error::HipsoError::Cancelled) => {}
-                Err(e) => send(Reply::Failed {
-                    what: "stability map",
-                    message: e.to_string(),
-                }),
-            }
+            let r = comparison_table(&problem, &set, &gains, &settings, Some(&cancel), &progress);
+            reply(outcome(r, |t| Body::CompareTable(Box::new(t))));
         }
-        Job::CompareTable {
-            problem,
-            gains,
-            settings,
-        } => {
-            let table = design_all(&problem, &problem.config.compare, &gains)
-                .and_then(|c| run_variation(&problem, &c, &settings, None));
-            match table {
-                Ok(t) => send(Reply::CompareTable(Box::new(t))),
-                Err(e) => send(Reply::Failed {
-                    what: "comparison table",
-                    message: e.to_string(),
-                }),
-            }
-        }
-        Job::Animation {
-            problem,
-            gains,
-            q,
-            settings,
-            version,
-        } => match simulate(&problem, &problem.qbox.point(&q), &gains, &settings) {
-            Ok(t) => send(Reply::Animation {
-                version,
-                trajectory: Box::new(t),
-            }),
-            Err(e) => send(Reply::Failed {
-                what: "animation",
-                message: e.to_string(),
-            }),
-        },
     }
+}
+
+fn design_job(problem: &Problem, cancel: &AtomicBool, reply: &(dyn Fn(Body) + Sync)) {
+    let checks = problem.check_set();
+    let ctx = match RegionContext::new(problem, &checks) {
+        Ok(c) => Arc::new(c),
+        Err(e) => return reply(outcome(Err(e), |()| Body::Cancelled)),
+    };
+    match design_bounds(problem, &ctx) {
+        Ok((bounds, _)) => reply(Body::Regions {
+            ctx: ctx.clone(),
+            bounds,
+        }),
+        Err(e) => return reply(outcome(Err(e), |()| Body::Cancelled)),
+    }
+    let iterations = problem.config.pso.iterations;
+    // Stream the swarm through a bounded channel drained here, so no record is lost and the
+    // solver never blocks on the UI.
+    let (tx, rx) = sync_channel::<IterationRecord>(4096);
+    let robust = std::thread::scope(|scope| {
+        scope.spawn(|| {
+            for rec in rx {
+                let done = rec.iteration;
+                reply(Body::Iteration(Box::new(rec)));
+                reply(Body::Progress {
+                    done,
+                    total: iterations,
+                    what: "robust-mode iteration",
+                });
+            }
+        });
+        let mut obs = ChannelObserver(tx);
+        let hooks = Hooks {
+            cancel: Some(cancel),
+            observer: Some(&mut obs),
+            ..Hooks::default()
+        };
+        design(problem, Mode::Robust, hooks)
+        // `obs` (the sender) drops here, which ends the forwarding loop.
+    });
+    match robust {
+        Err(HipsoError::Cancelled) => return reply(Body::Cancelled),
+        r => reply(Body::RobustDesign(
+            r.map(Box::new).map_err(|e| e.to_string()),
+        )),
+    }
+    let progress = |done: usize, total: usize| {
+        reply(Body::Progress {
+            done,
+            total,
+            what: "paper-mode grid case",
+        })
+    };
+    let hooks = Hooks {
+        cancel: Some(cancel),
+        progress: Some(&progress),
+        ..Hooks::default()
+    };
+    reply(outcome(design(problem, Mode::Paper, hooks), |d| {
+        Body::PaperDesign(Box::new(d))
+    }));
 }
 
 type Waker = Arc<dyn Fn() + Send + Sync>;
 
-/// Background execution on the rayon pool.
+/// A pool of `threads` named `hipso-<name>-<i>`; `background` lowers their priority.
+fn pool(name: &'static str, threads: usize, background: bool) -> Option<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(move |i| format!("hipso-{name}-{i}"))
+        .start_handler(move |_| {
+            if background {
+                lower_priority();
+            }
+        })
+        .build()
+        .ok()
+}
+
+/// Give the calling thread a lower scheduling priority (nice 10). On Linux a thread's nice
+/// value is its own, so this touches only the heavy pool's threads.
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: setpriority takes plain integers and changes only the calling thread's nice
+    // value (who = 0 is the caller); it has no memory effects.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS as _, 0, 10);
+    }
+}
+
+/// Background execution on the two lanes.
 pub struct Worker {
     tx: Sender<Reply>,
     rx: Receiver<Reply>,
     waker: Arc<Mutex<Option<Waker>>>,
+    live: Option<rayon::ThreadPool>,
+    heavy: Option<rayon::ThreadPool>,
 }
 
 impl Default for Worker {
     fn default() -> Self {
         let (tx, rx) = channel();
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         Worker {
             tx,
             rx,
             waker: Arc::new(Mutex::new(None)),
+            live: pool("live", cores, false),
+            heavy: pool("heavy", cores, true),
         }
     }
 }
@@ -306,9 +433,10 @@ impl Worker {
     }
 
     pub fn submit(&self, job: Job) {
+        let lane = job.kind.lane();
         let tx = Mutex::new(self.tx.clone());
         let waker = self.waker.lock().ok().and_then(|g| g.clone());
-        rayon::spawn(move || {
+        let task = move || {
             let send = |r: Reply| {
                 if let Ok(tx) = tx.lock() {
                     let _ = tx.send(r);
@@ -318,7 +446,16 @@ impl Worker {
                 }
             };
             run_job(job, &send);
-        });
+        };
+        let pool = match lane {
+            Lane::Live => self.live.as_ref(),
+            Lane::Heavy => self.heavy.as_ref(),
+        };
+        // Without a pool of its own (it could not be built), a job runs on rayon's global one.
+        match pool {
+            Some(p) => p.spawn(task),
+            None => rayon::spawn(task),
+        }
     }
 
     /// Replies that have arrived, without blocking.

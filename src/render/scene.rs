@@ -12,7 +12,8 @@ pub struct Prim {
     pub a: [f32; 2],
     pub b: [f32; 2],
     pub color: [f32; 4],
-    /// kind (0 rect, 1 segment, 2 disc, 3 ring), width px, radius px, unused.
+    /// kind (0 rect, 1 segment, 2 disc, 3 ring, 4 band), then per kind: width px, radius px
+    /// (segment, disc, ring), or the upper edge's two heights (band).
     pub params: [f32; 4],
 }
 
@@ -49,6 +50,16 @@ impl Prim {
             b: c,
             color,
             params: [3.0, 0.0, radius_px, 0.0],
+        }
+    }
+    /// A filled band between two samples `[x, lo, hi]` of an envelope: the quadrilateral with
+    /// corners (x0, lo0), (x1, lo1), (x1, hi1), (x0, hi0).
+    pub fn band(from: [f32; 3], to: [f32; 3], color: Rgba) -> Self {
+        Prim {
+            a: [from[0], from[1]],
+            b: [to[0], to[1]],
+            color,
+            params: [4.0, from[2], to[2], 0.0],
         }
     }
 }

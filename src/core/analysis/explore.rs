@@ -1,15 +1,38 @@
 //! Computations behind the interactive views, kept in the core so the UI only displays:
-//! the cost surface over a plane of the stability box, and a robustness snapshot (seeded draws
-//! about a point of Q with their responses, poles and metrics).
+//! the cost surface over a plane of the stability box; a robustness snapshot (seeded draws
+//! about a point of Q with their responses, poles, metrics, and the spread of the draws about
+//! the response at the point itself); the animation's ghosts; the comparison study's
+//! controllers, designed once and reused; and the check of a typed parameter value.
+//!
+//! The long computations take a cancel flag and stop between chunks of draws when it is set,
+//! returning [`HipsoError::Cancelled`]: the app cancels a request that a newer one supersedes.
 
-use crate::core::analysis::montecarlo::{
-    MonteCarloReport, MonteCarloSettings, draw_points_about, run_points,
+use crate::core::analysis::compare::{
+    self, Controller, ControllerKind, ControllerRun, ControllerSummary, Law, VariationTable,
 };
+use crate::core::analysis::metrics::{StepMetrics, average};
+use crate::core::analysis::montecarlo::{
+    MonteCarloReport, MonteCarloSettings, RunResult, draw_points, draw_points_about, run_points,
+};
+use crate::core::analysis::sim::{SimSettings, Trajectory, simulate, spectral_radius};
 use crate::core::design::regions::RegionContext;
-use crate::core::error::Result;
+use crate::core::error::{HipsoError, Result};
+use crate::core::model::plant::Domain;
 use crate::core::model::problem::Problem;
 use rayon::prelude::*;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
+
+/// Draws simulated between two looks at the cancel flag.
+const CHUNK: usize = 16;
+
+fn check_cancel(cancel: Option<&AtomicBool>) -> Result<()> {
+    match cancel {
+        Some(c) if c.load(Ordering::Relaxed) => Err(HipsoError::Cancelled),
+        _ => Ok(()),
+    }
+}
 
 /// A plane through the box: two ε axes with their ranges, the others held at `base`.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,6 +83,31 @@ pub fn cost_surface(problem: &Problem, ctx: &RegionContext, q: &[f64], plane: &P
         .collect()
 }
 
+/// How the draws of one signal spread, sample by sample, over the draws that stayed stable
+/// (a diverging draw would stretch every bound to its blow-up).
+#[derive(Debug, Clone, Default)]
+pub struct SignalSpread {
+    /// Least and greatest value at each sample time (the envelope).
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    /// The same for the deviation from the nominal response (draw − nominal).
+    pub dev_lo: Vec<f64>,
+    pub dev_hi: Vec<f64>,
+    /// Range of the envelope and the nominal response (and, for the output, the reference).
+    pub range: [f64; 2],
+    /// Range of the deviations.
+    pub dev_range: [f64; 2],
+}
+
+/// Each step metric at the centre itself, and its least and greatest value over the stable
+/// draws.
+#[derive(Debug, Clone, Copy)]
+pub struct MetricSpread {
+    pub nominal: Option<StepMetrics>,
+    pub min: StepMetrics,
+    pub max: StepMetrics,
+}
+
 /// Seeded draws about one point of Q, with everything the robustness view shows.
 pub struct RobustnessSnapshot {
     pub report: MonteCarloReport,
@@ -67,32 +115,78 @@ pub struct RobustnessSnapshot {
     pub poles: Vec<Vec<(f64, f64)>>,
     /// Worst real part over the draws.
     pub max_real_part: f64,
+    /// The response at the centre itself (the sliders' q), the reference of the deviations;
+    /// None when the loop cannot be simulated there.
+    pub nominal: Option<Trajectory>,
+    /// One entry per plant signal ([`crate::core::model::plant::Plant::signals`] order).
+    pub spread: Vec<SignalSpread>,
+    pub metrics: MetricSpread,
+    /// Draws whose simulation left the bounds (drawn clipped, counted, kept out of ranges).
+    pub diverged: usize,
     pub elapsed_s: f64,
 }
 
+impl RobustnessSnapshot {
+    /// The draws that count for ranges and envelopes: stable and not diverged.
+    pub fn is_bounded(run: &RunResult) -> bool {
+        run.stable && !run.diverged
+    }
+}
+
 /// `settings.runs` draws, ± `settings.variation` % about `center` (percent sampling), each
-/// simulated and checked; trajectories kept for plotting.
+/// simulated and checked; trajectories kept for plotting, with the response at `center` and
+/// the spread of the draws about it. Stops with [`HipsoError::Cancelled`] when `cancel` is set.
 pub fn robustness_about(
     problem: &Problem,
     f: &[f64],
     center: &[f64],
     settings: &MonteCarloSettings,
+    cancel: Option<&AtomicBool>,
 ) -> Result<RobustnessSnapshot> {
     let start = Instant::now();
     let mut s = settings.clone();
     s.sampling = crate::core::config::Sampling::Percent;
     s.keep_trajectories = true;
+    s.validate()?;
+    problem.check_gains(f)?;
+    problem.check_points(&[center])?;
     let qs = draw_points_about(problem, &s, center);
-    let poles: Vec<Vec<(f64, f64)>> = qs
-        .par_iter()
-        .map(|q| {
+    let mut poles: Vec<Vec<(f64, f64)>> = Vec::with_capacity(qs.len());
+    let mut runs: Vec<RunResult> = Vec::with_capacity(qs.len());
+    let mut report = None;
+    for chunk in qs.chunks(CHUNK) {
+        check_cancel(cancel)?;
+        poles.par_extend(chunk.par_iter().map(|q| {
             problem
                 .closed_loop(&problem.qbox.point(q), f)
                 .map(|cl| cl.poles())
                 .unwrap_or_default()
-        })
+        }));
+        let part = run_points(problem, f, chunk.to_vec(), &s, None)?;
+        runs.extend(part.runs.iter().cloned());
+        report = Some(part);
+    }
+    check_cancel(cancel)?;
+    let Some(mut report) = report else {
+        return Err(HipsoError::invalid("runs", "must be at least 1"));
+    };
+    let (avg, unstable) = average(runs.iter().map(|r| r.metrics.as_ref()));
+    report.runs = runs;
+    report.average = avg;
+    report.unstable_runs = unstable;
+    report.settings = s.clone();
+    let nominal = simulate(problem, &problem.qbox.point(center), f, &s.sim())
+        .ok()
+        .filter(|t| !t.diverged);
+    let spread = (0..problem.plant.signals().len())
+        .map(|k| signal_spread(&report, nominal.as_ref(), k))
         .collect();
-    let report = run_points(problem, f, qs, &s, None)?;
+    let metrics = metric_spread(&report, nominal.as_ref(), s.settling_band);
+    let diverged = report
+        .runs
+        .iter()
+        .filter(|r| !RobustnessSnapshot::is_bounded(r))
+        .count();
     let max_real_part = report
         .runs
         .iter()
@@ -102,8 +196,310 @@ pub fn robustness_about(
         report,
         poles,
         max_real_part,
+        nominal,
+        spread,
+        metrics,
+        diverged,
         elapsed_s: start.elapsed().as_secs_f64(),
     })
+}
+
+/// The least and greatest of finite values (NaN, NaN when there are none).
+fn finite_range(values: impl IntoIterator<Item = f64>) -> [f64; 2] {
+    let (lo, hi) = values
+        .into_iter()
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if lo <= hi {
+        [lo, hi]
+    } else {
+        [f64::NAN, f64::NAN]
+    }
+}
+
+fn signal_spread(
+    report: &MonteCarloReport,
+    nominal: Option<&Trajectory>,
+    k: usize,
+) -> SignalSpread {
+    let series: Vec<&[f64]> = report
+        .runs
+        .iter()
+        .filter(|r| RobustnessSnapshot::is_bounded(r))
+        .filter_map(|r| r.trajectory.as_ref()?.signals.get(k).map(Vec::as_slice))
+        .collect();
+    let nom: Option<&[f64]> = nominal.and_then(|t| t.signals.get(k)).map(Vec::as_slice);
+    let len = series
+        .iter()
+        .map(|v| v.len())
+        .chain(nom.map(|v| v.len()))
+        .max()
+        .unwrap_or(0);
+    let mut out = SignalSpread {
+        lo: vec![f64::NAN; len],
+        hi: vec![f64::NAN; len],
+        dev_lo: vec![f64::NAN; len],
+        dev_hi: vec![f64::NAN; len],
+        ..SignalSpread::default()
+    };
+    for i in 0..len {
+        let at = series.iter().filter_map(|v| v.get(i).copied());
+        let [lo, hi] = finite_range(at.clone());
+        out.lo[i] = lo;
+        out.hi[i] = hi;
+        if let Some(n) = nom.and_then(|v| v.get(i).copied()) {
+            let [dlo, dhi] = finite_range(at.map(|x| x - n));
+            out.dev_lo[i] = dlo;
+            out.dev_hi[i] = dhi;
+        }
+    }
+    let reference = if k == 0 {
+        nominal.map(|t| t.y_ref.as_slice()).unwrap_or(&[])
+    } else {
+        &[]
+    };
+    out.range = finite_range(
+        out.lo
+            .iter()
+            .chain(&out.hi)
+            .chain(nom.unwrap_or(&[]))
+            .chain(reference)
+            .copied(),
+    );
+    out.dev_range = finite_range(out.dev_lo.iter().chain(&out.dev_hi).copied().chain([0.0]));
+    out
+}
+
+fn metric_spread(
+    report: &MonteCarloReport,
+    nominal: Option<&Trajectory>,
+    band: f64,
+) -> MetricSpread {
+    let fields = |m: &StepMetrics| {
+        [
+            m.steady_state_error,
+            m.time_to_peak,
+            m.settling_time,
+            m.rise_time,
+            m.ise,
+        ]
+    };
+    let of = |v: [f64; 5]| StepMetrics {
+        steady_state_error: v[0],
+        time_to_peak: v[1],
+        settling_time: v[2],
+        rise_time: v[3],
+        ise: v[4],
+    };
+    let all: Vec<[f64; 5]> = report
+        .runs
+        .iter()
+        .filter_map(|r| r.metrics.as_ref().map(fields))
+        .collect();
+    let mut min = [f64::NAN; 5];
+    let mut max = [f64::NAN; 5];
+    for j in 0..5 {
+        [min[j], max[j]] = finite_range(all.iter().map(|m| m[j]));
+    }
+    MetricSpread {
+        nominal: nominal.and_then(|t| StepMetrics::from_trajectory(t, band)),
+        min: of(min),
+        max: of(max),
+    }
+}
+
+/// The Monte Carlo draws of the robustness view simulated again with `sim` (the animation's
+/// initial angle and output step), for the animation's ghosts. Linear or nonlinear as `sim`
+/// says; a draw that cannot be simulated is left out.
+pub fn ghosts_about(
+    problem: &Problem,
+    f: &[f64],
+    center: &[f64],
+    draws: &MonteCarloSettings,
+    sim: &SimSettings,
+    cancel: Option<&AtomicBool>,
+) -> Result<Vec<Trajectory>> {
+    let mut s = draws.clone();
+    s.sampling = crate::core::config::Sampling::Percent;
+    problem.check_gains(f)?;
+    problem.check_points(&[center])?;
+    let qs = draw_points_about(problem, &s, center);
+    let mut out = Vec::with_capacity(qs.len());
+    for chunk in qs.chunks(CHUNK) {
+        check_cancel(cancel)?;
+        out.par_extend(
+            chunk
+                .par_iter()
+                .filter_map(|q| simulate(problem, &problem.qbox.point(q), f, sim).ok()),
+        );
+    }
+    Ok(out)
+}
+
+/// The four standard designs of the comparison study (PI, MPC, H∞, LMI), designed once per
+/// configuration at the nominal parameters; the proposed controller joins them per gains.
+pub struct StandardControllers {
+    pub controllers: Vec<Arc<dyn Controller>>,
+}
+
+/// A controller shared between jobs.
+struct Shared(Arc<dyn Controller>);
+
+impl Controller for Shared {
+    fn kind(&self) -> ControllerKind {
+        self.0.kind()
+    }
+    fn summary(&self) -> String {
+        self.0.summary()
+    }
+    fn law(&self) -> Law<'_> {
+        self.0.law()
+    }
+}
+
+impl StandardControllers {
+    /// Design them (the configuration's `[compare]`). `gains` are any valid gains of the
+    /// loop; they only complete the call (the proposed controller is made per request).
+    pub fn design(problem: &Problem, gains: &[f64]) -> Result<Self> {
+        let mut all = compare::design_all(problem, &problem.config.compare, gains)?;
+        all.retain(|c| c.kind() != ControllerKind::Proposed);
+        Ok(StandardControllers {
+            controllers: all.into_iter().map(Arc::from).collect(),
+        })
+    }
+
+    /// The five controllers in [`ControllerKind::ALL`] order: the proposed one with `gains`,
+    /// then the shared designs.
+    pub fn with_proposed(
+        &self,
+        problem: &Problem,
+        gains: &[f64],
+    ) -> Result<Vec<Box<dyn Controller>>> {
+        let mut out: Vec<Box<dyn Controller>> =
+            vec![Box::new(compare::proposed::Proposed::new(problem, gains)?)];
+        out.extend(
+            self.controllers
+                .iter()
+                .map(|c| Box::new(Shared(c.clone())) as Box<dyn Controller>),
+        );
+        Ok(out)
+    }
+}
+
+/// The five controllers' responses at `q`.
+pub fn comparison_responses(
+    problem: &Problem,
+    set: &StandardControllers,
+    gains: &[f64],
+    q: &[f64],
+    sim: &SimSettings,
+) -> Result<Vec<(ControllerKind, ControllerRun)>> {
+    let all = set.with_proposed(problem, gains)?;
+    compare::responses_at(problem, &all, q, sim)
+}
+
+/// One table of the comparison study (as [`compare::run_variation`]), on the shared designs,
+/// cancellable between chunks of draws; `progress` receives (done, total) runs.
+pub fn comparison_table(
+    problem: &Problem,
+    set: &StandardControllers,
+    gains: &[f64],
+    mc: &MonteCarloSettings,
+    cancel: Option<&AtomicBool>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<VariationTable> {
+    mc.validate()?;
+    let controllers = set.with_proposed(problem, gains)?;
+    let qs = draw_points(problem, mc);
+    let total = qs.len() * controllers.len();
+    let mut outcomes: Vec<Vec<compare::RunOutcome>> = vec![Vec::new(); controllers.len()];
+    let mut done = 0;
+    for chunk in qs.chunks(CHUNK) {
+        check_cancel(cancel)?;
+        let part = compare::run_points(problem, &controllers, chunk, mc, None)?;
+        for (all, more) in outcomes.iter_mut().zip(part) {
+            all.extend(more);
+        }
+        done += chunk.len() * controllers.len();
+        progress(done, total);
+    }
+    let rows = controllers
+        .iter()
+        .zip(&outcomes)
+        .map(|(c, runs)| {
+            let (avg, unstable) = average(runs.iter().map(|r| r.metrics.as_ref()));
+            ControllerSummary {
+                controller: c.kind(),
+                variation: mc.variation,
+                runs: runs.len(),
+                unstable_runs: unstable,
+                average: avg,
+            }
+        })
+        .collect();
+    Ok(VariationTable {
+        variation: mc.variation,
+        runs: qs.len(),
+        rows,
+    })
+}
+
+/// Output steps of RK4 a nonlinear simulation may take before a typed value is refused: the
+/// paper's plant takes about 5e5 over the animation's 20 s.
+pub const MAX_RK4_STEPS: f64 = 5e7;
+
+/// Whether the model takes box point `q` (typed by the user): every value finite and in its
+/// parameter's domain, the linear model finite, and, when `sim` is nonlinear, a simulation of
+/// a length the app can afford (the step shrinks with the fastest pole). The error says why.
+pub fn check_point(problem: &Problem, q: &[f64], f: &[f64], sim: &SimSettings) -> Result<()> {
+    problem.check_points(&[q])?;
+    let specs = problem.plant.parameters();
+    for (u, &v) in problem.qbox.params.iter().zip(q) {
+        let spec = &specs[u.index];
+        let ok = match spec.domain {
+            Domain::Positive => v > 0.0,
+            Domain::NonNegative => v >= 0.0,
+        };
+        if !v.is_finite() || !ok {
+            let want = match spec.domain {
+                Domain::Positive => "a finite value above 0",
+                Domain::NonNegative => "a finite value of at least 0",
+            };
+            return Err(HipsoError::invalid(
+                u.name,
+                format!("must be {want}, got {v}"),
+            ));
+        }
+    }
+    let p = problem.qbox.point(q);
+    let model = problem.plant.linearize(&p);
+    if model
+        .a
+        .iter()
+        .chain(&model.b)
+        .chain(&model.c)
+        .any(|x| !x.is_finite())
+    {
+        return Err(HipsoError::invalid(
+            "q",
+            "the linear model is not finite at this point",
+        ));
+    }
+    if sim.nonlinear && problem.plant.nonlinear().is_some() && problem.check_gains(f).is_ok() {
+        let rho = spectral_radius(&problem.closed_loop(&p, f)?);
+        let steps = sim.horizon * (2.0 * rho).max(1.0 / sim.dt);
+        if steps.is_nan() || steps > MAX_RK4_STEPS {
+            return Err(HipsoError::invalid(
+                "q",
+                format!(
+                    "the fastest pole ({rho:.3e} rad/s) would take the nonlinear simulation {steps:.1e} RK4 steps (at most {MAX_RK4_STEPS:.0e})"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -29,6 +29,17 @@ pub struct Config {
     pub montecarlo: MonteCarloSection,
     /// The comparison study of Section 6 (`hipso compare`).
     pub compare: CompareSettings,
+    /// Display settings of the app; no computation depends on them.
+    pub app: AppSection,
+}
+
+/// `[app]`: how the app draws the model (display only).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AppSection {
+    /// The hydraulic cylinder's stroke [m]: the piston, which moves with the cart, can travel
+    /// half of it either side of its centre; the animation marks the limits.
+    pub cylinder_stroke: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -236,6 +247,7 @@ impl Config {
     }
 
     pub fn validate(&self) -> Result<()> {
+        positive("app.cylinder_stroke", self.app.cylinder_stroke)?;
         let r = self.reference.d.len();
         if r == 0 {
             return Err(HipsoError::invalid(

@@ -146,7 +146,10 @@ impl Problem {
         )
     }
 
+    /// The closed loop at full parameter vector `p` with gains `f`; an error (not a panic)
+    /// when `f` does not fit the loop.
     pub fn closed_loop(&self, p: &[f64], f: &[f64]) -> Result<ClosedLoop> {
+        self.check_gains(f)?;
         let model = self.plant.linearize(p);
         Ok(ClosedLoop::new(
             &model,

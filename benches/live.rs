@@ -1,0 +1,124 @@
+//! Live under load: a slider drag answered within one 30 fps frame (33 ms) at p95.
+//!
+//! Drives the real app state and worker (background pools, headless): each sample changes one
+//! slider, waits for the robustness draws of that q (100 draws: traces, poles, metrics) and
+//! renders the frame that shows them (robustness view, 1280×800, one UI pass as the window
+//! runs it, read back so the frame is complete). Meanwhile the heat map is asked for at every
+//! q, the certified map is restarted every few drags, and the comparison table is recomputed
+//! whenever it ends: the heavy lane is never idle. Two cases: the paper's Q (the design done),
+//! and L made uncertain ±40 % (its 3^5-case paper-mode design runs in the background too).
+//! Prints p50 and p95 of the samples after criterion's own report.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use hipso::app::headless::Renderer;
+use hipso::app::{Command, Execution, HipsoApp, View};
+use hipso::core::config::Config;
+use std::time::{Duration, Instant};
+
+const SIZE: [u32; 2] = [1280, 800];
+
+fn wait(app: &mut HipsoApp, done: impl Fn(&HipsoApp) -> bool) {
+    let start = Instant::now();
+    while !done(app) && start.elapsed() < Duration::from_secs(300) {
+        std::thread::sleep(Duration::from_millis(5));
+        app.poll();
+    }
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+/// Keep the heavy lane busy: the comparison table when it is not running, the certified map
+/// every eighth drag.
+fn keep_heavy_busy(app: &mut HipsoApp, k: usize) {
+    if !app.comparison.table.busy() && !app.comparison.table_wanted {
+        app.apply(Command::ComputeTable);
+    }
+    if k.is_multiple_of(8) {
+        app.apply(Command::ShowMap(false));
+        app.apply(Command::ShowMap(true));
+    }
+}
+
+fn drag(c: &mut Criterion) {
+    let mut r = match Renderer::new() {
+        Ok(r) => r,
+        Err(e) => panic!("{e}"),
+    };
+    let mut l_uncertain = Config::paper();
+    l_uncertain.uncertainty.insert("L".into(), vec![0.18, 0.42]);
+    let cases = [
+        ("paper_q", Config::paper(), "Kq"),
+        ("l_uncertain_40pct", l_uncertain, "L"),
+    ];
+    let mut g = c.benchmark_group("live_drag_1280x800");
+    g.sample_size(20);
+    g.measurement_time(Duration::from_secs(20));
+    let mut report = Vec::new();
+    for (name, config, param) in cases {
+        let mut app = HipsoApp::new(config, Execution::Background).expect("app");
+        app.show_timings = false;
+        app.apply(Command::SetView(View::Robustness));
+        app.animation.playing = false;
+        let index = app
+            .problem
+            .qbox
+            .params
+            .iter()
+            .position(|u| u.name == param)
+            .expect("the dragged parameter is uncertain");
+        let (lo, hi) = {
+            let u = &app.problem.qbox.params[index];
+            (u.lo, u.hi)
+        };
+        if name == "paper_q" {
+            wait(&mut app, |a| a.design.paper.is_some());
+        }
+        wait(&mut app, |a| a.robustness.snapshot().is_some());
+        r.frame_once(&mut app, SIZE, 0.0).expect("frame");
+        let mut samples: Vec<f64> = Vec::new();
+        let mut k = 0usize;
+        g.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    keep_heavy_busy(&mut app, k);
+                    k += 1;
+                    // A drag: small steps back and forth across Q.
+                    let value = lo + (hi - lo) * (0.5 + 0.45 * (0.35 * k as f64).sin());
+                    let start = Instant::now();
+                    app.apply(Command::SetQ { index, value });
+                    app.request_heatmap();
+                    let v = app.robustness.job.version();
+                    while app.robustness.job.result_version() < v {
+                        std::thread::sleep(Duration::from_micros(200));
+                        app.poll();
+                    }
+                    r.frame_once(&mut app, SIZE, k as f64 / 30.0)
+                        .expect("frame");
+                    let d = start.elapsed();
+                    samples.push(d.as_secs_f64() * 1e3);
+                    total += d;
+                }
+                total
+            })
+        });
+        samples.sort_by(f64::total_cmp);
+        report.push(format!(
+            "{name}: p50 {:.1} ms, p95 {:.1} ms over {} drags (draws alone: last {:.1} ms)",
+            percentile(&samples, 0.5),
+            percentile(&samples, 0.95),
+            samples.len(),
+            app.robustness.compute_ms
+        ));
+    }
+    g.finish();
+    for line in report {
+        println!("live drag, q change to the frame that shows the new draws: {line}");
+    }
+}
+
+criterion_group!(live, drag);
+criterion_main!(live);

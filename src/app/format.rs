@@ -1,0 +1,298 @@
+//! Numbers the way an engineer writes them, and chart ticks: plain functions, no egui.
+//!
+//! - [`number`]: three significant digits, no trailing zeros, no `e0`: `1.02`, `0`,
+//!   `1.65e-11`, `689e6` (an exponent that is a multiple of three for large values, as the
+//!   configuration writes them).
+//! - [`with_unit`]: the same with a unit; pascals take an SI prefix (`689 MPa`).
+//! - [`exact`]: the shortest text that reads back to the same `f64` (gains to paste back).
+//! - [`ticks`]: "nice" ticks of 1, 2 or 5 times a power of ten, and [`tick_label`] with the
+//!   digits their step needs.
+
+/// `x` with three significant digits (see [`number_sig`]).
+pub fn number(x: f64) -> String {
+    number_sig(x, 3)
+}
+
+/// `x` with `sig` significant digits: plain decimals for 1e-3 ≤ |x| < 1e5, otherwise a
+/// mantissa and exponent (an exponent that is a multiple of 3 above 1e5). Trailing zeros are
+/// dropped; zero is `0`; non-finite values are `NaN`, `inf`, `-inf`.
+pub fn number_sig(x: f64, sig: usize) -> String {
+    let sig = sig.clamp(1, 17);
+    if x.is_nan() {
+        return "NaN".into();
+    }
+    if x.is_infinite() {
+        return if x > 0.0 { "inf".into() } else { "-inf".into() };
+    }
+    if x == 0.0 {
+        return "0".into();
+    }
+    // Round to `sig` digits first: 99999.7 is 1e5, not 99999.
+    let rounded: f64 = format!("{:.*e}", sig - 1, x).parse().unwrap_or(x);
+    let a = rounded.abs();
+    let exp = a.log10().floor() as i32;
+    if (1e-3..1e5).contains(&a) {
+        let decimals = (sig as i32 - 1 - exp).max(0) as usize;
+        trim(&format!("{rounded:.decimals$}"))
+    } else if a >= 1e5 {
+        let e3 = exp.div_euclid(3) * 3;
+        let mantissa = rounded / 10f64.powi(e3);
+        let decimals = (sig as i32 - 1 - (exp - e3)).max(0) as usize;
+        format!("{}e{e3}", trim(&format!("{mantissa:.decimals$}")))
+    } else {
+        let s = format!("{:.*e}", sig - 1, rounded);
+        match s.split_once('e') {
+            Some((m, e)) => format!("{}e{e}", trim(m)),
+            None => s,
+        }
+    }
+}
+
+/// Drop trailing zeros after a decimal point, and the point itself.
+fn trim(s: &str) -> String {
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s.to_string()
+    }
+}
+
+/// `x` and its unit, `number(x) unit`; pascals take an SI prefix (`689 MPa`, `12.5 kPa`).
+pub fn with_unit(x: f64, unit: &str) -> String {
+    with_unit_sig(x, unit, 3)
+}
+
+/// As [`with_unit`] with `sig` significant digits.
+pub fn with_unit_sig(x: f64, unit: &str, sig: usize) -> String {
+    if unit.is_empty() {
+        return number_sig(x, sig);
+    }
+    if unit == "Pa" && x.is_finite() && x != 0.0 {
+        let a = x.abs();
+        let (div, prefix) = if a >= 1e9 {
+            (1e9, "G")
+        } else if a >= 1e6 {
+            (1e6, "M")
+        } else if a >= 1e3 {
+            (1e3, "k")
+        } else {
+            (1.0, "")
+        };
+        return format!("{} {prefix}Pa", number_sig(x / div, sig));
+    }
+    format!("{} {unit}", number_sig(x, sig))
+}
+
+/// The shortest text that parses back to exactly `x`: plain for 1e-4 ≤ |x| < 1e15, with an
+/// exponent otherwise (`-2.3109e-6`, `192.023`, `0`).
+pub fn exact(x: f64) -> String {
+    let x = x + 0.0; // −0 reads as 0
+    let a = x.abs();
+    if x == 0.0 || !x.is_finite() || (1e-4..1e15).contains(&a) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
+}
+
+/// Ticks of an axis: multiples of `step` in the axis range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ticks {
+    pub step: f64,
+    pub values: Vec<f64>,
+}
+
+/// The smallest 1, 2 or 5 × 10^k at least `raw`.
+pub fn nice_step(raw: f64) -> f64 {
+    if !(raw.is_finite() && raw > 0.0) {
+        return 1.0;
+    }
+    let p = 10f64.powf(raw.log10().floor());
+    let m = raw / p;
+    let k = if m <= 1.0 + 1e-9 {
+        1.0
+    } else if m <= 2.0 + 1e-9 {
+        2.0
+    } else if m <= 5.0 + 1e-9 {
+        5.0
+    } else {
+        10.0
+    };
+    k * p
+}
+
+/// About `target` (at least 2) nice ticks inside [lo, hi]; a tick within a millionth of a step
+/// of zero is exactly 0.
+pub fn ticks(lo: f64, hi: f64, target: usize) -> Ticks {
+    let (lo, hi) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+    if !(lo.is_finite() && hi.is_finite()) || hi - lo <= 0.0 {
+        let v = if lo.is_finite() { lo } else { 0.0 };
+        return Ticks {
+            step: 1.0,
+            values: vec![v],
+        };
+    }
+    let step = nice_step((hi - lo) / target.max(2) as f64);
+    let first = (lo / step - 1e-9).ceil() as i64;
+    let last = (hi / step + 1e-9).floor() as i64;
+    let values = (first..=last)
+        .map(|k| {
+            let v = k as f64 * step;
+            if v.abs() < step * 1e-6 { 0.0 } else { v }
+        })
+        .collect();
+    Ticks { step, values }
+}
+
+/// The label of tick `v` of an axis with ticks `step` apart: the decimals the step needs
+/// (`0.05`, `0.10`) for moderate values, a mantissa and exponent for tiny or huge ones
+/// (`2e-11`, `400e3`), and `0` for zero.
+pub fn tick_label(v: f64, step: f64) -> String {
+    tick_label_in(v, step, v.abs())
+}
+
+/// As [`tick_label`], the digits chosen for the largest magnitude `largest` of the axis so
+/// every label of the axis has the same form.
+pub fn tick_label_in(v: f64, step: f64, largest: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let e = step.abs().log10().floor() as i32;
+    let big = largest.max(v.abs());
+    let decimals = (-e).max(0) as usize;
+    if (1e-3..1e5).contains(&big) && decimals <= 6 {
+        return format!("{v:.decimals$}");
+    }
+    // Significant digits that tell ticks one step apart.
+    let top = big.log10().floor() as i32;
+    number_sig(v, (top - e + 1).clamp(1, 6) as usize)
+}
+
+/// A data range for an axis: [lo, hi] padded by `pad` of its span on each side; a single
+/// value gets a span of its own size (or 1 about zero). Non-finite bounds give [0, 1].
+pub fn padded(lo: f64, hi: f64, pad: f64) -> [f64; 2] {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return [0.0, 1.0];
+    }
+    let (lo, hi) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+    let span = hi - lo;
+    if span <= f64::EPSILON * lo.abs().max(hi.abs()) {
+        let h = if lo == 0.0 { 1.0 } else { 0.5 * lo.abs() };
+        return [lo - h, hi + h];
+    }
+    [lo - pad * span, hi + pad * span]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_read_as_an_engineer_writes_them() {
+        assert_eq!(number(1.02), "1.02");
+        assert_eq!(number(0.0), "0");
+        assert_eq!(number(-0.0), "0");
+        assert_eq!(number(1.65e-11), "1.65e-11");
+        assert_eq!(number(9.5e-11), "9.5e-11");
+        assert_eq!(number(689e6), "689e6");
+        assert_eq!(number(550e6), "550e6");
+        assert_eq!(number(1.5e9), "1.5e9");
+        assert_eq!(number(4.5e15), "4.5e15");
+        assert_eq!(number(1.0), "1");
+        assert_eq!(number(20.0), "20");
+        assert_eq!(number(0.16913), "0.169");
+        assert_eq!(number(-0.382), "-0.382");
+        assert_eq!(number(99999.7), "100e3");
+        assert_eq!(number(0.001), "0.001");
+        assert_eq!(number(0.000999), "9.99e-4");
+        assert_eq!(number(f64::INFINITY), "inf");
+        assert_eq!(number(f64::NAN), "NaN");
+        assert_eq!(number_sig(1.16234, 5), "1.1623");
+        assert_eq!(number_sig(14.12345, 5), "14.123");
+        for s in [number(1.02), number(0.0), number(1.65e-11), number(689e6)] {
+            assert!(!s.ends_with("e0") && !s.contains("0000"), "{s}");
+        }
+    }
+
+    #[test]
+    fn units_follow_the_number_and_pascals_take_a_prefix() {
+        assert_eq!(with_unit(689e6, "Pa"), "689 MPa");
+        assert_eq!(with_unit(12.5e3, "Pa"), "12.5 kPa");
+        assert_eq!(with_unit(-2.0e5, "Pa"), "-200 kPa");
+        assert_eq!(with_unit(0.0, "Pa"), "0 Pa");
+        assert_eq!(with_unit(1.1623, "s"), "1.16 s");
+        assert_eq!(with_unit(0.3, ""), "0.3");
+    }
+
+    #[test]
+    fn exact_reads_back_to_the_same_float() {
+        for x in [
+            0.0,
+            192.023,
+            20.6716,
+            -23.60723,
+            -12.2377,
+            -2.3109e-6,
+            1.0 / 3.0,
+            6.02e23,
+            -1e-300,
+        ] {
+            let s = exact(x);
+            assert_eq!(s.parse::<f64>().ok(), Some(x), "{s}");
+        }
+        assert_eq!(exact(-2.3109e-6), "-2.3109e-6");
+        assert_eq!(exact(192.023), "192.023");
+        assert_eq!(exact(-0.0), "0");
+    }
+
+    #[test]
+    fn ticks_step_by_one_two_or_five() {
+        assert_eq!(nice_step(0.3), 0.5);
+        assert_eq!(nice_step(1.0), 1.0);
+        assert_eq!(nice_step(1.2), 2.0);
+        assert_eq!(nice_step(3.3e5), 5e5);
+        assert_eq!(nice_step(7.0), 10.0);
+        let t = ticks(0.0, 20.0, 5);
+        assert_eq!(t.step, 5.0);
+        assert_eq!(t.values, vec![0.0, 5.0, 10.0, 15.0, 20.0]);
+        let t = ticks(-0.052, 0.39, 5);
+        assert_eq!(t.step, 0.1);
+        assert_eq!(t.values.len(), 4);
+        assert_eq!(t.values[0], 0.0, "zero is exactly zero");
+        let t = ticks(1.65e-11, 1.51e-10, 4);
+        for w in t.values.windows(2) {
+            assert!((w[1] - w[0] - t.step).abs() < 1e-3 * t.step);
+        }
+        assert!(t.values.iter().all(|v| (1.65e-11..=1.51e-10).contains(v)));
+        let m = (t.step / 10f64.powf(t.step.log10().floor())).round();
+        assert!([1.0, 2.0, 5.0].contains(&m), "step {}", t.step);
+        // Degenerate ranges do not panic.
+        assert_eq!(ticks(3.0, 3.0, 5).values, vec![3.0]);
+        assert_eq!(ticks(f64::NAN, 1.0, 5).values.len(), 1);
+        assert!(ticks(1.0, 0.0, 5).values.len() >= 2, "reversed range");
+    }
+
+    #[test]
+    fn tick_labels_have_the_digits_of_their_step() {
+        assert_eq!(tick_label(0.0, 0.05), "0");
+        assert_eq!(tick_label(0.05, 0.05), "0.05");
+        assert_eq!(tick_label(0.1, 0.05), "0.10");
+        assert_eq!(tick_label(15.0, 5.0), "15");
+        assert_eq!(tick_label(-0.2, 0.1), "-0.2");
+        assert_eq!(tick_label_in(4e5, 2e5, 4e5), "400e3");
+        assert_eq!(tick_label_in(2e-11, 2e-11, 1.4e-10), "2e-11");
+        assert_eq!(tick_label_in(1.2e-10, 2e-11, 1.4e-10), "1.2e-10");
+        assert_eq!(tick_label_in(0.1692, 1e-4, 0.1694), "0.1692");
+        assert_eq!(tick_label_in(0.159, 2e-4, 0.1594), "0.1590");
+        assert_eq!(tick_label_in(0.16915, 5e-5, 0.1694), "0.16915");
+        assert_eq!(tick_label_in(2e-6, 1e-6, 4e-6), "2e-6");
+    }
+
+    #[test]
+    fn padding_handles_flat_and_broken_ranges() {
+        assert_eq!(padded(0.0, 10.0, 0.05), [-0.5, 10.5]);
+        assert_eq!(padded(2.0, 2.0, 0.05), [1.0, 3.0]);
+        assert_eq!(padded(0.0, 0.0, 0.05), [-1.0, 1.0]);
+        assert_eq!(padded(f64::NAN, 1.0, 0.05), [0.0, 1.0]);
+    }
+}
