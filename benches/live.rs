@@ -79,6 +79,7 @@ fn drag(c: &mut Criterion) {
         wait(&mut app, |a| a.robustness.snapshot().is_some());
         r.frame_once(&mut app, SIZE, 0.0).expect("frame");
         let mut samples: Vec<f64> = Vec::new();
+        let mut to_draws: Vec<f64> = Vec::new();
         let mut k = 0usize;
         g.bench_function(name, |b| {
             b.iter_custom(|iters| {
@@ -96,6 +97,7 @@ fn drag(c: &mut Criterion) {
                         std::thread::sleep(Duration::from_micros(200));
                         app.poll();
                     }
+                    to_draws.push(start.elapsed().as_secs_f64() * 1e3);
                     r.frame_once(&mut app, SIZE, k as f64 / 30.0)
                         .expect("frame");
                     let d = start.elapsed();
@@ -106,12 +108,14 @@ fn drag(c: &mut Criterion) {
             })
         });
         samples.sort_by(f64::total_cmp);
+        to_draws.sort_by(f64::total_cmp);
         report.push(format!(
-            "{name}: p50 {:.1} ms, p95 {:.1} ms over {} drags (draws alone: last {:.1} ms)",
+            "{name}: p50 {:.1} ms, p95 {:.1} ms over {} drags (the draws arrive after p50 {:.1} ms, p95 {:.1} ms)",
             percentile(&samples, 0.5),
             percentile(&samples, 0.95),
             samples.len(),
-            app.robustness.compute_ms
+            percentile(&to_draws, 0.5),
+            percentile(&to_draws, 0.95),
         ));
     }
     g.finish();

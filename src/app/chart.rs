@@ -52,8 +52,6 @@ pub struct ChartData {
     pub legend: Vec<LegendEntry>,
     /// Short lines shown in the plot's top-left corner (counts, the chosen value).
     pub notes: Vec<(String, Rgba)>,
-    /// Whether the scene draws over a heat map (no background, so it shows through).
-    pub no_background: bool,
 }
 
 impl ChartData {
@@ -65,7 +63,6 @@ impl ChartData {
             y_title: y_title.into(),
             legend: Vec::new(),
             notes: Vec::new(),
-            no_background: false,
         }
     }
 }
@@ -106,7 +103,6 @@ impl Plot {
     }
 }
 
-pub const BG: Rgba = [0.10, 0.10, 0.12, 1.0];
 const GRID: Rgba = [0.32, 0.32, 0.36, 0.45];
 const AXIS: Rgba = [0.62, 0.62, 0.66, 1.0];
 const TEXT: Color32 = Color32::from_gray(200);
@@ -241,13 +237,12 @@ pub fn chart(
         pointer: resp.hover_pos(),
     };
     let x_ticks = axis_ticks([view64[0], view64[1]], plot_rect.width(), 80.0);
-    // The scene: background, grid, the data, then the axes on top.
+    // The scene: grid, the data, then the axes on top. No background fill: the frame is
+    // cleared to the panel colour, and on a software rasteriser a fill of the plot costs
+    // milliseconds.
     let (px, py) = plot.per_point();
     let mut scene = Scene::new(view);
     scene.heatmap = data.scene.heatmap.clone();
-    if !data.no_background {
-        scene.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
-    }
     for (x, _) in &x_ticks {
         scene.push(Prim::segment(
             [*x as f32, view[2]],
@@ -265,6 +260,7 @@ pub fn chart(
         ));
     }
     let dim = stale.is_some();
+    scene.lines_at = scene.prims.len() + data.scene.lines_at;
     scene.prims.extend(data.scene.prims.iter().map(|p| {
         let mut p = *p;
         if dim {
@@ -272,6 +268,12 @@ pub fn chart(
         }
         p
     }));
+    scene.lines = data.scene.lines;
+    if dim {
+        for v in &mut scene.lines {
+            v.color[3] *= 0.35;
+        }
+    }
     // Axes: left and bottom edges, half a point inside so they are not clipped.
     let (ex, ey) = ((0.5 * px) as f32, (0.5 * py) as f32);
     scene.push(Prim::segment(

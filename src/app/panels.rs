@@ -12,7 +12,6 @@ use crate::render::{Heatmap, Prim, Scene};
 use glam::Vec2;
 use std::sync::Arc;
 
-pub const BG: Rgba = super::chart::BG;
 pub const GRID: Rgba = [0.25, 0.25, 0.28, 1.0];
 pub const FG: Rgba = [0.85, 0.85, 0.88, 1.0];
 pub const ACCENT: Rgba = [1.0, 0.55, 0.1, 1.0];
@@ -184,8 +183,9 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
         0.75 * height,
     ];
     r.view = view;
+    // No background fill: the frame is cleared to the panel colour (a full-panel fill costs
+    // milliseconds on a software rasteriser).
     let mut s = Scene::new(view);
-    s.push(Prim::rect([view[0], view[2]], [view[1], view[3]], BG));
     // Ground and rail, with a tick every 0.25 m and a longer one every metre.
     let rail_y = -0.02f32;
     r.rail_y = rail_y;
@@ -350,7 +350,6 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
         (by[0] - my) as f32,
         (by[1] + my) as f32,
     ];
-    // No background rectangle here: primitives draw over the heat map.
     let mut s = Scene::new(view);
     s.heatmap = app.swarm.heat.result().map(|h| h.heatmap.clone());
     let mut legend = vec![
@@ -439,7 +438,6 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
     }
     let mut c = ChartData::new(s, format!("ε{}", ax + 1), format!("ε{}", ay + 1));
     c.legend = legend;
-    c.no_background = true;
     if let Some(rec) = app.swarm.history.get(app.swarm.iteration) {
         c.notes.push((
             format!(
@@ -472,7 +470,7 @@ fn step_for(len: usize, width_px: f32, px: f32) -> usize {
 const CURVE_PX: f32 = 2.0;
 /// Points per sample for the many draws' traces: on a software rasteriser each segment costs
 /// its setup, and a hundred smooth responses need no more (the envelope keeps every peak).
-const DRAW_PX: f32 = 6.0;
+const DRAW_PX: f32 = 8.0;
 
 /// The signal's name and unit for titles: "phi [rad]".
 fn titled(name: &str, unit: &str) -> String {
@@ -543,6 +541,8 @@ pub fn traces_chart(app: &HipsoApp, width_px: f32) -> Option<ChartData> {
         }
         prev = Some(cur);
     }
+    // The draws go on the one-pixel lines layer, above the envelope, below the curves.
+    s.lines_here();
     let mut shown = 0;
     for run in &snap.report.runs {
         let Some(t) = &run.trajectory else { continue };
@@ -566,7 +566,7 @@ pub fn traces_chart(app: &HipsoApp, width_px: f32) -> Option<ChartData> {
                 break;
             }
         }
-        s.polyline(&pts, 1.0, if bounded { TRACE } else { BAD_TRACE });
+        s.thin_polyline(&pts, if bounded { TRACE } else { BAD_TRACE });
         shown += 1;
     }
     let mut legend = vec![

@@ -42,12 +42,14 @@ pub fn window_ui(app: &HipsoApp, ui: &mut Ui) -> Out {
     keyboard(app, ui, &mut out);
     egui::Panel::top("top").show(ui, |ui| top_bar(app, ui, &mut out));
     egui::Panel::bottom("status").show(ui, |ui| status_bar(app, ui, &mut out));
-    if !app.overlays.hide_controls {
+    if !app.overlays.hide_controls && std::env::var("XP_NOCONTROLS").is_err() {
         let narrow = ui.available_width() < 1000.0;
         egui::Panel::left("controls")
             .default_size(if narrow { 220.0 } else { 260.0 })
             .resizable(true)
             .show(ui, |ui| {
+                if std::env::var("XP_EMPTYPANEL").is_ok() { ui.label("x"); return; }
+                if std::env::var("XP_NOSCROLL").is_ok() { controls(app, ui, &mut out); return; }
                 egui::ScrollArea::vertical().show(ui, |ui| controls(app, ui, &mut out));
             });
     }
@@ -445,10 +447,14 @@ fn controls(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             "{}: drag, or click the number and type a value (Enter). Values outside the slider are taken when the model accepts them.",
             specs.get(u.index).map_or(u.name, |s| s.description)
         );
+        if std::env::var("XP_NOSLIDERS").is_err() {
         if let Some(v) = checked_slider(ui, app.q[k], r.lo..=r.hi, r.log, u.name, &tip) {
             out.push(Command::SetQ { index: k, value: v });
         }
+        }
+        if std::env::var("XP_NOBARS").is_err() {
         range_bar(ui, r.lo, r.hi, u.lo, u.hi, app.q[k], r.log);
+        }
     }
     if ui
         .button("back to nominal")
@@ -513,6 +519,7 @@ fn controls(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         });
     }
     ui.separator();
+    if std::env::var("XP_NODESIGN").is_ok() { return; }
     ui.heading("design");
     ui.label(format!("in use: {}", app.gains_source));
     let gains: Vec<String> = app.gains.iter().map(|g| format::exact(*g)).collect();
@@ -1059,7 +1066,7 @@ fn robustness_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             None => waiting_ui(app, ui, size, JobKind::Robustness, "the draws"),
         }
         let size = egui::vec2(pw, ph);
-        match panels::poles_chart(app, ph / pw) {
+        match panels::poles_chart(app, ph / pw).filter(|_| std::env::var("XP_NOPOLES").is_err()) {
             Some(c) => {
                 let readout =
                     |_: f64, _: f64, plot: &chart::Plot| pole_readout(app, plot, ui_pointer(plot));
@@ -1076,7 +1083,9 @@ fn robustness_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     } else {
         draw(ui);
     }
-    metrics_table(app, ui);
+    if std::env::var("XP_NOTABLE").is_err() {
+        metrics_table(app, ui);
+    }
 }
 
 /// Where the pointer is, read back from the plot's crosshair position (set by `chart`).
@@ -1145,7 +1154,7 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
         .id_salt("metrics-scroll")
         .auto_shrink([false, true])
         .show(ui, |ui| {
-            egui::Grid::new("metrics").striped(true).show(ui, |ui| {
+            egui::Grid::new("metrics").striped(std::env::var("XP_NOSTRIPE").is_err()).show(ui, |ui| {
                 ui.label(
                     RichText::new(format!(
                         "{} draws, {} unstable",

@@ -127,6 +127,8 @@ impl ApplicationHandler for Shell {
     fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
         let Some(r) = &mut self.running else { return };
         let response = r.state.on_window_event(&r.window, &event);
+        // egui-winit asks to repaint after a redraw too; honouring that would draw forever.
+        let redraw = matches!(event, WindowEvent::RedrawRequested);
         match event {
             WindowEvent::CloseRequested => event_loop.exit(),
             WindowEvent::Resized(size) => {
@@ -197,7 +199,7 @@ impl ApplicationHandler for Shell {
             }
             _ => {}
         }
-        if response.repaint {
+        if response.repaint && !redraw {
             r.window.request_redraw();
         }
     }

@@ -9,4 +9,4 @@ pub mod scene;
 
 pub use gpu::{Gpu, Offscreen, RenderError};
 pub use panel::PanelRenderer;
-pub use scene::{Heatmap, Prim, Scene};
+pub use scene::{Heatmap, LineVertex, Prim, Scene};

@@ -1,15 +1,16 @@
-//! The long-lived renderer of hipso's data panels: two pipelines (instanced primitives and the
-//! heat map), built once per target format, and per-panel GPU buffers refreshed from a
+//! The long-lived renderer of hipso's data panels: three pipelines (instanced primitives, a
+//! one-pixel line list, and the heat map), built once per target format, and per-panel GPU buffers refreshed from a
 //! [`Scene`] each frame. It draws into whatever render pass it is given: egui's (in the window
 //! and in kittest) or an off-screen one (headless), so all three show the same pixels.
 
-use super::scene::{Heatmap, Prim, Scene};
+use super::scene::{Heatmap, LineVertex, Prim, Scene};
 use bytemuck::{Pod, Zeroable};
 use std::collections::HashMap;
 use wgpu::util::DeviceExt;
 
 pub const PRIMS_WGSL: &str = include_str!("../../shaders/prims.wgsl");
 pub const HEATMAP_WGSL: &str = include_str!("../../shaders/heatmap.wgsl");
+pub const LINES_WGSL: &str = include_str!("../../shaders/lines.wgsl");
 
 /// Uniforms shared by both shaders (the prims shader reads the first two fields). Padded to
 /// WGSL's 16-byte vec4 alignment.
@@ -34,12 +35,18 @@ struct PanelGpu {
     instances: wgpu::Buffer,
     capacity: usize,
     count: u32,
+    /// Prims drawn before the lines.
+    split: u32,
+    lines: wgpu::Buffer,
+    line_capacity: usize,
+    line_count: u32,
     heat: Option<HeatGpu>,
     show_heat: bool,
 }
 
 pub struct PanelRenderer {
     prims_pipeline: wgpu::RenderPipeline,
+    lines_pipeline: wgpu::RenderPipeline,
     heat_pipeline: wgpu::RenderPipeline,
     prims_layout: wgpu::BindGroupLayout,
     heat_layout: wgpu::BindGroupLayout,
@@ -66,6 +73,7 @@ fn pipeline(
     layout: &wgpu::BindGroupLayout,
     buffers: &[Option<wgpu::VertexBufferLayout<'_>>],
     format: wgpu::TextureFormat,
+    topology: wgpu::PrimitiveTopology,
 ) -> wgpu::RenderPipeline {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(label),
@@ -85,7 +93,10 @@ fn pipeline(
             compilation_options: Default::default(),
             buffers,
         },
-        primitive: wgpu::PrimitiveState::default(),
+        primitive: wgpu::PrimitiveState {
+            topology,
+            ..Default::default()
+        },
         depth_stencil: None,
         // No MSAA: frames must be byte-identical run to run.
         multisample: wgpu::MultisampleState::default(),
@@ -139,10 +150,35 @@ impl PanelRenderer {
             &prims_layout,
             &[Some(instance_layout)],
             format,
+            wgpu::PrimitiveTopology::TriangleList,
         );
-        let heat_pipeline = pipeline(device, "heatmap", HEATMAP_WGSL, &heat_layout, &[], format);
+        let line_attrs = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
+        let line_layout = wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<LineVertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &line_attrs,
+        };
+        let lines_pipeline = pipeline(
+            device,
+            "lines",
+            LINES_WGSL,
+            &prims_layout,
+            &[Some(line_layout)],
+            format,
+            wgpu::PrimitiveTopology::LineList,
+        );
+        let heat_pipeline = pipeline(
+            device,
+            "heatmap",
+            HEATMAP_WGSL,
+            &heat_layout,
+            &[],
+            format,
+            wgpu::PrimitiveTopology::TriangleList,
+        );
         PanelRenderer {
             prims_pipeline,
+            lines_pipeline,
             heat_pipeline,
             prims_layout,
             heat_layout,
@@ -186,12 +222,22 @@ impl PanelRenderer {
                 usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
+            let lines = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("lines"),
+                size: 64 * std::mem::size_of::<LineVertex>() as u64,
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
             PanelGpu {
                 uniform,
                 prims_bind_group,
                 instances,
                 capacity: 64,
                 count: 0,
+                split: 0,
+                lines,
+                line_capacity: 64,
+                line_count: 0,
                 heat: None,
                 show_heat: false,
             }
@@ -211,6 +257,21 @@ impl PanelRenderer {
             queue.write_buffer(&panel.instances, 0, bytemuck::cast_slice(&scene.prims));
         }
         panel.count = scene.prims.len() as u32;
+        panel.split = scene.lines_at.min(scene.prims.len()) as u32;
+        if scene.lines.len() > panel.line_capacity {
+            let capacity = scene.lines.len().next_power_of_two();
+            panel.lines = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("lines"),
+                size: (capacity * std::mem::size_of::<LineVertex>()) as u64,
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            panel.line_capacity = capacity;
+        }
+        if !scene.lines.is_empty() {
+            queue.write_buffer(&panel.lines, 0, bytemuck::cast_slice(&scene.lines));
+        }
+        panel.line_count = scene.lines.len() as u32;
         panel.show_heat = scene.heatmap.is_some();
         if let Some(h) = &scene.heatmap {
             upload_heat(device, queue, &self.heat_layout, panel, h);
@@ -229,12 +290,22 @@ impl PanelRenderer {
             pass.set_bind_group(0, &h.bind_group, &[]);
             pass.draw(0..6, 0..1);
         }
-        if panel.count > 0 {
-            pass.set_pipeline(&self.prims_pipeline);
+        let prims = |pass: &mut wgpu::RenderPass<'_>, range: std::ops::Range<u32>| {
+            if !range.is_empty() {
+                pass.set_pipeline(&self.prims_pipeline);
+                pass.set_bind_group(0, &panel.prims_bind_group, &[]);
+                pass.set_vertex_buffer(0, panel.instances.slice(..));
+                pass.draw(0..6, range);
+            }
+        };
+        prims(pass, 0..panel.split);
+        if panel.line_count > 0 {
+            pass.set_pipeline(&self.lines_pipeline);
             pass.set_bind_group(0, &panel.prims_bind_group, &[]);
-            pass.set_vertex_buffer(0, panel.instances.slice(..));
-            pass.draw(0..6, 0..panel.count);
+            pass.set_vertex_buffer(0, panel.lines.slice(..));
+            pass.draw(0..panel.line_count, 0..1);
         }
+        prims(pass, panel.split..panel.count);
     }
 }
 

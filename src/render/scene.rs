@@ -19,6 +19,14 @@ pub struct Prim {
 
 pub type Rgba = [f32; 4];
 
+/// One vertex of `shaders/lines.wgsl`: a one-pixel line list, two vertices a segment.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct LineVertex {
+    pub pos: [f32; 2],
+    pub color: [f32; 4],
+}
+
 impl Prim {
     pub fn rect(a: [f32; 2], b: [f32; 2], color: Rgba) -> Self {
         Prim {
@@ -77,12 +85,17 @@ pub struct Heatmap {
     pub version: u64,
 }
 
+/// Drawn in this order: the heat map, `prims[..lines_at]`, the lines, the other prims.
 #[derive(Clone, Debug, Default)]
 pub struct Scene {
     /// Data rectangle mapped onto the panel: x0, x1, y0, y1.
     pub view: [f32; 4],
     pub heatmap: Option<Arc<Heatmap>>,
     pub prims: Vec<Prim>,
+    /// One-pixel lines, as pairs of vertices.
+    pub lines: Vec<LineVertex>,
+    /// How many prims are drawn before the lines.
+    pub lines_at: usize,
 }
 
 impl Scene {
@@ -91,7 +104,22 @@ impl Scene {
             view,
             heatmap: None,
             prims: Vec::new(),
+            lines: Vec::new(),
+            lines_at: 0,
         }
+    }
+    /// A one-pixel polyline (the lines layer).
+    pub fn thin_polyline(&mut self, pts: &[[f32; 2]], color: Rgba) {
+        for w in pts.windows(2) {
+            if w[0].iter().chain(w[1].iter()).all(|v| v.is_finite()) {
+                self.lines.push(LineVertex { pos: w[0], color });
+                self.lines.push(LineVertex { pos: w[1], color });
+            }
+        }
+    }
+    /// The lines are drawn after the prims pushed so far.
+    pub fn lines_here(&mut self) {
+        self.lines_at = self.prims.len();
     }
     pub fn push(&mut self, p: Prim) {
         self.prims.push(p);

@@ -153,7 +153,7 @@ pub fn robustness_about(
     let qs = draw_points_about(problem, &s, center);
     let mut poles: Vec<Vec<(f64, f64)>> = Vec::with_capacity(qs.len());
     let mut runs: Vec<RunResult> = Vec::with_capacity(qs.len());
-    let mut report = None;
+    let mut report: Option<MonteCarloReport> = None;
     for chunk in qs.chunks(CHUNK) {
         check_cancel(cancel)?;
         poles.par_extend(chunk.par_iter().map(|q| {
@@ -162,9 +162,9 @@ pub fn robustness_about(
                 .map(|cl| cl.poles())
                 .unwrap_or_default()
         }));
-        let part = run_points(problem, f, chunk.to_vec(), &s, None)?;
-        runs.extend(part.runs.iter().cloned());
-        report = Some(part);
+        let mut part = run_points(problem, f, chunk.to_vec(), &s, None)?;
+        runs.append(&mut part.runs);
+        report.get_or_insert(part);
     }
     check_cancel(cancel)?;
     let Some(mut report) = report else {
@@ -179,6 +179,7 @@ pub fn robustness_about(
         .ok()
         .filter(|t| !t.diverged);
     let spread = (0..problem.plant.signals().len())
+        .into_par_iter()
         .map(|k| signal_spread(&report, nominal.as_ref(), k))
         .collect();
     let metrics = metric_spread(&report, nominal.as_ref(), s.settling_band);
@@ -237,22 +238,37 @@ fn signal_spread(
         .chain(nom.map(|v| v.len()))
         .max()
         .unwrap_or(0);
-    let mut out = SignalSpread {
-        lo: vec![f64::NAN; len],
-        hi: vec![f64::NAN; len],
-        dev_lo: vec![f64::NAN; len],
-        dev_hi: vec![f64::NAN; len],
-        ..SignalSpread::default()
-    };
-    for i in 0..len {
-        let at = series.iter().filter_map(|v| v.get(i).copied());
-        let [lo, hi] = finite_range(at.clone());
-        out.lo[i] = lo;
-        out.hi[i] = hi;
-        if let Some(n) = nom.and_then(|v| v.get(i).copied()) {
-            let [dlo, dhi] = finite_range(at.map(|x| x - n));
-            out.dev_lo[i] = dlo;
-            out.dev_hi[i] = dhi;
+    // Series by series (each one contiguous), sample by sample.
+    let mut lo = vec![f64::INFINITY; len];
+    let mut hi = vec![f64::NEG_INFINITY; len];
+    let mut dev_lo = vec![f64::INFINITY; len];
+    let mut dev_hi = vec![f64::NEG_INFINITY; len];
+    for v in &series {
+        for (i, &x) in v.iter().enumerate() {
+            if x.is_finite() {
+                lo[i] = lo[i].min(x);
+                hi[i] = hi[i].max(x);
+            }
+        }
+        if let Some(n) = nom {
+            for (i, (&x, &m)) in v.iter().zip(n).enumerate() {
+                let d = x - m;
+                if d.is_finite() {
+                    dev_lo[i] = dev_lo[i].min(d);
+                    dev_hi[i] = dev_hi[i].max(d);
+                }
+            }
+        }
+    }
+    // A sample no draw reached has no bounds.
+    for (a, b) in lo
+        .iter_mut()
+        .zip(hi.iter_mut())
+        .chain(dev_lo.iter_mut().zip(dev_hi.iter_mut()))
+    {
+        if *a > *b {
+            *a = f64::NAN;
+            *b = f64::NAN;
         }
     }
     let reference = if k == 0 {
@@ -260,16 +276,22 @@ fn signal_spread(
     } else {
         &[]
     };
-    out.range = finite_range(
-        out.lo
-            .iter()
-            .chain(&out.hi)
+    let range = finite_range(
+        lo.iter()
+            .chain(&hi)
             .chain(nom.unwrap_or(&[]))
             .chain(reference)
             .copied(),
     );
-    out.dev_range = finite_range(out.dev_lo.iter().chain(&out.dev_hi).copied().chain([0.0]));
-    out
+    let dev_range = finite_range(dev_lo.iter().chain(&dev_hi).copied().chain([0.0]));
+    SignalSpread {
+        lo,
+        hi,
+        dev_lo,
+        dev_hi,
+        range,
+        dev_range,
+    }
 }
 
 fn metric_spread(
@@ -506,6 +528,88 @@ pub fn check_point(problem: &Problem, q: &[f64], f: &[f64], sim: &SimSettings) -
 mod tests {
     use super::*;
     use crate::core::config::Config;
+
+    const PAPER: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
+
+    fn settings(p: &Problem, runs: usize, variation: f64) -> MonteCarloSettings {
+        let mut s = MonteCarloSettings::from_config(&p.config);
+        s.runs = runs;
+        s.variation = variation;
+        s.horizon = 5.0;
+        s.dt = 0.05;
+        s
+    }
+
+    #[test]
+    fn the_spread_brackets_every_stable_draw_and_its_deviation() {
+        let p = Problem::new(Config::paper()).unwrap();
+        let q = p.qbox.nominal_q();
+        let snap = robustness_about(&p, &PAPER, &q, &settings(&p, 20, 20.0), None).unwrap();
+        assert_eq!(snap.diverged, 0);
+        let nom = snap.nominal.as_ref().expect("nominal");
+        for (k, sp) in snap.spread.iter().enumerate() {
+            for run in &snap.report.runs {
+                let v = &run.trajectory.as_ref().unwrap().signals[k];
+                for (i, x) in v.iter().enumerate() {
+                    assert!(sp.lo[i] <= *x && *x <= sp.hi[i], "signal {k} sample {i}");
+                    let d = x - nom.signals[k][i];
+                    assert!(sp.dev_lo[i] <= d && d <= sp.dev_hi[i]);
+                }
+            }
+            assert!(sp.dev_range[0] <= 0.0 && sp.dev_range[1] >= 0.0);
+        }
+        // With no spread every draw is the nominal response.
+        let flat = robustness_about(&p, &PAPER, &q, &settings(&p, 3, 0.0), None).unwrap();
+        assert!(flat.spread[0].dev_hi.iter().all(|d| d.abs() < 1e-12));
+        // A raised flag stops the job.
+        let stop = AtomicBool::new(true);
+        assert!(matches!(
+            robustness_about(&p, &PAPER, &q, &settings(&p, 3, 0.0), Some(&stop)),
+            Err(HipsoError::Cancelled)
+        ));
+        // Gains of the wrong size are an error, not a panic.
+        assert!(robustness_about(&p, &[1.0, 2.0], &q, &settings(&p, 3, 0.0), None).is_err());
+    }
+
+    #[test]
+    fn a_typed_point_is_checked_against_the_model() {
+        let p = Problem::new(Config::paper()).unwrap();
+        let sim = SimSettings {
+            horizon: 20.0,
+            dt: 1.0 / 60.0,
+            initial_angle_rad: 0.0,
+            nonlinear: true,
+        };
+        let mut q = p.qbox.nominal_q();
+        assert!(check_point(&p, &q, &PAPER, &sim).is_ok());
+        q[0] = 0.0;
+        assert!(
+            check_point(&p, &q, &PAPER, &sim).is_err(),
+            "Kq must be positive"
+        );
+        q[0] = 1.02;
+        q[1] = -1e-12;
+        assert!(
+            check_point(&p, &q, &PAPER, &sim).is_err(),
+            "Cleak is at least 0"
+        );
+        q[1] = 0.0;
+        q[3] = 1e30;
+        let e = check_point(&p, &q, &PAPER, &sim).unwrap_err().to_string();
+        assert!(e.contains("RK4"), "{e}");
+        assert!(
+            check_point(
+                &p,
+                &q,
+                &PAPER,
+                &SimSettings {
+                    nonlinear: false,
+                    ..sim
+                }
+            )
+            .is_ok()
+        );
+    }
 
     #[test]
     fn cost_surface_cells_are_the_exact_cost_at_their_centres() {
