@@ -410,8 +410,11 @@ fn cli_compare_json_has_one_row_per_controller_and_variation() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let rows = v.as_array().unwrap();
+    let rows = v["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 10);
+    for id in ["proposed", "pi", "mpc", "hinf", "lmi"] {
+        assert!(v["designs"][id]["law"].is_string(), "no design for {id}");
+    }
     let ids: Vec<&str> = rows[..5]
         .iter()
         .map(|r| r["controller"].as_str().unwrap())
@@ -450,4 +453,198 @@ fn cli_compare_rejects_bad_input_with_exit_code_2() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(err.trim().lines().count(), 1, "{err}");
     }
+}
+
+/// The MPC's QP, solved by the active-set method, against clarabel's interior point on random
+/// states (many with active input limits). Ours satisfies the KKT conditions to 1e-12 and its
+/// cost is never above clarabel's; the two agree to 2e-8 of the input limit (9.2e-9 at most here). Clarabel at its
+/// tightest reliable tolerance (1e-12; tighter, it stops with InsufficientProgress) halts a few
+/// 1e-9 inside an active bound, which bounds how closely an interior point can agree.
+#[test]
+fn mpc_qp_is_exact_against_kkt_and_clarabel() {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{
+        DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+    };
+    use hipso::core::numerics::boxqp::Bound;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    let pb = problem();
+    let s = paper_compare();
+    let m = Mpc::design(&pb, &s).unwrap();
+    let nx = pb.plant.order();
+    let scales = m.state_scales().to_vec();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let (mut active_cases, mut warm_runs) = (0, 0);
+    let mut worst_gap = 0.0f64;
+    let mut warm: Vec<Bound> = Vec::new();
+    for case in 0..300 {
+        // Spread of the states: up to 4 Bryson scales, enough to saturate the input.
+        let spread = 4.0 * (case as f64 / 300.0);
+        let z: Vec<f64> = scales
+            .iter()
+            .map(|sc| sc * spread * rng.random_range(-1.0..1.0))
+            .collect();
+        let (qp, q) = m.qp_at(&z[..nx], &z[nx..]);
+        let n = qp.dim();
+        let cold = qp.solve(&q, &[]).unwrap();
+        assert!(
+            qp.kkt_residual(&q, &cold) < 1e-12,
+            "KKT residual at case {case}"
+        );
+        // The warm start of a run (the last case's active set) gives the same answer.
+        let warmed = qp.solve(&q, &warm).unwrap();
+        warm_runs += 1;
+        for (a, b) in cold.x.iter().zip(&warmed.x) {
+            assert!(
+                (a - b).abs() <= 1e-12 * (1.0 + a.abs()),
+                "warm start differs at {case}"
+            );
+        }
+        warm = cold.active.clone();
+        if cold.active.iter().any(|b| *b != Bound::Free) {
+            active_cases += 1;
+        }
+        // Clarabel on the same QP: ½ UᵀHU + qᵀU, [I; −I] U ≤ [hi; −lo].
+        let h = qp.hessian();
+        let mut colptr = vec![0usize];
+        let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+        for j in 0..n {
+            for i in 0..=j {
+                rowval.push(i);
+                nzval.push(h[i * n + j]);
+            }
+            colptr.push(rowval.len());
+        }
+        let p = CscMatrix::new(n, n, colptr, rowval, nzval);
+        let a = CscMatrix::new(
+            2 * n,
+            n,
+            (0..=n).map(|j| 2 * j).collect(),
+            (0..n).flat_map(|j| [j, n + j]).collect(),
+            (0..n).flat_map(|_| [1.0, -1.0]).collect(),
+        );
+        let b: Vec<f64> = qp
+            .upper()
+            .iter()
+            .copied()
+            .chain(qp.lower().iter().map(|v| -v))
+            .collect();
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .tol_gap_abs(1e-12)
+            .tol_gap_rel(1e-12)
+            .tol_feas(1e-12)
+            .max_iter(200)
+            .build()
+            .unwrap();
+        let mut solver =
+            DefaultSolver::new(&p, &q, &a, &b, &[NonnegativeConeT(2 * n)], settings).unwrap();
+        solver.solve();
+        assert!(
+            matches!(
+                solver.solution.status,
+                SolverStatus::Solved | SolverStatus::AlmostSolved
+            ),
+            "clarabel at case {case}: {:?}",
+            solver.solution.status
+        );
+        let ulim = qp.upper()[0];
+        for (k, (ours, theirs)) in cold.x.iter().zip(&solver.solution.x).enumerate() {
+            let d = (ours - theirs).abs() / ulim;
+            worst_gap = worst_gap.max(d);
+            assert!(
+                d <= 2e-8,
+                "case {case}, U_{k}: {ours} against clarabel's {theirs}"
+            );
+        }
+        let cost = |x: &[f64]| {
+            (0..n)
+                .map(|i| x[i] * (q[i] + 0.5 * (0..n).map(|j| h[i * n + j] * x[j]).sum::<f64>()))
+                .sum::<f64>()
+        };
+        let (ours, theirs) = (cost(&cold.x), cost(&solver.solution.x));
+        assert!(
+            ours <= theirs + 1e-12 * theirs.abs().max(1.0),
+            "case {case}: cost {ours} above clarabel's {theirs}"
+        );
+    }
+    assert!(
+        active_cases > 100,
+        "only {active_cases} of 300 cases had an active bound"
+    );
+    assert_eq!(warm_runs, 300);
+    eprintln!("largest difference from clarabel: {worst_gap:.2e} of the input limit");
+}
+
+/// `compare --designs` gives what another tool needs to rebuild each design, and the numbers
+/// are the ones the study runs.
+#[test]
+fn cli_compare_designs_lists_every_design() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_hipso"))
+        .args(["compare", "--designs", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let keys = [
+        ("proposed", &["gains_f"][..]),
+        ("pi", &["inner_lqr_gain", "kp", "ki", "leak"][..]),
+        ("hinf", &["gain_on_x_xi", "gamma_min", "gamma", "leak"][..]),
+        (
+            "lmi",
+            &[
+                "gain_on_x_xi",
+                "kappa_bound",
+                "decay_rate_alpha",
+                "disk_radius",
+            ][..],
+        ),
+        (
+            "mpc",
+            &[
+                "sample_time",
+                "horizon_samples",
+                "input_limit",
+                "q_e",
+                "q_x_diagonal",
+                "r",
+                "terminal_cost_scaled",
+            ][..],
+        ),
+    ];
+    for (id, names) in keys {
+        for n in names {
+            assert!(
+                !v["designs"][id][n].is_null(),
+                "{id}.{n} missing in {}",
+                v["designs"][id]
+            );
+        }
+    }
+    assert_eq!(
+        v["designs"]["mpc"]["terminal_cost_scaled"]
+            .as_array()
+            .unwrap()
+            .len(),
+        6
+    );
+    // The same numbers as the designs the study uses.
+    let pb = problem();
+    let s = paper_compare();
+    let pi = PiController::design(&pb, &s.sized_to(&pb, &PAPER_GAINS_PRINTED).unwrap()).unwrap();
+    assert_eq!(v["designs"]["pi"]["kp"].as_f64().unwrap(), pi.kp);
+    let text = std::process::Command::new(env!("CARGO_BIN_EXE_hipso"))
+        .args(["compare", "--designs"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(
+        text.contains("MPC:") && text.contains("terminal_cost_scaled ="),
+        "{text}"
+    );
 }

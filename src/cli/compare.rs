@@ -9,7 +9,10 @@ use super::{
     parse_gains, parse_horizon, parse_non_negative, parse_runs, parse_seed, progress_bar,
     warn_problem,
 };
-use crate::core::analysis::compare::{ControllerSummary, VariationTable, design_all, run_study};
+use crate::core::analysis::compare::{
+    CompareSettings, Controller, ControllerSummary, DesignRecord, DesignValue, VariationTable,
+    design_all, run_study,
+};
 use crate::core::analysis::montecarlo::{MonteCarloOverrides, MonteCarloSettings};
 use crate::core::config::limits;
 use crate::core::model::problem::Problem;
@@ -39,6 +42,92 @@ pub struct CompareArgs {
     /// Gains of the proposed controller in the configured realization (default: the paper's).
     #[arg(long, value_parser = parse_gains, allow_hyphen_values = true)]
     pub gains: Option<Gains>,
+    /// Print the five designs (every number needed to rebuild each with another tool) and
+    /// stop, without running the study.
+    #[arg(long)]
+    pub designs: bool,
+}
+
+/// A design as a JSON object: `law`, then each named value.
+fn design_json(d: &DesignRecord) -> Value {
+    let mut m = serde_json::Map::new();
+    m.insert("law".into(), Value::String(d.law.clone()));
+    for (name, v) in &d.values {
+        let v = match v {
+            DesignValue::Scalar(x) => num(*x),
+            DesignValue::Vector(x) => Value::Array(x.iter().map(|v| num(*v)).collect()),
+            DesignValue::Matrix(rows) => Value::Array(
+                rows.iter()
+                    .map(|r| Value::Array(r.iter().map(|v| num(*v)).collect()))
+                    .collect(),
+            ),
+            DesignValue::Text(t) => Value::String(t.clone()),
+        };
+        m.insert(name.clone(), v);
+    }
+    Value::Object(m)
+}
+
+/// The `designs` object: one entry per controller, plus the Bryson scales they share.
+fn designs_json(controllers: &[Box<dyn Controller>], scales: &CompareSettings) -> Value {
+    let mut m = serde_json::Map::new();
+    for c in controllers {
+        m.insert(c.kind().id().into(), design_json(&c.design()));
+    }
+    m.insert(
+        "bryson_scales".into(),
+        json!({
+            "state_max": scales.state_max.iter().map(|v| num(*v)).collect::<Vec<_>>(),
+            "input_max": num(scales.input_max),
+            "error_max": num(scales.error_max),
+            "integral_max": num(scales.integral_max),
+        }),
+    );
+    Value::Object(m)
+}
+
+/// A number with every digit (it reads back bit for bit), plain where that is short.
+fn exact(x: f64) -> String {
+    if x == 0.0 || (1e-3..1e6).contains(&x.abs()) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
+}
+
+/// Numbers with every digit, comma-separated.
+fn list(v: &[f64]) -> String {
+    v.iter().map(|x| exact(*x)).collect::<Vec<_>>().join(", ")
+}
+
+/// The designs as text, a block per controller.
+fn designs_text(controllers: &[Box<dyn Controller>], scales: &CompareSettings, o: &mut String) {
+    outln!(
+        o,
+        "Bryson scales (weights 1/scale^2): state_max = [{}], input_max = {}, error_max = {}, integral_max = {}",
+        list(&scales.state_max),
+        exact(scales.input_max),
+        exact(scales.error_max),
+        exact(scales.integral_max)
+    );
+    for c in controllers {
+        let d = c.design();
+        outln!(o);
+        outln!(o, "{}: {}", c.kind().title(), d.law);
+        for (name, v) in &d.values {
+            match v {
+                DesignValue::Scalar(x) => outln!(o, "  {name} = {}", exact(*x)),
+                DesignValue::Vector(x) => outln!(o, "  {name} = [{}]", list(x)),
+                DesignValue::Matrix(rows) => {
+                    outln!(o, "  {name} =");
+                    for r in rows {
+                        outln!(o, "    [{}]", list(r));
+                    }
+                }
+                DesignValue::Text(t) => outln!(o, "  {name} = {t}"),
+            }
+        }
+    }
 }
 
 fn row_json(r: &ControllerSummary) -> Value {
@@ -136,6 +225,15 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
         limits::MAX_TOTAL_SAMPLES,
     )?;
     let controllers = design_all(&problem, &settings, &f)?;
+    let scales = settings.sized_to(&problem, &f)?;
+    if args.designs {
+        if args.common.json {
+            return print_json(&json!({ "designs": designs_json(&controllers, &scales) }));
+        }
+        let mut o = String::new();
+        designs_text(&controllers, &scales, &mut o);
+        return emit(&o);
+    }
     let total = (settings.variations.len() * controllers.len() * mc.runs) as u64;
     let pb = progress_bar(total, "compare");
     let offset = std::sync::atomic::AtomicUsize::new(0);
@@ -163,7 +261,10 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
             .iter()
             .flat_map(|t| t.rows.iter().map(row_json))
             .collect();
-        return print_json(&Value::Array(rows));
+        return print_json(&json!({
+            "rows": rows,
+            "designs": designs_json(&controllers, &scales),
+        }));
     }
     let mut o = String::new();
     outln!(

@@ -376,6 +376,9 @@ impl Controller for Shared {
     fn summary(&self) -> String {
         self.0.summary()
     }
+    fn design(&self) -> compare::DesignRecord {
+        self.0.design()
+    }
     fn law(&self) -> Law<'_> {
         self.0.law()
     }

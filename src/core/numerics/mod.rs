@@ -2,6 +2,7 @@
 //! needs: dense linear algebra on small matrices, the matrix exponential, polynomials (Routh,
 //! Hurwitz, Åström's integral), interval/affine arithmetic, expressions over any of those number types, Riccati and Lyapunov equations.
 
+pub mod boxqp;
 pub mod expr;
 pub mod fixed;
 pub mod interval;

@@ -193,6 +193,17 @@ impl Controller for HinfController {
     fn kind(&self) -> ControllerKind {
         ControllerKind::Hinf
     }
+    fn design(&self) -> super::DesignRecord {
+        super::DesignRecord::new(
+            ControllerKind::Hinf,
+            "u = K [x; xi], xi' = -leak xi + e: the H-infinity state feedback of the channel y_r -> [Q^1/2 x_a; R^1/2 u] (Bryson weights), from the Riccati equation at gamma",
+        )
+        .vector("gain_on_x_xi", &self.gain)
+        .scalar("leak", self.leak)
+        .scalar("gamma_min", self.gamma_min)
+        .scalar("gamma", self.gamma)
+        .scalar("achieved_hinf_norm", self.achieved)
+    }
     fn summary(&self) -> String {
         format!(
             "hinf: u = K [x; xi], xi' = -{} xi + e; channel y_r -> [Q^1/2 x_a; R^1/2 u]; \

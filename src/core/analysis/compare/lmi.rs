@@ -165,7 +165,7 @@ impl LmiProblem {
                 dense[(i, j)] = -col[i];
             }
         }
-        let a = super::mpc::csc(&dense, false);
+        let a = csc(&dense, false);
         let p = CscMatrix::<f64>::zeros((nv, nv));
         let mut q = vec![0.0; nv];
         q[nv - 1] = 1.0;
@@ -305,6 +305,22 @@ impl Controller for LmiController {
     fn kind(&self) -> ControllerKind {
         ControllerKind::Lmi
     }
+    fn design(&self) -> super::DesignRecord {
+        super::DesignRecord::new(
+            ControllerKind::Lmi,
+            "u = K [x; xi], xi' = -leak xi + e; K = Y X^-1 from: minimise kappa subject to the decay-rate and disk-region LMIs at every vertex model, with ||K|| bounded through kappa",
+        )
+        .vector("gain_on_x_xi", &self.gain)
+        .scalar("leak", self.leak)
+        .scalar("kappa_bound", self.solution.kappa)
+        .scalar("decay_rate_alpha", self.problem.alpha)
+        .scalar("disk_centre", 0.0 - self.problem.c)
+        .scalar("disk_radius", self.problem.rho)
+        .text(
+            "vertices",
+            format!("{:?}, {} vertex model(s)", self.vertices, self.problem.vertices.len()),
+        )
+    }
     fn summary(&self) -> String {
         format!(
             "lmi: u = K [x; xi], xi' = -{} xi + e; min kappa s.t. decay {} and disk (centre -{}, \
@@ -322,4 +338,26 @@ impl Controller for LmiController {
     fn law(&self) -> Law<'_> {
         Law::Continuous(&self.ss)
     }
+}
+
+/// A dense matrix as clarabel CSC (its upper triangle only when `upper`).
+fn csc(m: &DMatrix<f64>, upper: bool) -> CscMatrix<f64> {
+    let (rows, cols) = m.shape();
+    let mut colptr = vec![0usize];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for j in 0..cols {
+        for i in 0..rows {
+            if upper && i > j {
+                break;
+            }
+            let v = m[(i, j)];
+            if v != 0.0 {
+                rowval.push(i);
+                nzval.push(v);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(rows, cols, colptr, rowval, nzval)
 }

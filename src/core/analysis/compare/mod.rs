@@ -179,7 +179,62 @@ pub trait Controller: Send + Sync {
     fn kind(&self) -> ControllerKind;
     /// Structure, criterion and the design's key numbers, in a few lines.
     fn summary(&self) -> String;
+    /// Every number needed to rebuild the design with another tool.
+    fn design(&self) -> DesignRecord;
     fn law(&self) -> Law<'_>;
+}
+
+/// A design as a reader rebuilds it elsewhere (`hipso compare --designs`): the law in words
+/// and its numbers, in physical units unless a name says otherwise.
+#[derive(Debug, Clone, Serialize)]
+pub struct DesignRecord {
+    pub controller: ControllerKind,
+    pub law: String,
+    pub values: Vec<(String, DesignValue)>,
+}
+
+/// One number, vector or matrix (rows) of a [`DesignRecord`].
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum DesignValue {
+    Scalar(f64),
+    Vector(Vec<f64>),
+    Matrix(Vec<Vec<f64>>),
+    Text(String),
+}
+
+impl DesignRecord {
+    pub fn new(controller: ControllerKind, law: impl Into<String>) -> Self {
+        DesignRecord {
+            controller,
+            law: law.into(),
+            values: Vec::new(),
+        }
+    }
+
+    pub fn scalar(mut self, name: &str, v: f64) -> Self {
+        self.values.push((name.into(), DesignValue::Scalar(v)));
+        self
+    }
+
+    pub fn vector(mut self, name: &str, v: &[f64]) -> Self {
+        self.values
+            .push((name.into(), DesignValue::Vector(v.to_vec())));
+        self
+    }
+
+    pub fn matrix(mut self, name: &str, m: &DMatrix<f64>) -> Self {
+        let rows = (0..m.nrows())
+            .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+            .collect();
+        self.values.push((name.into(), DesignValue::Matrix(rows)));
+        self
+    }
+
+    pub fn text(mut self, name: &str, v: impl Into<String>) -> Self {
+        self.values.push((name.into(), DesignValue::Text(v.into())));
+        self
+    }
 }
 
 /// Diagonal scaling x = S x̄, u = s_u ū that brings a model to order one: the Bryson scales

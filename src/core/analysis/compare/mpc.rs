@@ -1,5 +1,5 @@
 //! Linear MPC (Section 6's "Model Predictive Controller") on the plant discretised with a
-//! zero-order hold, a QP solved at every sample by clarabel.
+//! zero-order hold, a QP solved exactly at every sample.
 //!
 //! - **Model:** z = [x; x_r], the plant state and the reference generator's state, with
 //!   z_{k+1} = A_z z_k + B_z u_k (plant by ZOH at T_s, reference by e^{A_r T_s}). The
@@ -16,7 +16,9 @@
 //! - **Constraints:** |u_k| ≤ [`MpcSettings::input_limit`] (spool displacement) over the
 //!   horizon.
 //! - **QP:** condensed (the N inputs are the variables), scaled by [`super::Scaling`], set up
-//!   once per run; each sample only updates the linear term and calls clarabel.
+//!   once per design (H and the bounds never change); each sample only computes the linear
+//!   term and solves by [`crate::core::numerics::boxqp`], an active-set method warm-started
+//!   from the previous sample's active set shifted one step (usually one linear solve).
 
 use super::{
     CompareSettings, Controller, ControllerKind, Law, MpcSettings, SampledLaw, SampledRun, Scaling,
@@ -24,13 +26,9 @@ use super::{
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::LinearModel;
 use crate::core::model::problem::Problem;
+use crate::core::numerics::boxqp::{Bound, BoxQp};
 use crate::core::numerics::linalg::{SmallMat, expm, expm_balanced};
 use crate::core::numerics::riccati::dare;
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
-    SolverStatus,
-};
 use nalgebra::DMatrix;
 
 /// The plant's ZOH discretisation (A_d, B_d) at step `ts`, from e^{[[A, B], [0, 0]] ts}.
@@ -53,33 +51,12 @@ pub fn discretize(model: &LinearModel, ts: f64) -> Result<(DMatrix<f64>, DMatrix
     ))
 }
 
-/// A dense matrix as clarabel CSC (its upper triangle only when `upper`).
-pub(crate) fn csc(m: &DMatrix<f64>, upper: bool) -> CscMatrix<f64> {
-    let (rows, cols) = m.shape();
-    let mut colptr = vec![0usize];
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    for j in 0..cols {
-        for i in 0..rows {
-            if upper && i > j {
-                break;
-            }
-            let v = m[(i, j)];
-            if v != 0.0 {
-                rowval.push(i);
-                nzval.push(v);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    CscMatrix::new(rows, cols, colptr, rowval, nzval)
-}
-
 #[derive(Debug, Clone)]
 pub struct Mpc {
     pub settings: MpcSettings,
-    /// Scaled condensed QP: ½ Uᵀ H U + (F z̄)ᵀ U, |U| ≤ ū_max.
-    h: DMatrix<f64>,
+    /// Scaled condensed QP: ½ Uᵀ H U + (F z̄)ᵀ U, |U| ≤ ū_max; H and the bounds are the
+    /// same at every sample of every run, so they are checked and factored once.
+    qp: BoxQp,
     f: DMatrix<f64>,
     /// z̄ = diag(zscale)⁻¹ z.
     zscale: Vec<f64>,
@@ -88,6 +65,10 @@ pub struct Mpc {
     /// Unconstrained law u = k_x·x + k_r·x_r (physical).
     kx: Vec<f64>,
     kr: Vec<f64>,
+    /// The stage weights (q_e, diag Q_x, r) in physical units, and the terminal cost P in
+    /// the scaled coordinates, for [`Controller::design`].
+    weights: (f64, Vec<f64>, f64),
+    terminal: DMatrix<f64>,
 }
 
 impl Mpc {
@@ -154,6 +135,11 @@ impl Mpc {
         let ru = (uscale / settings.input_max).powi(2);
         let rz = DMatrix::from_element(1, 1, ru);
         let p = dare(&az, &bz, &qz, &rz)?;
+        let weights = (
+            qe,
+            (0..n).map(|i| qx[(i, i)]).collect(),
+            1.0 / (settings.input_max * settings.input_max),
+        );
         // Condensed prediction: Z = Φ z0 + Γ U.
         let nh = ms.horizon;
         let mut phi = DMatrix::zeros(nh * nz, nz);
@@ -194,38 +180,66 @@ impl Mpc {
         let kz: Vec<f64> = (0..nz)
             .map(|j| -hinv_f[(0, j)] * uscale / zscale[j])
             .collect();
+        let ulim = ms.input_limit / uscale;
+        let hrow: Vec<f64> = (0..nh)
+            .flat_map(|i| (0..nh).map(move |j| (i, j)))
+            .map(|(i, j)| h[(i, j)])
+            .collect();
+        let qp = BoxQp::new(&hrow, &vec![-ulim; nh], &vec![ulim; nh])?;
         Ok(Mpc {
             settings: ms,
-            h,
+            qp,
             f,
             zscale,
             uscale,
             n,
             kx: kz[..n].to_vec(),
             kr: kz[n..].to_vec(),
+            weights,
+            terminal: p,
         })
-    }
-
-    fn qp_settings() -> Result<DefaultSettings<f64>> {
-        DefaultSettingsBuilder::default()
-            .verbose(false)
-            .presolve_enable(false)
-            .chordal_decomposition_enable(false)
-            .max_iter(100)
-            .build()
-            .map_err(|e| HipsoError::Numerical {
-                stage: "MPC".into(),
-                reason: format!("clarabel settings: {e}"),
-            })
     }
 }
 
-/// One run: the clarabel solver, set up once, with its linear term updated each sample.
+/// One run: the warm start it carries from sample to sample.
 pub struct MpcRun<'a> {
     mpc: &'a Mpc,
-    solver: DefaultSolver<f64>,
     q: Vec<f64>,
     zbar: Vec<f64>,
+    /// The last solution's active set, shifted one sample: the guess for the next QP.
+    warm: Vec<Bound>,
+}
+
+impl Mpc {
+    /// The QP's linear term F z̄0 for plant state `x` and reference state `x_r` (scaled
+    /// coordinates), into `q`.
+    fn linear_term_into(&self, x: &[f64], x_r: &[f64], zbar: &mut [f64], q: &mut [f64]) {
+        for (i, v) in x.iter().chain(x_r).enumerate() {
+            zbar[i] = v / self.zscale[i];
+        }
+        for (k, qk) in q.iter_mut().enumerate() {
+            *qk = (0..zbar.len()).map(|j| self.f[(k, j)] * zbar[j]).sum();
+        }
+    }
+
+    /// The condensed QP of one sample, min ½ UᵀHU + qᵀU with |U_k| ≤ the scaled input limit:
+    /// its fixed part and its linear term for (`x`, `x_r`). For checks against another solver.
+    pub fn qp_at(&self, x: &[f64], x_r: &[f64]) -> (&BoxQp, Vec<f64>) {
+        let mut zbar = vec![0.0; self.zscale.len()];
+        let mut q = vec![0.0; self.settings.horizon];
+        self.linear_term_into(x, x_r, &mut zbar, &mut q);
+        (&self.qp, q)
+    }
+
+    /// The scale of the QP's variables: u = U_0 × this.
+    pub fn input_scale(&self) -> f64 {
+        self.uscale
+    }
+
+    /// The scales of z = [x; x_r] in the QP's coordinates (z̄ = z / scale).
+    pub fn state_scales(&self) -> &[f64] {
+        &self.zscale
+    }
 }
 
 impl SampledLaw for Mpc {
@@ -235,31 +249,11 @@ impl SampledLaw for Mpc {
 
     fn start(&self) -> Result<Box<dyn SampledRun + '_>> {
         let nh = self.settings.horizon;
-        let ulim = self.settings.input_limit / self.uscale;
-        let mut g = DMatrix::zeros(2 * nh, nh);
-        for k in 0..nh {
-            g[(k, k)] = 1.0;
-            g[(nh + k, k)] = -1.0;
-        }
-        let b = vec![ulim; 2 * nh];
-        let q = vec![0.0; nh];
-        let solver = DefaultSolver::new(
-            &csc(&self.h, true),
-            &q,
-            &csc(&g, false),
-            &b,
-            &[NonnegativeConeT(2 * nh)],
-            Self::qp_settings()?,
-        )
-        .map_err(|e| HipsoError::Numerical {
-            stage: "MPC".into(),
-            reason: format!("clarabel setup: {e:?}"),
-        })?;
         Ok(Box::new(MpcRun {
             mpc: self,
-            solver,
-            q,
+            q: vec![0.0; nh],
             zbar: vec![0.0; self.zscale.len()],
+            warm: Vec::new(),
         }))
     }
 
@@ -271,32 +265,16 @@ impl SampledLaw for Mpc {
 impl SampledRun for MpcRun<'_> {
     fn control(&mut self, x: &[f64], x_r: &[f64]) -> Result<f64> {
         let m = self.mpc;
-        let n = m.n;
-        for (i, v) in x.iter().chain(x_r).enumerate() {
-            self.zbar[i] = v / m.zscale[i];
+        debug_assert_eq!(m.n + x_r.len(), self.zbar.len());
+        m.linear_term_into(x, x_r, &mut self.zbar, &mut self.q);
+        let sol = m.qp.solve(&self.q, &self.warm)?;
+        // Receding horizon: the next sample's plan is this one's, one step on.
+        self.warm.clear();
+        self.warm.extend_from_slice(&sol.active[1..]);
+        if let Some(last) = sol.active.last() {
+            self.warm.push(*last);
         }
-        debug_assert_eq!(n + x_r.len(), self.zbar.len());
-        for (k, qk) in self.q.iter_mut().enumerate() {
-            *qk = (0..self.zbar.len())
-                .map(|j| m.f[(k, j)] * self.zbar[j])
-                .sum();
-        }
-        self.solver
-            .update_q(&self.q)
-            .map_err(|e| HipsoError::Numerical {
-                stage: "MPC".into(),
-                reason: format!("clarabel update: {e}"),
-            })?;
-        self.solver.solve();
-        match self.solver.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                Ok(self.solver.solution.x[0] * m.uscale)
-            }
-            s => Err(HipsoError::Numerical {
-                stage: "MPC".into(),
-                reason: format!("QP not solved ({s:?})"),
-            }),
-        }
+        Ok(sol.x[0] * m.uscale)
     }
 }
 
@@ -304,10 +282,26 @@ impl Controller for Mpc {
     fn kind(&self) -> ControllerKind {
         ControllerKind::Mpc
     }
+    fn design(&self) -> super::DesignRecord {
+        super::DesignRecord::new(
+            ControllerKind::Mpc,
+            "condensed linear MPC with reference preview on the ZOH plant: minimise sum q_e e_k^2 + x_k' Q_x x_k + r u_k^2 over N samples plus the terminal cost z_N' P z_N (z = [x; x_r], P from the DARE, scaled coordinates z / z_scale), subject to |u_k| <= input_limit; u is the first input of the QP's solution",
+        )
+        .scalar("sample_time", self.settings.sample_time)
+        .scalar("horizon_samples", self.settings.horizon as f64)
+        .scalar("input_limit", self.settings.input_limit)
+        .scalar("q_e", self.weights.0)
+        .vector("q_x_diagonal", &self.weights.1)
+        .scalar("r", self.weights.2)
+        .vector("z_scale", &self.zscale)
+        .matrix("terminal_cost_scaled", &self.terminal)
+        .vector("unconstrained_gain_x", &self.kx)
+        .vector("unconstrained_gain_x_r", &self.kr)
+    }
     fn summary(&self) -> String {
         format!(
             "mpc: reference preview, Ts = {} s, N = {} (horizon {} s), |x_v| <= {} m, DARE \
-             terminal cost, QP by clarabel each sample; unconstrained law k_x = {:?}, k_r = {:?}",
+             terminal cost, exact box QP (active set) each sample; unconstrained law k_x = {:?}, k_r = {:?}",
             self.settings.sample_time,
             self.settings.horizon,
             self.settings.sample_time * self.settings.horizon as f64,

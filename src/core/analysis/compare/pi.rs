@@ -203,6 +203,17 @@ impl Controller for PiController {
     fn kind(&self) -> ControllerKind {
         ControllerKind::Pi
     }
+    fn design(&self) -> super::DesignRecord {
+        super::DesignRecord::new(
+            ControllerKind::Pi,
+            "u = K_in x + kp e + ki xi, xi' = -leak xi + e; K_in the LQR gain for Q = diag(1/state_max^2), R = 1/input_max^2; kp, ki minimise the nominal ISE subject to the damping constraint",
+        )
+        .vector("inner_lqr_gain", &self.inner)
+        .scalar("kp", self.kp)
+        .scalar("ki", self.ki)
+        .scalar("leak", self.leak)
+        .scalar("nominal_ise", self.ise)
+    }
     fn summary(&self) -> String {
         format!(
             "pi: u = K_in x + kp e + ki xi, xi' = -{} xi + e; inner LQR K_in = {:?}; tuned by \

@@ -60,6 +60,13 @@ impl Controller for Proposed {
     fn kind(&self) -> ControllerKind {
         ControllerKind::Proposed
     }
+    fn design(&self) -> super::DesignRecord {
+        super::DesignRecord::new(
+            ControllerKind::Proposed,
+            "internal-model tracking controller (Sections 3-5): u = f [x_c; x], x_c' = A_c x_c + b_c e",
+        )
+        .vector("gains_f", &self.gains)
+    }
     fn summary(&self) -> String {
         let g: Vec<String> = self.gains.iter().map(|v| format!("{v}")).collect();
         format!(
