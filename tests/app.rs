@@ -357,3 +357,59 @@ mod window {
         );
     }
 }
+
+#[test]
+fn the_bode_view_follows_the_sliders() {
+    let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
+    app.apply(Command::SetView(View::Bode));
+    wait_for(&mut app, |a| a.bode.job.result().is_some());
+    let first = app.bode.job.result().cloned().expect("bode");
+    assert!(first.margins.stable && first.draws == app.robustness.draws);
+    eprintln!(
+        "Bode job: {:.1} ms ({} frequencies, {} draws with their margins)",
+        app.bode.compute_ms,
+        first.frequencies.len(),
+        first.draws
+    );
+    let v = app.bode.job.result_version();
+    let beta = app.q.len() - 1;
+    let value = app.q[beta] * 1.2;
+    app.apply(Command::SetQ { index: beta, value });
+    wait_for(&mut app, |a| {
+        a.bode.job.result_version() > v && !a.bode.job.busy()
+    });
+    let second = app.bode.job.result().cloned().expect("bode");
+    assert_ne!(
+        first.nominal, second.nominal,
+        "the loop at the new q differs"
+    );
+    assert_eq!(app.status(JobKind::Bode), Status::Current);
+}
+
+#[test]
+fn a_typed_plant_takes_an_initial_output_and_a_signal() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/plants/acc-benchmark.toml"
+    );
+    let config = Config::from_file(path).expect("config");
+    let mut app = HipsoApp::new(config, Execution::Blocking).expect("app");
+    assert!(!app.has_drawing() && !app.uses_algorithm1());
+    app.apply(Command::SetInitialOutput(0.1));
+    assert!((app.animation.initial_output() - 0.1).abs() < 1e-12);
+    let t = app.animation.trajectory().expect("trajectory");
+    assert!(
+        (t.signals[0][0] - 0.1).abs() < 1e-9,
+        "x2(0) = {}",
+        t.signals[0][0]
+    );
+    app.apply(Command::SetInitialOutput(f64::NAN));
+    assert!(app.messages.last().is_some_and(|m| m.contains("refused")));
+    app.apply(Command::SetAnimationSignal(2));
+    assert_eq!(app.animation.signal, 2);
+    app.apply(Command::SetAnimationSignal(99));
+    assert_eq!(app.animation.signal, 2);
+    // No ε box to certify: asking for the certified box sends nothing.
+    app.apply(Command::ShowCertifiedBox(true));
+    assert!(app.swarm.cert.result().is_none() && !app.swarm.cert.busy());
+}

@@ -479,3 +479,62 @@ fn cli_json_keys() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["at"], "output");
 }
+
+#[test]
+fn bode_response_is_unwrapped_and_ignores_poles_at_the_origin() {
+    use hipso::core::analysis::margins::{bode_frequencies, frequency_response};
+    // L = 2/(s (s + 1)^3): the phase falls continuously from −90° to −360° (no jump at −180°).
+    let l = RationalLoop::new(&[2.0], &[1.0, 3.0, 3.0, 1.0, 0.0]).unwrap();
+    let ws = bode_frequencies(&l, &[], 40, 8.0);
+    assert!(ws.windows(2).all(|p| p[1] > p[0]));
+    assert!(ws[0] <= 0.1 && *ws.last().unwrap() >= 10.0, "{ws:?}");
+    let r = frequency_response(&l, &ws);
+    for (i, &w) in ws.iter().enumerate() {
+        let want_db = 20.0 * (2.0 / (w * (1.0 + w * w).powf(1.5))).log10();
+        let want_ph = -90.0 - 3.0 * w.atan().to_degrees();
+        assert_close("|L| dB", r.magnitude_db[i], want_db, 1e-9);
+        assert_close("phase", r.phase_deg[i], want_ph, 1e-9);
+    }
+    // A double integrator (the rigid-body mode) computed as poles of modulus ~1e-20 does not
+    // stretch the grid down to 1e-20 rad/s; the crossings asked for are inside it.
+    let l = RationalLoop::new(&[1.0, 1.0], &[1.0, 2.0, 1e-40, 0.0]).unwrap();
+    let ws = bode_frequencies(&l, &[0.05, 30.0], 40, 8.0);
+    assert!(ws[0] > 1e-4 && ws[0] < 0.05 / 3.0, "{}", ws[0]);
+    assert!(*ws.last().unwrap() > 90.0, "{}", ws.last().unwrap());
+}
+
+#[test]
+fn bode_about_marks_the_crossings_and_bands_the_draws() {
+    use hipso::core::analysis::explore::bode_about;
+    use hipso::core::analysis::montecarlo::MonteCarloSettings;
+    let p = paper();
+    let f = PAPER_GAINS;
+    let q = p.qbox.nominal_q();
+    let mut s = MonteCarloSettings::from_config(&p.config);
+    s.runs = 20;
+    s.variation = 20.0;
+    let b = bode_about(&p, &f, &q, &s, None).unwrap();
+    assert_eq!(b.draws, 20);
+    assert!(b.margins.stable);
+    let n = b.frequencies.len();
+    assert!(n > 100 && b.nominal.magnitude_db.len() == n && b.phase_band[1].len() == n);
+    // Each gain crossover is at 0 dB, each phase crossover on a −180° + k·360° line.
+    assert!(!b.gain_crossovers.is_empty() && !b.phase_crossovers.is_empty());
+    let l = tracking_loop(&p, &q, &f, LoopBreak::Input).unwrap();
+    for &(w, _) in &b.gain_crossovers {
+        assert!((20.0 * l.response(w).norm().log10()).abs() < 1e-6);
+    }
+    for &(_, ph) in &b.phase_crossovers {
+        let k = ((ph + 180.0) / 360.0).round();
+        assert!((ph - (-180.0 + 360.0 * k)).abs() < 1e-6, "{ph}");
+    }
+    // The band holds finite values and is ordered; the worst margins are no better than at q
+    // plus the spread of the draws (a draw at q itself would equal it).
+    for i in 0..n {
+        assert!(b.magnitude_band[0][i] <= b.magnitude_band[1][i]);
+        assert!(b.phase_band[0][i] <= b.phase_band[1][i]);
+    }
+    let pm = b.worst.phase.expect("worst phase margin").degrees.abs();
+    assert!(pm > 0.0 && pm <= 180.0);
+    assert!(b.worst.disk.expect("worst disk margin").alpha > 0.0);
+}

@@ -74,6 +74,51 @@ fn headless_views_match_their_snapshots() {
 }
 
 #[test]
+fn a_typed_plant_renders_every_view_without_the_pendulum() {
+    // The ACC benchmark (two masses and a spring) has no drawing: the animation view plots
+    // its signals, the swarm searches a seeded box of gains, and the Bode view has its loop.
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/plants/acc-benchmark.toml");
+    let config = Config::from_file(&path.to_string_lossy()).expect("acc-benchmark.toml");
+    let mut r = renderer();
+    let mut app = headless_app(config, View::All).expect("app");
+    assert!(!app.has_drawing());
+    set_frame(&mut app, usize::MAX);
+    app.animation.time = 2.0;
+    let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
+    common::check_snapshot("typed-acc-benchmark-all", &img);
+    assert!(app.animation.trajectory().is_some());
+    assert!(!app.swarm.history.is_empty() && !app.design.bounds.is_empty());
+    app.apply(hipso::app::Command::SetView(View::Bode));
+    let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
+    common::check_snapshot("typed-acc-benchmark-bode", &img);
+    let b = app.bode.job.result().expect("the Bode job ran");
+    assert!(b.margins.stable && b.margins.phase_margin.is_some());
+}
+
+#[test]
+fn the_swarm_view_outlines_the_certified_box() {
+    let mut r = renderer();
+    let mut app = headless_app(Config::paper(), View::Swarm).expect("app");
+    app.swarm.show_map = false;
+    set_frame(&mut app, usize::MAX);
+    app.apply(hipso::app::Command::ShowCertifiedBox(true));
+    let cb = app.swarm.cert.result().expect("the certified box job ran");
+    assert!(cb.is_certified(), "{:?}", app.messages);
+    let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
+    // The outline's cyan.
+    let cyan = img
+        .pixels()
+        .filter(|p| p.0[0] < 110 && p.0[1] > 220 && p.0[2] > 220)
+        .count();
+    assert!(
+        cyan > 100,
+        "expected the box's outline, found {cyan} pixels"
+    );
+    common::check_snapshot("swarm-certified-box", &img);
+}
+
+#[test]
 fn headless_frames_are_deterministic_and_animate() {
     let mut r = renderer();
     let mut app = headless_app(Config::paper(), View::Animation).expect("app");

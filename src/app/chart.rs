@@ -52,6 +52,8 @@ pub struct ChartData {
     pub legend: Vec<LegendEntry>,
     /// Short lines shown in the plot's top-left corner (counts, the chosen value).
     pub notes: Vec<(String, Rgba)>,
+    /// The scene's x is log10 of the quantity: decade ticks, and the readout gets 10^x.
+    pub x_log: bool,
 }
 
 impl ChartData {
@@ -63,6 +65,7 @@ impl ChartData {
             y_title: y_title.into(),
             legend: Vec::new(),
             notes: Vec::new(),
+            x_log: false,
         }
     }
 }
@@ -104,6 +107,7 @@ impl Plot {
 }
 
 const GRID: Rgba = [0.32, 0.32, 0.36, 0.45];
+const MINOR_GRID: Rgba = [0.32, 0.32, 0.36, 0.2];
 const AXIS: Rgba = [0.62, 0.62, 0.66, 1.0];
 const TEXT: Color32 = Color32::from_gray(200);
 const TICK_FONT: f32 = 10.5;
@@ -236,7 +240,16 @@ pub fn chart(
         view: view64,
         pointer: resp.hover_pos(),
     };
-    let x_ticks = axis_ticks([view64[0], view64[1]], plot_rect.width(), 80.0);
+    let (x_ticks, x_minor) = if data.x_log {
+        let target = ((plot_rect.width() / 60.0).floor() as usize).clamp(2, 12);
+        let t = format::log_ticks(view64[0], view64[1], target);
+        (t.labelled, t.minor)
+    } else {
+        (
+            axis_ticks([view64[0], view64[1]], plot_rect.width(), 80.0),
+            Vec::new(),
+        )
+    };
     // The scene: grid, the data, then the axes on top. No background fill: the frame is
     // cleared to the panel colour, and on a software rasteriser a fill of the plot costs
     // milliseconds.
@@ -249,6 +262,14 @@ pub fn chart(
             [*x as f32, view[3]],
             1.0,
             GRID,
+        ));
+    }
+    for x in &x_minor {
+        scene.push(Prim::segment(
+            [*x as f32, view[2]],
+            [*x as f32, view[3]],
+            1.0,
+            MINOR_GRID,
         ));
     }
     for (y, _) in &y_ticks {
@@ -360,6 +381,7 @@ pub fn chart(
     // The crosshair and the values under the pointer.
     if let Some(pos) = resp.hover_pos().filter(|p| plot_rect.contains(*p)) {
         let (x, y) = plot.to_data(pos);
+        let x = if data.x_log { 10f64.powf(x) } else { x };
         let stroke = Stroke::new(1.0, Color32::from_white_alpha(110));
         painter.line_segment(
             [
@@ -416,7 +438,7 @@ mod tests {
         let ctx = egui::Context::default();
         let mut out = ctx.run_ui(egui::RawInput::default(), |_| {});
         out.textures_delta.clear();
-        let used = "εφ±−–…²°×·ξ";
+        let used = "εφ±−–…²°×·ξωα";
         for family in [FontId::proportional(12.0), FontId::monospace(12.0)] {
             for c in used.chars() {
                 assert!(

@@ -183,6 +183,64 @@ pub fn padded(lo: f64, hi: f64, pad: f64) -> [f64; 2] {
     [lo - pad * span, hi + pad * span]
 }
 
+/// The ticks of a logarithmic axis, in log10 units: labelled ones and unlabelled minor ones.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogTicks {
+    pub labelled: Vec<(f64, String)>,
+    pub minor: Vec<f64>,
+}
+
+/// Ticks of a log axis spanning [lo, hi] (log10 units), about `target` labels: every decade
+/// (every second, fifth, … when there are many), with 2 and 5 times a decade labelled too
+/// when the span is under two decades; minor ticks at 2…9 times each decade when every
+/// decade is labelled, else at the unlabelled decades.
+pub fn log_ticks(lo: f64, hi: f64, target: usize) -> LogTicks {
+    let mut out = LogTicks {
+        labelled: Vec::new(),
+        minor: Vec::new(),
+    };
+    if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+        return out;
+    }
+    let (first, last) = (lo.ceil() as i64, hi.floor() as i64);
+    let decades = (last - first + 1).max(0) as usize;
+    let stride = decades.div_ceil(target.max(1)).max(1) as i64;
+    for d in first..=last {
+        if d.rem_euclid(stride) == 0 {
+            out.labelled.push((d as f64, decade_label(d)));
+        } else {
+            out.minor.push(d as f64);
+        }
+    }
+    let few = hi - lo < 2.0;
+    if stride == 1 {
+        for d in lo.floor() as i64..=last {
+            for m in 2..=9 {
+                let x = d as f64 + (m as f64).log10();
+                if x > lo && x < hi {
+                    if few && (m == 2 || m == 5) {
+                        out.labelled
+                            .push((x, number(m as f64 * 10f64.powi(d as i32))));
+                    } else {
+                        out.minor.push(x);
+                    }
+                }
+            }
+        }
+    }
+    out.labelled.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out
+}
+
+/// 10^d as an axis label: plain from 0.001 to 10000, `1e5` beyond.
+pub fn decade_label(d: i64) -> String {
+    if (-3..=4).contains(&d) {
+        number(10f64.powi(d as i32))
+    } else {
+        format!("1e{d}")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -294,5 +352,24 @@ mod tests {
         assert_eq!(padded(2.0, 2.0, 0.05), [1.0, 3.0]);
         assert_eq!(padded(0.0, 0.0, 0.05), [-1.0, 1.0]);
         assert_eq!(padded(f64::NAN, 1.0, 0.05), [0.0, 1.0]);
+    }
+
+    #[test]
+    fn log_axes_label_decades() {
+        let t = log_ticks(-1.2, 3.5, 8);
+        let labels: Vec<&str> = t.labelled.iter().map(|(_, s)| s.as_str()).collect();
+        assert_eq!(labels, ["0.1", "1", "10", "100", "1000"]);
+        assert!(t.minor.iter().any(|x| (x - 2f64.log10()).abs() < 1e-12));
+        // Many decades: every third one labelled (13 decades, about 6 labels), the others minor.
+        let t = log_ticks(-4.0, 8.0, 6);
+        let labels: Vec<&str> = t.labelled.iter().map(|(_, s)| s.as_str()).collect();
+        assert_eq!(labels, ["0.001", "1", "1000", "1e6"]);
+        assert!(t.minor.contains(&-4.0) && t.minor.contains(&8.0));
+        assert!(t.labelled.iter().any(|(_, s)| s == "1e6"));
+        // Under two decades: 2 and 5 labelled too.
+        let t = log_ticks(0.0, 1.5, 8);
+        let labels: Vec<&str> = t.labelled.iter().map(|(_, s)| s.as_str()).collect();
+        assert_eq!(labels, ["1", "2", "5", "10", "20"]);
+        assert!(log_ticks(1.0, 1.0, 5).labelled.is_empty());
     }
 }

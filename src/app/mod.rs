@@ -14,14 +14,16 @@ pub mod window;
 pub mod worker;
 
 use crate::core::analysis::compare::{ControllerKind, ControllerRun, VariationTable};
-use crate::core::analysis::explore::{Plane, RobustnessSnapshot, StandardControllers, check_point};
+use crate::core::analysis::explore::{
+    BodeSnapshot, Plane, RobustnessSnapshot, StandardControllers, check_point,
+};
 use crate::core::analysis::montecarlo::MonteCarloSettings;
 use crate::core::analysis::sim::{SimSettings, Trajectory};
 use crate::core::analysis::stability_map::{MapSpace, MapSpec, StabilityMap};
 use crate::core::config::{Config, Sampling};
 use crate::core::design::modes::{Design, Mode};
 use crate::core::design::pso::IterationRecord;
-use crate::core::design::regions::RegionContext;
+use crate::core::design::regions::{CertifiedBox, RegionContext};
 use crate::core::model::problem::Problem;
 use crate::core::model::tracking::{PAPER_GAINS, Realization, convert_gains};
 use jobs::{Policy, Progress, Slot, Stale, Status};
@@ -43,16 +45,18 @@ pub enum View {
     Animation,
     Swarm,
     Robustness,
+    Bode,
     Convergence,
     Comparison,
     All,
 }
 
 impl View {
-    pub const ALL: [View; 6] = [
+    pub const ALL: [View; 7] = [
         View::Animation,
         View::Swarm,
         View::Robustness,
+        View::Bode,
         View::Convergence,
         View::Comparison,
         View::All,
@@ -62,6 +66,7 @@ impl View {
             View::Animation => "animation",
             View::Swarm => "swarm",
             View::Robustness => "robustness",
+            View::Bode => "bode",
             View::Convergence => "convergence",
             View::Comparison => "comparison",
             View::All => "all",
@@ -73,9 +78,14 @@ impl View {
     /// One line for the view's tooltip.
     pub fn describe(&self) -> &'static str {
         match self {
-            View::Animation => "the cart, pendulum and cylinder, simulated at the sliders' q",
+            View::Animation => {
+                "the plant simulated at the sliders' q: the cart, pendulum and cylinder, or the signals of a plant with no drawing"
+            }
             View::Swarm => "the robust-mode PSO over the cost surface, with the certified map",
             View::Robustness => "Monte Carlo draws about q: responses, poles and metrics",
+            View::Bode => {
+                "the loop broken at the plant input: magnitude and phase with the draws' band, and its margins"
+            }
             View::Convergence => "cost per iteration and the paper-mode figures 3, 4, 6, 7",
             View::Comparison => "the proposed controller against PI, MPC, H-infinity and LMI",
             View::All => "the first four views together",
@@ -130,6 +140,10 @@ pub enum Command {
     SetTime(f64),
     SetSpeed(f64),
     SetInitialAngle(f64),
+    /// y(0) in the output's unit, for a plant with no drawing.
+    SetInitialOutput(f64),
+    /// The signal the animation view plots for a plant with no drawing.
+    SetAnimationSignal(usize),
     SetNonlinear(bool),
     SetGhosts(bool),
     SwarmPlaying(bool),
@@ -137,6 +151,8 @@ pub enum Command {
     SetIteration(usize),
     SetAxes(usize, usize),
     ShowMap(bool),
+    /// Grow and draw the certified box of gains about the gains in use.
+    ShowCertifiedBox(bool),
     SetSignal(usize),
     SetPoleZoom(f64),
     SetTraceDisplay(TraceDisplay),
@@ -163,7 +179,9 @@ pub enum Command {
 pub struct DesignState {
     pub job: Slot<()>,
     pub regions: Option<Arc<RegionContext>>,
+    /// The box the PSO searches, in `space`: Algorithm 1's ε, or the gains of a seeded box.
     pub bounds: Vec<[f64; 2]>,
+    pub space: MapSpace,
     pub robust: Option<Arc<Design>>,
     /// Why the robust-mode design failed (the paper pipeline still runs).
     pub robust_error: Option<String>,
@@ -180,9 +198,16 @@ pub struct AnimationState {
     pub initial_angle_deg: f64,
     pub nonlinear: bool,
     pub ghosts: bool,
+    /// The signal plotted where the plant has no drawing ([`HipsoApp::has_drawing`]).
+    pub signal: usize,
 }
 
 impl AnimationState {
+    /// The initial output of the simulation, y(0) = φ0 in radians: the output's own unit for
+    /// a plant with no drawing (the configuration's `initial_angle_deg`, read the same way).
+    pub fn initial_output(&self) -> f64 {
+        self.initial_angle_deg.to_radians()
+    }
     pub fn trajectory(&self) -> Option<&Trajectory> {
         self.job.result().map(|r| &r.trajectory)
     }
@@ -212,6 +237,20 @@ pub struct SwarmState {
     pub map: Slot<StabilityMap>,
     pub show_map: bool,
     pub map_key: Option<MapKey>,
+    /// The box of ε proven robustly stable about the gains in use (`design::regions::certified_box`).
+    pub cert: Slot<CertifiedBox>,
+    pub show_cert: bool,
+    /// (config, gains) versions the box was asked for.
+    pub cert_key: Option<(u64, u64)>,
+}
+
+/// What a Bode plot was computed for: (config, q, gains) versions, draws and variation.
+type BodeKey = (u64, u64, u64, usize, u64);
+
+pub struct BodeState {
+    pub job: Slot<BodeSnapshot>,
+    pub key: Option<BodeKey>,
+    pub compute_ms: f64,
 }
 
 pub struct RobustnessState {
@@ -302,6 +341,9 @@ pub struct Overlays {
     pub hide_controls: bool,
 }
 
+/// The bound on |φ0| in degrees (and on |y(0)| in radians' worth of the output's unit).
+const MAX_INITIAL_OUTPUT_DEG: f64 = 90.0;
+
 /// The largest N of the robustness draws (every trajectory is kept for plotting).
 pub const MAX_DRAWS: usize = 2000;
 
@@ -323,6 +365,7 @@ pub struct HipsoApp {
     pub animation: AnimationState,
     pub swarm: SwarmState,
     pub robustness: RobustnessState,
+    pub bode: BodeState,
     pub comparison: ComparisonState,
     /// What the app said, oldest first (the status bar shows the last).
     pub messages: Vec<String>,
@@ -379,6 +422,7 @@ impl HipsoApp {
                 job: Slot::new(Policy::Supersede),
                 regions: None,
                 bounds: Vec::new(),
+                space: MapSpace::Eps,
                 robust: None,
                 robust_error: None,
                 paper: None,
@@ -392,6 +436,7 @@ impl HipsoApp {
                 initial_angle_deg: mc.initial_angle_deg,
                 nonlinear: problem.plant.nonlinear().is_some(),
                 ghosts: true,
+                signal: 0,
             },
             swarm: SwarmState {
                 history: Vec::new(),
@@ -405,6 +450,14 @@ impl HipsoApp {
                 map: Slot::new(Policy::Supersede),
                 show_map: true,
                 map_key: None,
+                cert: Slot::new(Policy::Supersede),
+                show_cert: false,
+                cert_key: None,
+            },
+            bode: BodeState {
+                job: Slot::new(Policy::Supersede),
+                key: None,
+                compute_ms: 0.0,
             },
             robustness: RobustnessState {
                 job: Slot::new(Policy::Supersede),
@@ -486,6 +539,8 @@ impl HipsoApp {
             || self.swarm.heat.busy()
             || self.swarm.map.busy()
             || self.robustness.job.busy()
+            || self.bode.job.busy()
+            || self.swarm.cert.busy()
             || self.comparison.controllers.busy()
             || self.comparison.runs.busy()
             || self.comparison.table.busy()
@@ -696,7 +751,7 @@ impl HipsoApp {
             return;
         }
         let spec = MapSpec {
-            space: MapSpace::Eps,
+            space: self.design.space,
             axes: [ax, ay],
             ranges: [b[ax], b[ay]],
             base: rec.global_best.clone(),
@@ -717,8 +772,12 @@ impl HipsoApp {
     /// Recompute the cost surface if the plane, the iteration or q changed.
     pub fn request_heatmap(&mut self) {
         self.request_stability_map();
-        let Some(ctx) = self.design.regions.clone() else {
-            return;
+        let ctx = match self.design.space {
+            MapSpace::Eps => match self.design.regions.clone() {
+                Some(c) => Some(c),
+                None => return,
+            },
+            MapSpace::Gains => None,
         };
         let Some(rec) = self.swarm.history.get(self.swarm.iteration) else {
             return;
@@ -757,10 +816,98 @@ impl HipsoApp {
         self.submit(JobKind::Heatmap, t, work);
     }
 
+    /// The Bode plot at the sliders' q with the robustness view's draws, if not already
+    /// asked for.
+    pub fn request_bode(&mut self) {
+        if self.gains.is_empty() {
+            let why = self.no_gains_reason();
+            self.bode.job.block(why);
+            return;
+        }
+        let key = (
+            self.config_version,
+            self.q_version,
+            self.gains_version,
+            self.robustness.draws,
+            self.robustness.variation.to_bits(),
+        );
+        if self.bode.key == Some(key) {
+            return;
+        }
+        let Some(t) = self.bode.job.request() else {
+            return;
+        };
+        self.bode.key = Some(key);
+        let work = Work::Bode {
+            problem: self.problem.clone(),
+            gains: self.gains.clone(),
+            center: self.q.clone(),
+            settings: self.mc_settings(),
+        };
+        self.submit(JobKind::Bode, t, work);
+    }
+
+    /// Whether the plant has a drawing of its own (the cart, pendulum and cylinder, drawn from
+    /// the signals `cart_position`, `phi` and `P_L`); otherwise the animation view plots the
+    /// simulation's signals.
+    pub fn has_drawing(&self) -> bool {
+        let signals = self.problem.plant.signals();
+        ["cart_position", "phi", "P_L"]
+            .iter()
+            .all(|n| signals.iter().any(|s| s.name == *n))
+    }
+
+    /// The name of coordinate `k` of the swarm's plane: ε of Algorithm 1, or a gain.
+    pub fn axis_name(&self, k: usize) -> String {
+        match self.design.space {
+            MapSpace::Eps => format!("ε{}", k + 1),
+            MapSpace::Gains => format!("f{}", k + 1),
+        }
+    }
+
+    /// Whether the design searches Algorithm 1's ε box (else there is no ε box to certify).
+    pub fn uses_algorithm1(&self) -> bool {
+        crate::core::design::seeded::uses_algorithm1(&self.problem)
+    }
+
+    /// Grow the certified box about the gains in use, once per configuration and gains.
+    pub fn request_certified_box(&mut self) {
+        if !self.swarm.show_cert || !self.uses_algorithm1() {
+            return;
+        }
+        let key = (self.config_version, self.gains_version);
+        if self.swarm.cert_key == Some(key) {
+            return;
+        }
+        if self.gains.is_empty() {
+            let why = self.no_gains_reason();
+            self.swarm.cert.block(why);
+            return;
+        }
+        // Algorithm 1's regions come with the design's first reply.
+        let Some(ctx) = self.design.regions.clone() else {
+            return;
+        };
+        let Some(t) = self.swarm.cert.request() else {
+            return;
+        };
+        self.swarm.cert_key = Some(key);
+        let work = Work::CertifiedBox {
+            problem: self.problem.clone(),
+            ctx,
+            seed: self.gains.clone(),
+        };
+        self.submit(JobKind::CertifiedBox, t, work);
+    }
+
     /// Ask for what the visible views show and do not have yet.
     fn ensure_visible(&mut self) {
         if self.view.shows_swarm() {
             self.request_heatmap();
+            self.request_certified_box();
+        }
+        if self.view == View::Bode {
+            self.request_bode();
         }
         if self.view == View::Comparison {
             self.request_comparison();
@@ -793,6 +940,14 @@ impl HipsoApp {
                 self.request_comparison();
             }
             JobKind::CompareTable => self.request_comparison_table(),
+            JobKind::Bode => {
+                self.bode.key = None;
+                self.request_bode();
+            }
+            JobKind::CertifiedBox => {
+                self.swarm.cert_key = None;
+                self.request_certified_box();
+            }
         }
     }
 
@@ -806,6 +961,8 @@ impl HipsoApp {
             JobKind::Controllers => &mut self.comparison.controllers,
             JobKind::Compare => &mut self.comparison.runs,
             JobKind::CompareTable => &mut self.comparison.table,
+            JobKind::Bode => &mut self.bode.job,
+            JobKind::CertifiedBox => &mut self.swarm.cert,
         }
     }
 
@@ -820,6 +977,8 @@ impl HipsoApp {
             JobKind::Controllers => self.comparison.controllers.status(),
             JobKind::Compare => self.comparison.runs.status(),
             JobKind::CompareTable => self.comparison.table.status(),
+            JobKind::Bode => self.bode.job.status(),
+            JobKind::CertifiedBox => self.swarm.cert.status(),
         }
     }
 
@@ -854,6 +1013,15 @@ impl HipsoApp {
             Body::Iteration(rec) if latest => self.swarm.history.push(*rec),
             Body::RobustDesign(d) if latest => match d {
                 Ok(d) => {
+                    if d.seeded.is_some() && self.design.bounds.is_empty() {
+                        // A seeded search: the swarm's plane is one of gains.
+                        self.design.bounds = d.bounds.clone();
+                        self.design.space = MapSpace::Gains;
+                        let n = self.design.bounds.len();
+                        if n >= 2 && (self.swarm.axes.0 >= n || self.swarm.axes.1 >= n) {
+                            self.swarm.axes = (0, 1);
+                        }
+                    }
                     self.design.robust = Some(Arc::from(d));
                     self.swarm.iteration = self.swarm.history.len().saturating_sub(1);
                     if self.gains.is_empty() {
@@ -907,6 +1075,15 @@ impl HipsoApp {
             }
             Body::CompareTable(t) => {
                 self.comparison.table.offer(version, *t);
+            }
+            Body::Bode(b) => {
+                let ms = b.elapsed_s * 1e3;
+                if self.bode.job.offer(version, *b) {
+                    self.bode.compute_ms = ms;
+                }
+            }
+            Body::CertifiedBox(b) => {
+                self.swarm.cert.offer(version, *b);
             }
             // Parts of a superseded design.
             Body::Regions { .. } | Body::Iteration(_) | Body::RobustDesign(_) => {}
@@ -995,12 +1172,34 @@ impl HipsoApp {
                 }
             }
             Command::SetInitialAngle(deg) => {
-                if deg.is_finite() && deg.abs() < 90.0 {
+                if deg.is_finite() && deg.abs() < MAX_INITIAL_OUTPUT_DEG {
                     self.animation.initial_angle_deg = deg;
                     self.animation.time = 0.0;
                     self.request_animation();
                 } else {
                     self.refuse("φ0", deg, "must lie strictly between −90° and 90°");
+                }
+            }
+            Command::SetInitialOutput(y0) => {
+                let max = MAX_INITIAL_OUTPUT_DEG.to_radians();
+                if y0.is_finite() && y0.abs() < max {
+                    self.animation.initial_angle_deg = y0.to_degrees();
+                    self.animation.time = 0.0;
+                    self.request_animation();
+                } else {
+                    self.refuse(
+                        "y(0)",
+                        y0,
+                        &format!(
+                            "must lie strictly between −{0} and {0}",
+                            format::number(max)
+                        ),
+                    );
+                }
+            }
+            Command::SetAnimationSignal(k) => {
+                if k < self.problem.plant.signals().len() {
+                    self.animation.signal = k;
                 }
             }
             Command::SetNonlinear(n) => {
@@ -1031,6 +1230,14 @@ impl HipsoApp {
                 } else {
                     self.say("the two axes of the swarm's plane must differ");
                 }
+            }
+            Command::ShowCertifiedBox(s) => {
+                self.swarm.show_cert = s;
+                if !s {
+                    self.swarm.cert.cancel();
+                }
+                self.swarm.cert_key = None;
+                self.request_certified_box();
             }
             Command::ShowMap(s) => {
                 self.swarm.show_map = s;
@@ -1243,14 +1450,19 @@ impl HipsoApp {
             }
         }
         self.problem = problem;
+        self.animation.signal = 0;
+        self.robustness.signal = 0;
         self.config_version += 1;
         self.gains_version += 1;
         self.design.regions = None;
         self.design.bounds.clear();
+        self.design.space = MapSpace::Eps;
         // What was computed for the old configuration no longer applies.
         self.swarm.heat.clear();
         self.swarm.map.clear();
         self.robustness.job.clear();
+        self.bode.job.clear();
+        self.swarm.cert.clear();
         self.animation.job.clear();
         self.comparison.runs.clear();
         self.comparison.table.clear();

@@ -3,10 +3,13 @@
 //! come from the core, on the worker.)
 
 use super::chart::{ChartData, LegendEntry, Mark};
+use super::jobs::Status;
+use super::worker::JobKind;
 use super::{HipsoApp, TraceDisplay, format};
 use crate::core::analysis::compare::ControllerKind;
 use crate::core::analysis::explore::{Plane, RobustnessSnapshot};
 use crate::core::analysis::stability_map::CellClass;
+use crate::core::design::regions::Coordinates;
 use crate::render::scene::Rgba;
 use crate::render::{Heatmap, Prim, Scene};
 use glam::Vec2;
@@ -25,6 +28,8 @@ pub const BAR: Rgba = [0.3, 0.5, 0.8, 1.0];
 const CERT_STABLE: Rgba = [0.2, 0.9, 0.3, 0.10];
 const CERT_UNSTABLE: Rgba = [1.0, 0.15, 0.15, 0.30];
 const CERT_UNDECIDED: Rgba = [0.7, 0.7, 0.7, 0.35];
+/// The outline of the certified box of gains.
+const CERT_BOX: Rgba = [0.3, 0.95, 0.95, 1.0];
 
 /// A computed cost surface: the texture, and the costs behind it (for the hover readout).
 pub struct HeatData {
@@ -342,13 +347,29 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
     let (ax, ay) = app.swarm.axes;
     let bx = *app.design.bounds.get(ax)?;
     let by = *app.design.bounds.get(ay)?;
-    let mx = 0.05 * (bx[1] - bx[0]).max(1e-30);
-    let my = 0.05 * (by[1] - by[0]).max(1e-30);
+    // The certified box's projection on the plane, when shown (in ε, as the plane).
+    let cert = app
+        .swarm
+        .show_cert
+        .then(|| app.swarm.cert.result())
+        .flatten()
+        .filter(|c| c.coordinates == Coordinates::Eps)
+        .and_then(|c| Some((c, *c.grown.bounds.get(ax)?, *c.grown.bounds.get(ay)?)));
+    // The view holds the design box and the certified box.
+    let (vx, vy) = match &cert {
+        Some((_, cx, cy)) => (
+            [bx[0].min(cx[0]), bx[1].max(cx[1])],
+            [by[0].min(cy[0]), by[1].max(cy[1])],
+        ),
+        None => (bx, by),
+    };
+    let mx = 0.05 * (vx[1] - vx[0]).max(1e-30);
+    let my = 0.05 * (vy[1] - vy[0]).max(1e-30);
     let view = [
-        (bx[0] - mx) as f32,
-        (bx[1] + mx) as f32,
-        (by[0] - my) as f32,
-        (by[1] + my) as f32,
+        (vx[0] - mx) as f32,
+        (vx[1] + mx) as f32,
+        (vy[0] - my) as f32,
+        (vy[1] + my) as f32,
     ];
     let mut s = Scene::new(view);
     s.heatmap = app.swarm.heat.result().map(|h| h.heatmap.clone());
@@ -411,6 +432,35 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
         2.0,
         FG,
     );
+    let mut notes = Vec::new();
+    if app.swarm.show_cert {
+        let label = match (&cert, app.status(JobKind::CertifiedBox)) {
+            (_, Status::Computing(_)) => "certified box: computing…".to_string(),
+            (_, Status::Stale(st)) => {
+                notes.push((format!("certified box: {}", st.reason()), BAD));
+                "certified box: none".to_string()
+            }
+            (Some((c, _, _)), _) if c.is_certified() => format!(
+                "certified box (proven, scale {})",
+                format::number_sig(c.grown.scale, 3)
+            ),
+            (Some((c, _, _)), _) => format!(
+                "box {} % proven (scale {})",
+                format::number_sig(100.0 * c.grown.certificate.proven_fraction, 3),
+                format::number_sig(c.grown.scale, 3)
+            ),
+            (None, _) => "certified box: waiting for the design".to_string(),
+        };
+        legend.push(LegendEntry::new(label, CERT_BOX, Mark::Line));
+    }
+    if let Some((_, cx, cy)) = cert {
+        s.outline(
+            [cx[0] as f32, cy[0] as f32],
+            [cx[1] as f32, cy[1] as f32],
+            2.5,
+            CERT_BOX,
+        );
+    }
     if let Some(rec) = app.swarm.history.get(app.swarm.iteration) {
         for (x, v) in rec.positions.iter().zip(&rec.velocities) {
             let p = [x[ax] as f32, x[ay] as f32];
@@ -436,8 +486,9 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
         s.push(Prim::ring(g, 9.0, [1.0, 0.2, 0.2, 1.0]));
         s.push(Prim::disc(g, 3.0, [1.0, 0.2, 0.2, 1.0]));
     }
-    let mut c = ChartData::new(s, format!("ε{}", ax + 1), format!("ε{}", ay + 1));
+    let mut c = ChartData::new(s, app.axis_name(ax), app.axis_name(ay));
     c.legend = legend;
+    c.notes = notes;
     if let Some(rec) = app.swarm.history.get(app.swarm.iteration) {
         c.notes.push((
             format!(
@@ -945,4 +996,341 @@ pub fn bars_chart(
         Mark::Cross,
     ));
     c
+}
+
+/// The colour of the gain crossovers (where the phase margin is read) and of the phase
+/// crossovers (where the gain margins are read).
+pub const GAIN_CROSSOVER: Rgba = [1.0, 0.55, 0.1, 1.0];
+pub const PHASE_CROSSOVER: Rgba = [0.4, 0.9, 0.5, 1.0];
+
+/// The view of a Bode chart: log10 ω across the grid, `values` and the band padded.
+fn bode_view(freqs: &[f64], series: [&[f64]; 3], extra: &[f64]) -> Option<[f32; 4]> {
+    let (w0, w1) = (*freqs.first()?, *freqs.last()?);
+    if !(w0 > 0.0 && w1 > w0) {
+        return None;
+    }
+    let (lo, hi) = series
+        .iter()
+        .flat_map(|v| v.iter())
+        .chain(extra)
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return None;
+    }
+    let [lo, hi] = format::padded(lo, hi, 0.06);
+    Some([w0.log10() as f32, w1.log10() as f32, lo as f32, hi as f32])
+}
+
+/// One Bode chart: the draws' band, the nominal curve, and the crossings' vertical lines.
+fn bode_scene(
+    freqs: &[f64],
+    nominal: &[f64],
+    band: &[Vec<f64>; 2],
+    view: [f32; 4],
+    crossings: [&[(f64, f64)]; 2],
+) -> Scene {
+    let mut s = Scene::new(view);
+    let x = |w: f64| w.log10() as f32;
+    let mut prev: Option<[f32; 3]> = None;
+    for (i, &w) in freqs.iter().enumerate() {
+        let (lo, hi) = (band[0][i], band[1][i]);
+        if !(lo.is_finite() && hi.is_finite()) {
+            prev = None;
+            continue;
+        }
+        let cur = [x(w), lo as f32, hi as f32];
+        if let Some(p) = prev {
+            s.push(Prim::band(p, cur, BAND));
+        }
+        prev = Some(cur);
+    }
+    for (list, color) in crossings.iter().zip([GAIN_CROSSOVER, PHASE_CROSSOVER]) {
+        let faint = [color[0], color[1], color[2], 0.45];
+        for &(w, _) in list.iter() {
+            s.push(Prim::segment([x(w), view[2]], [x(w), view[3]], 1.0, faint));
+        }
+    }
+    // The nominal curve, broken where it has no value.
+    let mut run: Vec<[f32; 2]> = Vec::new();
+    for (&w, &v) in freqs.iter().zip(nominal) {
+        if v.is_finite() {
+            run.push([x(w), v as f32]);
+        } else if !run.is_empty() {
+            s.polyline(&run, 2.0, NOMINAL);
+            run.clear();
+        }
+    }
+    s.polyline(&run, 2.0, NOMINAL);
+    s
+}
+
+/// The Bode magnitude and phase of the loop broken at the plant input, at the sliders' q,
+/// with the draws' min–max band and the crossings marked.
+pub fn bode_charts(app: &HipsoApp) -> Option<(ChartData, ChartData)> {
+    let b = app.bode.job.result()?;
+    let f = &b.frequencies;
+    let nom = &b.nominal;
+    let x = |w: f64| w.log10() as f32;
+    // Where the gain margins are read: the magnitude there is −(margin in dB).
+    let gm_points: Vec<(f64, f64)> = b
+        .margins
+        .gain_margins
+        .iter()
+        .filter(|g| g.frequency > 0.0 && g.frequency.is_finite())
+        .map(|g| (g.frequency, -g.db()))
+        .collect();
+    let mag_view = bode_view(
+        f,
+        [
+            &nom.magnitude_db,
+            &b.magnitude_band[0],
+            &b.magnitude_band[1],
+        ],
+        &[0.0],
+    )?;
+    let mut ms = bode_scene(
+        f,
+        &nom.magnitude_db,
+        &b.magnitude_band,
+        mag_view,
+        [&b.gain_crossovers, &b.phase_crossovers],
+    );
+    ms.push(Prim::segment(
+        [mag_view[0], 0.0],
+        [mag_view[1], 0.0],
+        1.0,
+        [0.85, 0.85, 0.88, 0.6],
+    ));
+    for &(w, _) in &b.gain_crossovers {
+        ms.push(Prim::disc([x(w), 0.0], 4.5, GAIN_CROSSOVER));
+    }
+    for &(w, m) in &gm_points {
+        ms.push(Prim::disc([x(w), m as f32], 4.5, PHASE_CROSSOVER));
+    }
+    let phase_extra: Vec<f64> = b.phase_crossovers.iter().map(|p| p.1).collect();
+    let ph_view = bode_view(
+        f,
+        [&nom.phase_deg, &b.phase_band[0], &b.phase_band[1]],
+        &phase_extra,
+    )?;
+    let mut ps = bode_scene(
+        f,
+        &nom.phase_deg,
+        &b.phase_band,
+        ph_view,
+        [&b.gain_crossovers, &b.phase_crossovers],
+    );
+    // −180° + k·360° inside the view: where a phase crossover lies.
+    let k0 = ((ph_view[2] as f64 + 180.0) / 360.0).ceil() as i64;
+    let k1 = ((ph_view[3] as f64 + 180.0) / 360.0).floor() as i64;
+    for k in k0..=k1 {
+        let y = (-180.0 + 360.0 * k as f64) as f32;
+        ps.push(Prim::segment(
+            [ph_view[0], y],
+            [ph_view[1], y],
+            1.0,
+            [0.85, 0.85, 0.88, 0.6],
+        ));
+    }
+    for &(w, p) in &b.gain_crossovers {
+        ps.push(Prim::disc([x(w), p as f32], 4.5, GAIN_CROSSOVER));
+    }
+    for &(w, p) in &b.phase_crossovers {
+        ps.push(Prim::disc([x(w), p as f32], 4.5, PHASE_CROSSOVER));
+    }
+    let legend = vec![
+        LegendEntry::new("at q", NOMINAL, Mark::Line),
+        LegendEntry::new(
+            format!("{} draws (min–max)", b.draws),
+            [0.35, 0.65, 1.0, 0.6],
+            Mark::Band,
+        ),
+        LegendEntry::new("gain crossover |L| = 1", GAIN_CROSSOVER, Mark::Dot),
+        LegendEntry::new("phase crossover (−180°)", PHASE_CROSSOVER, Mark::Dot),
+    ];
+    let mut mag = ChartData::new(ms, "ω [rad/s]", "|L| [dB]");
+    mag.x_log = true;
+    mag.legend = legend;
+    if !b.margins.stable {
+        mag.notes
+            .push(("closed loop unstable at q: no margins".into(), BAD));
+    }
+    if b.unstable_draws > 0 {
+        mag.notes.push((
+            format!(
+                "{} of {} draws unstable (in the band, not in the worst margins)",
+                b.unstable_draws, b.draws
+            ),
+            BAD,
+        ));
+    }
+    let mut ph = ChartData::new(ps, "ω [rad/s]", "phase of L [°]");
+    ph.x_log = true;
+    Some((mag, ph))
+}
+
+/// The readout of the Bode charts at frequency `w`: the nominal magnitude and phase at the
+/// nearest grid frequency and the draws' range there.
+pub fn bode_readout(app: &HipsoApp, w: f64) -> Vec<String> {
+    let Some(b) = app.bode.job.result() else {
+        return Vec::new();
+    };
+    let f = &b.frequencies;
+    if f.is_empty() {
+        return Vec::new();
+    }
+    let i = f.partition_point(|&x| x < w).min(f.len() - 1);
+    let i = if i > 0 && (w / f[i - 1]).ln().abs() < (f[i] / w).ln().abs() {
+        i - 1
+    } else {
+        i
+    };
+    let g = |v: &[f64]| v.get(i).copied().unwrap_or(f64::NAN);
+    vec![
+        format!("ω = {} rad/s", format::number_sig(f[i], 4)),
+        format!(
+            "|L| = {} dB",
+            format::number_sig(g(&b.nominal.magnitude_db), 4)
+        ),
+        format!("phase {}°", format::number_sig(g(&b.nominal.phase_deg), 4)),
+        format!(
+            "draws {} to {} dB",
+            format::number_sig(g(&b.magnitude_band[0]), 3),
+            format::number_sig(g(&b.magnitude_band[1]), 3)
+        ),
+        format!(
+            "draws {}° to {}°",
+            format::number_sig(g(&b.phase_band[0]), 4),
+            format::number_sig(g(&b.phase_band[1]), 4)
+        ),
+    ]
+}
+
+/// The animation's simulation for a plant with no drawing: the chosen signal against time,
+/// the draws' runs from the same initial output (faint), the reference for the output, and
+/// the playback time marked.
+pub fn signals_chart(app: &HipsoApp, width_px: f32) -> Option<ChartData> {
+    let a = &app.animation;
+    let run = a.job.result()?;
+    let t = &run.trajectory;
+    let k = a.signal;
+    let sig = app.problem.plant.signals().get(k)?;
+    let v = t.signals.get(k)?;
+    let ghosts: Vec<(&[f64], &[f64])> = if a.ghosts {
+        run.ghosts
+            .iter()
+            .filter(|g| !g.diverged)
+            .filter_map(|g| Some((g.t.as_slice(), g.signals.get(k)?.as_slice())))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let reference: &[f64] = if k == 0 { &t.y_ref } else { &[] };
+    let (lo, hi) = v
+        .iter()
+        .chain(reference)
+        .chain(ghosts.iter().flat_map(|g| g.1.iter()))
+        .filter(|x| x.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let [lo, hi] = if lo.is_finite() {
+        format::padded(lo, hi, 0.06)
+    } else {
+        [-1.0, 1.0]
+    };
+    let span = hi - lo;
+    let clip = |x: f64| x.clamp(lo - span, hi + span) as f32;
+    let tmax = t.t.last().copied().unwrap_or(1.0).max(1e-9);
+    let view = [0.0, tmax as f32, lo as f32, hi as f32];
+    let mut s = Scene::new(view);
+    s.lines_here();
+    for (gt, gv) in &ghosts {
+        let step = step_for(gt.len(), width_px, DRAW_PX);
+        let pts: Vec<[f32; 2]> = decimated(gt.len().min(gv.len()), step)
+            .filter(|&i| gv[i].is_finite())
+            .map(|i| [gt[i] as f32, clip(gv[i])])
+            .collect();
+        s.thin_polyline(&pts, TRACE);
+    }
+    let step = step_for(t.t.len(), width_px, CURVE_PX);
+    let mut legend = Vec::new();
+    if !reference.is_empty() {
+        let pts: Vec<[f32; 2]> = decimated(t.t.len().min(reference.len()), step)
+            .map(|i| [t.t[i] as f32, clip(reference[i])])
+            .collect();
+        s.polyline(&pts, 2.0, ACCENT);
+        legend.push(LegendEntry::new("reference y_r", ACCENT, Mark::Line));
+    }
+    let pts: Vec<[f32; 2]> = decimated(t.t.len().min(v.len()), step)
+        .filter(|&i| v[i].is_finite())
+        .map(|i| [t.t[i] as f32, clip(v[i])])
+        .collect();
+    s.polyline(&pts, 2.0, NOMINAL);
+    legend.insert(0, LegendEntry::new("at q", NOMINAL, Mark::Line));
+    if !ghosts.is_empty() {
+        legend.push(LegendEntry::new(
+            format!("{} draws (linear)", ghosts.len()),
+            [0.35, 0.65, 1.0, 1.0],
+            Mark::Line,
+        ));
+    }
+    // The playback time and the value there.
+    let now = a.time.min(tmax) as f32;
+    s.push(Prim::segment([now, view[2]], [now, view[3]], 1.0, FG));
+    let y_now = sample(&t.t, v, a.time);
+    if y_now.is_finite() {
+        s.push(Prim::disc([now, clip(y_now)], 4.5, ACCENT));
+    }
+    legend.push(LegendEntry::new("now", FG, Mark::Line));
+    let mut c = ChartData::new(s, "t [s]", titled(&sig.name, &sig.unit));
+    c.legend = legend;
+    c.notes.push((
+        format!(
+            "t = {} s, {} = {}",
+            format::number_sig(a.time, 4),
+            sig.name,
+            format::with_unit_sig(y_now, &sig.unit, 4)
+        ),
+        FG,
+    ));
+    if t.diverged {
+        c.notes.push(("the simulation diverged".into(), BAD));
+    }
+    Some(c)
+}
+
+/// The readout of the signals chart at time `time`: the signal at q and the reference.
+pub fn signals_readout(app: &HipsoApp, time: f64) -> Vec<String> {
+    let Some(run) = app.animation.job.result() else {
+        return Vec::new();
+    };
+    let t = &run.trajectory;
+    let k = app.animation.signal;
+    let (Some(sig), Some(v)) = (app.problem.plant.signals().get(k), t.signals.get(k)) else {
+        return Vec::new();
+    };
+    let Some(i) = index_at(&t.t, time) else {
+        return Vec::new();
+    };
+    let mut lines = vec![
+        format!("t = {} s", format::number_sig(t.t[i], 4)),
+        format!(
+            "{} = {}",
+            sig.name,
+            format::with_unit_sig(v.get(i).copied().unwrap_or(f64::NAN), &sig.unit, 5)
+        ),
+    ];
+    if k == 0
+        && let Some(r) = t.y_ref.get(i)
+    {
+        lines.push(format!(
+            "reference {}",
+            format::with_unit_sig(*r, &sig.unit, 5)
+        ));
+    }
+    lines
 }

@@ -8,6 +8,7 @@ use super::panels::{self, animation_scene};
 use super::worker::JobKind;
 use super::{Command, HipsoApp, TraceDisplay, View, chart, scenarios};
 use crate::core::analysis::explore::RobustnessSnapshot;
+use crate::core::analysis::stability_map::MapSpace;
 use crate::core::design::modes::Mode;
 use crate::render::bridge::panel_shape;
 use egui::{Color32, RichText, Ui};
@@ -21,6 +22,9 @@ const PANEL_COMPARE: u64 = 5;
 const PANEL_HISTORY: u64 = 6;
 const PANEL_CASES: u64 = 7;
 const PANEL_AVERAGES: u64 = 8;
+const PANEL_BODE_MAG: u64 = 9;
+const PANEL_BODE_PHASE: u64 = 10;
+const PANEL_SIGNALS: u64 = 11;
 
 /// What the views asked for this frame.
 type Out = Vec<Command>;
@@ -55,6 +59,7 @@ pub fn window_ui(app: &HipsoApp, ui: &mut Ui) -> Out {
         View::Animation => animation_view(app, ui, &mut out),
         View::Swarm => swarm_view(app, ui, &mut out),
         View::Robustness => robustness_view(app, ui, &mut out),
+        View::Bode => bode_view(app, ui, &mut out),
         View::Convergence => convergence_view(app, ui, &mut out),
         View::Comparison => comparison_view(app, ui, &mut out),
         View::All => all_view(app, ui, &mut out),
@@ -322,6 +327,13 @@ fn status_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             ))
             .on_hover_text("the last robustness job's time on the live pool");
             ui.separator();
+            if app.view == View::Bode {
+                ui.label(format!("Bode in {:.1} ms", app.bode.compute_ms))
+                    .on_hover_text(
+                        "the last Bode job's time on the live pool (with the draws' margins)",
+                    );
+                ui.separator();
+            }
         } else {
             ui.label("timings hidden (headless)");
             ui.separator();
@@ -331,9 +343,11 @@ fn status_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         for k in [
             JobKind::Design,
             JobKind::Robustness,
+            JobKind::Bode,
             JobKind::Animation,
             JobKind::Heatmap,
             JobKind::StabilityMap,
+            JobKind::CertifiedBox,
             JobKind::Controllers,
             JobKind::Compare,
             JobKind::CompareTable,
@@ -690,7 +704,20 @@ fn world_to_screen(rect: egui::Rect, view: [f32; 4], x: f32, y: f32) -> egui::Po
 
 fn animation_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     let a = &app.animation;
-    ui.label(RichText::new("cart-pendulum (animation)").strong());
+    let drawn = app.has_drawing();
+    let signals = app.problem.plant.signals();
+    let output = signals.first();
+    if drawn {
+        ui.label(RichText::new("cart-pendulum (animation)").strong());
+    } else {
+        ui.label(
+            RichText::new(format!(
+                "{}: simulated at the sliders' q",
+                app.problem.plant.name()
+            ))
+            .strong(),
+        );
+    }
     ui.horizontal_wrapped(|ui| {
         let label = if a.playing { "pause" } else { "play" };
         if ui
@@ -736,36 +763,88 @@ fn animation_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         ) {
             out.push(Command::SetSpeed(v));
         }
-        if let Some(v) = checked_slider(
-            ui,
-            a.initial_angle_deg,
-            -15.0..=15.0,
-            false,
-            "φ0 [°]",
-            "initial pendulum angle from upright; the ghosts start from it too",
-        ) {
-            out.push(Command::SetInitialAngle(v));
+        if drawn {
+            if let Some(v) = checked_slider(
+                ui,
+                a.initial_angle_deg,
+                -15.0..=15.0,
+                false,
+                "φ0 [°]",
+                "initial pendulum angle from upright; the ghosts start from it too",
+            ) {
+                out.push(Command::SetInitialAngle(v));
+            }
+        } else {
+            let (name, unit) = output.map_or(("y", ""), |s| (&s.name[..], &s.unit[..]));
+            let label = if unit.is_empty() {
+                format!("{name}(0)")
+            } else {
+                format!("{name}(0) [{unit}]")
+            };
+            if let Some(v) = checked_slider(
+                ui,
+                a.initial_output(),
+                -0.25..=0.25,
+                false,
+                &label,
+                "the output's initial value (the state nearest it); the draws start from it too",
+            ) {
+                out.push(Command::SetInitialOutput(v));
+            }
         }
-        let mut nonlinear = a.nonlinear;
-        if ui
-            .checkbox(&mut nonlinear, "nonlinear")
-            .on_hover_text("simulate the full nonlinear plant (else the linear model)")
-            .changed()
-        {
-            out.push(Command::SetNonlinear(nonlinear));
+        if app.problem.plant.nonlinear().is_some() {
+            let mut nonlinear = a.nonlinear;
+            if ui
+                .checkbox(&mut nonlinear, "nonlinear")
+                .on_hover_text("simulate the full nonlinear plant (else the linear model)")
+                .changed()
+            {
+                out.push(Command::SetNonlinear(nonlinear));
+            }
         }
         let mut ghosts = a.ghosts;
-        if ui
-            .checkbox(&mut ghosts, "ghosts")
-            .on_hover_text(
+        let (what, tip) = if drawn {
+            (
+                "ghosts",
                 "the Monte Carlo draws' pendulums, faint, from the same φ0 (linear model)",
             )
-            .changed()
-        {
+        } else {
+            (
+                "draws",
+                "the Monte Carlo draws' runs, faint, from the same initial output (linear model)",
+            )
+        };
+        if ui.checkbox(&mut ghosts, what).on_hover_text(tip).changed() {
             out.push(Command::SetGhosts(ghosts));
+        }
+        if !drawn {
+            let mut sig = a.signal;
+            egui::ComboBox::new("animation-signal", "signal")
+                .selected_text(signals.get(sig).map_or("?", |s| &s.name))
+                .show_ui(ui, |ui| {
+                    for (i, s) in signals.iter().enumerate() {
+                        ui.selectable_value(&mut sig, i, format!("{} [{}]", s.name, s.unit));
+                    }
+                })
+                .response
+                .on_hover_text("the signal plotted");
+            if sig != a.signal {
+                out.push(Command::SetAnimationSignal(sig));
+            }
         }
     });
     let size = panel_size(ui, 4.0);
+    if !drawn {
+        match panels::signals_chart(app, size.x) {
+            Some(c) => {
+                let stale = stale_mark(app, &[JobKind::Animation]);
+                let readout = |t: f64, _: f64, _: &chart::Plot| panels::signals_readout(app, t);
+                chart::chart(ui, PANEL_SIGNALS, size, c, stale.as_deref(), &readout);
+            }
+            None => waiting_ui(app, ui, size, JobKind::Animation, "the simulation"),
+        }
+        return;
+    }
     let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
     let (scene, r) = animation_scene(app, rect.height() / rect.width());
     let view = r.view;
@@ -893,7 +972,11 @@ fn overview_strip(ui: &Ui, rect: egui::Rect, r: &panels::AnimationReadout) {
 }
 
 fn swarm_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
-    ui.label(RichText::new("swarm over the cost surface (robust-mode PSO)").strong());
+    let title = match app.design.space {
+        MapSpace::Eps => "swarm over the cost surface (robust-mode PSO in Algorithm 1's ε box)",
+        MapSpace::Gains => "swarm over the cost surface (robust-mode PSO in a seeded box of gains)",
+    };
+    ui.label(RichText::new(title).strong());
     let n = app.swarm.history.len();
     let dims = app.design.bounds.len();
     ui.horizontal_wrapped(|ui| {
@@ -931,15 +1014,15 @@ fn swarm_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         let mut axes = app.swarm.axes;
         for (label, axis) in [("x", &mut axes.0), ("y", &mut axes.1)] {
             egui::ComboBox::new(label, "axis")
-                .selected_text(format!("{label}: ε{}", *axis + 1))
+                .selected_text(format!("{label}: {}", app.axis_name(*axis)))
                 .show_ui(ui, |ui| {
                     for k in 0..dims {
-                        ui.selectable_value(axis, k, format!("ε{}", k + 1));
+                        ui.selectable_value(axis, k, app.axis_name(k));
                     }
                 })
                 .response
                 .on_hover_text(
-                    "the ε coordinate along this axis; the others stay at the global best",
+                    "the coordinate along this axis (ε of Algorithm 1, or a gain f of a seeded box); the others stay at the global best",
                 );
         }
         if axes != app.swarm.axes {
@@ -953,6 +1036,21 @@ fn swarm_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         {
             out.push(Command::ShowMap(show));
         }
+        if app.uses_algorithm1() {
+            let mut cert = app.swarm.show_cert;
+            if ui
+                .checkbox(&mut cert, "certified box")
+                .on_hover_text(
+                    "grow the largest box of ε about the gains in use in which every gain vector is proven stable for every q in Q (takes seconds), and outline it",
+                )
+                .changed()
+            {
+                out.push(Command::ShowCertifiedBox(cert));
+            }
+        } else {
+            ui.label(RichText::new("(no certified box: a seeded box of gains, no Algorithm 1)").weak())
+                .on_hover_text("the certified box is grown in Algorithm 1's ε coordinates; this design searches a box of gains about an LQR seed instead");
+        }
     });
     let size = panel_size(ui, 4.0);
     match panels::swarm_chart(app) {
@@ -964,8 +1062,8 @@ fn swarm_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             let readout = |x: f64, y: f64, _: &chart::Plot| {
                 let (ax, ay) = app.swarm.axes;
                 let mut l = vec![
-                    format!("ε{} = {}", ax + 1, format::number_sig(x, 4)),
-                    format!("ε{} = {}", ay + 1, format::number_sig(y, 4)),
+                    format!("{} = {}", app.axis_name(ax), format::number_sig(x, 4)),
+                    format!("{} = {}", app.axis_name(ay), format::number_sig(y, 4)),
                 ];
                 if let Some(h) = app.swarm.heat.result()
                     && let Some(c) = h.cost_at(x, y)
@@ -1172,6 +1270,180 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
                 row("least", Some(fields(&s.metrics.min)));
                 row("greatest", Some(fields(&s.metrics.max)));
             });
+        });
+}
+
+/// The Bode view: magnitude and phase of the loop broken at the plant input, at the sliders'
+/// q, with the robustness view's draws as a band, and the margins beside.
+fn bode_view(app: &HipsoApp, ui: &mut Ui, _out: &mut Out) {
+    let rb = &app.robustness;
+    ui.label(
+        RichText::new(format!(
+            "Bode: loop broken at the plant input, at the sliders' q; band: {} draws ±{} %; gains: {}",
+            rb.draws,
+            format::number(rb.variation),
+            app.gains_source
+        ))
+        .strong(),
+    );
+    let avail = ui.available_size();
+    let side = avail.x >= 760.0;
+    let table_w = if side {
+        400.0f32.min(0.42 * avail.x)
+    } else {
+        avail.x
+    };
+    let (cw, ch) = if side {
+        (avail.x - table_w - 8.0, avail.y)
+    } else {
+        (avail.x, (avail.y * 0.7).max(200.0))
+    };
+    let stale = stale_mark(app, &[JobKind::Bode]);
+    let charts = |ui: &mut Ui| {
+        let size = egui::vec2(cw.max(100.0), 0.5 * ch - 4.0);
+        match panels::bode_charts(app) {
+            Some((mag, ph)) => {
+                let readout = |w: f64, _: f64, _: &chart::Plot| panels::bode_readout(app, w);
+                ui.vertical(|ui| {
+                    ui.set_width(size.x);
+                    chart::chart(ui, PANEL_BODE_MAG, size, mag, stale.as_deref(), &readout);
+                    chart::chart(ui, PANEL_BODE_PHASE, size, ph, stale.as_deref(), &readout);
+                });
+            }
+            None => waiting_ui(app, ui, size, JobKind::Bode, "the frequency response"),
+        }
+    };
+    if side {
+        ui.horizontal_top(|ui| {
+            charts(ui);
+            ui.vertical(|ui| {
+                ui.set_width(table_w);
+                margins_table(app, ui);
+            });
+        });
+    } else {
+        charts(ui);
+        margins_table(app, ui);
+    }
+}
+
+/// The margins of the loop at q and the worst over the stable draws.
+fn margins_table(app: &HipsoApp, ui: &mut Ui) {
+    use crate::core::analysis::margins::GainMargin;
+    let Some(b) = app.bode.job.result() else {
+        return;
+    };
+    let m = &b.margins;
+    let w = &b.worst;
+    let at = |f: f64| {
+        if f.is_infinite() {
+            "ω = inf".to_string()
+        } else {
+            format!("ω = {} rad/s", format::number_sig(f, 4))
+        }
+    };
+    let gain = |g: &GainMargin| {
+        format!(
+            "×{} ({} dB)\n{}",
+            format::number_sig(g.factor, 4),
+            format::number_sig(g.db(), 3),
+            at(g.frequency)
+        )
+    };
+    let none = || "—".to_string();
+    egui::ScrollArea::vertical()
+        .id_salt("margins-scroll")
+        .auto_shrink([false, true])
+        .show(ui, |ui| {
+            ui.label(RichText::new("margins, loop broken at the plant input").strong());
+            if !m.stable {
+                ui.label(
+                    RichText::new(format!(
+                        "the closed loop at q is unstable (max Re = {} 1/s): no margins",
+                        format::number_sig(m.closed_loop_max_real_part, 3)
+                    ))
+                    .color(STALE),
+                );
+            }
+            egui::Grid::new("margins").striped(true).show(ui, |ui| {
+                ui.label("");
+                ui.label(RichText::new("at q").strong());
+                ui.label(
+                    RichText::new(format!(
+                        "worst, {} stable draws",
+                        b.draws - b.unstable_draws
+                    ))
+                    .strong(),
+                );
+                ui.end_row();
+                ui.label("lower gain margin");
+                ui.label(m.lower_gain_margin().as_ref().map_or_else(none, gain));
+                ui.label(w.lower_gain.as_ref().map_or_else(none, gain));
+                ui.end_row();
+                ui.label("upper gain margin");
+                ui.label(m.upper_gain_margin().as_ref().map_or_else(none, gain));
+                ui.label(w.upper_gain.as_ref().map_or_else(none, gain));
+                ui.end_row();
+                ui.label("phase margin");
+                let pm = |p: &crate::core::analysis::margins::PhaseMargin| {
+                    format!("{}°\n{}", format::number_sig(p.degrees, 4), at(p.frequency))
+                };
+                ui.label(m.phase_margin.as_ref().map_or_else(none, pm));
+                ui.label(w.phase.as_ref().map_or_else(none, pm));
+                ui.end_row();
+                ui.label("delay margin");
+                let dm = |d: &crate::core::analysis::margins::DelayMargin| {
+                    format!("{} s\n{}", format::number_sig(d.seconds, 4), at(d.frequency))
+                };
+                ui.label(m.delay_margin.as_ref().map_or_else(none, dm));
+                ui.label(w.delay.as_ref().map_or_else(none, dm));
+                ui.end_row();
+                ui.label("disk margin");
+                let disk = |d: &crate::core::analysis::margins::DiskMargin| {
+                    format!(
+                        "α = {}, ±{}°\ngain ×{} to ×{}\n{}",
+                        format::number_sig(d.alpha, 4),
+                        format::number_sig(d.phase_deg, 3),
+                        format::number_sig(d.gain_range[0], 3),
+                        format::number_sig(d.gain_range[1], 3),
+                        at(d.frequency)
+                    )
+                };
+                ui.label(m.disk_margin.as_ref().map_or_else(none, disk));
+                ui.label(w.disk.as_ref().map_or_else(none, disk));
+                ui.end_row();
+            });
+            if m.gain_margins.len() > 1 {
+                let all: Vec<String> = m
+                    .gain_margins
+                    .iter()
+                    .map(|g| format!("×{} at {}", format::number_sig(g.factor, 4), at(g.frequency)))
+                    .collect();
+                ui.add(egui::Label::new(format!("every −180° crossing: {}", all.join("; "))).wrap());
+            }
+            if m.phase_margins.len() > 1 {
+                let all: Vec<String> = m
+                    .phase_margins
+                    .iter()
+                    .map(|p| {
+                        format!(
+                            "{}° at {} rad/s",
+                            format::number_sig(p.degrees, 4),
+                            format::number_sig(p.frequency, 4)
+                        )
+                    })
+                    .collect();
+                ui.add(
+                    egui::Label::new(format!("every crossover: {}", all.join("; "))).wrap(),
+                );
+            }
+            ui.add(
+                egui::Label::new(format!(
+                    "{} open-loop poles in the right half plane; the lower gain margin is the factor the loop gain may shrink by",
+                    m.open_loop_unstable_poles
+                ))
+                .wrap(),
+            );
         });
 }
 

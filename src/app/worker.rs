@@ -3,9 +3,9 @@
 //! the very same jobs synchronously, so its frames are deterministic.
 //!
 //! Two lanes keep the interactive work live under load:
-//! - **live** (the robustness draws: traces, poles and metrics): a pool of its own, so a
-//!   slider drag is answered while other jobs compute;
-//! - **heavy** (the design, the heat map, the certified map, the comparison study, and the
+//! - **live** (the robustness draws: traces, poles and metrics; the Bode plot and its draws'
+//!   margins): a pool of its own, so a slider drag is answered while other jobs compute;
+//! - **heavy** (the design, the heat map, the certified map and box, the comparison study, and the
 //!   animation, whose nonlinear simulation takes a hundred times the draws' time): a second
 //!   pool whose threads run at a lower scheduling priority on Linux, so when both lanes want
 //!   the cores the live one gets them.
@@ -15,18 +15,21 @@
 
 use crate::core::analysis::compare::{ControllerKind, ControllerRun, VariationTable};
 use crate::core::analysis::explore::{
-    Plane, RobustnessSnapshot, StandardControllers, comparison_responses, comparison_table,
-    cost_surface, ghosts_about, robustness_about,
+    BodeSnapshot, Plane, RobustnessSnapshot, StandardControllers, bode_about, comparison_responses,
+    comparison_table, cost_surface, cost_surface_gains, ghosts_about, robustness_about,
 };
 use crate::core::analysis::montecarlo::MonteCarloSettings;
 use crate::core::analysis::sim::{SimSettings, Trajectory, simulate};
 use crate::core::analysis::stability_map::{MapSpec, StabilityMap, stability_map};
 use crate::core::design::modes::{Design, Hooks, Mode, design};
 use crate::core::design::pso::{ChannelObserver, IterationRecord};
-use crate::core::design::regions::{RegionContext, design_bounds};
+use crate::core::design::regions::{
+    CertifiedBox, Coordinates, RegionContext, certified_box_cancellable, design_bounds,
+};
 use crate::core::design::seeded::uses_algorithm1;
 use crate::core::error::HipsoError;
 use crate::core::model::problem::Problem;
+use crate::core::verify::gainbox::GrowthSettings;
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, Sender, channel, sync_channel};
 use std::sync::{Arc, Mutex};
@@ -51,6 +54,10 @@ pub enum JobKind {
     Compare,
     /// The comparison table for one variation.
     CompareTable,
+    /// The loop's frequency response and margins at the sliders' q, with the draws' band.
+    Bode,
+    /// The certified box of gains about the gains in use (once per configuration and gains).
+    CertifiedBox,
 }
 
 /// Which pool a job runs on.
@@ -63,7 +70,7 @@ pub enum Lane {
 impl JobKind {
     pub fn lane(self) -> Lane {
         match self {
-            JobKind::Robustness => Lane::Live,
+            JobKind::Robustness | JobKind::Bode => Lane::Live,
             _ => Lane::Heavy,
         }
     }
@@ -79,6 +86,8 @@ impl JobKind {
             JobKind::Controllers => "comparison designs",
             JobKind::Compare => "comparison responses",
             JobKind::CompareTable => "comparison table",
+            JobKind::Bode => "Bode plot",
+            JobKind::CertifiedBox => "certified box",
         }
     }
 }
@@ -102,7 +111,8 @@ pub enum Work {
     },
     Heatmap {
         problem: Arc<Problem>,
-        ctx: Arc<RegionContext>,
+        /// Algorithm 1's regions for a plane of ε; None for a plane of gains.
+        ctx: Option<Arc<RegionContext>>,
         q: Vec<f64>,
         plane: Plane,
     },
@@ -141,6 +151,17 @@ pub enum Work {
         gains: Vec<f64>,
         settings: MonteCarloSettings,
     },
+    Bode {
+        problem: Arc<Problem>,
+        gains: Vec<f64>,
+        center: Vec<f64>,
+        settings: MonteCarloSettings,
+    },
+    CertifiedBox {
+        problem: Arc<Problem>,
+        ctx: Arc<RegionContext>,
+        seed: Vec<f64>,
+    },
 }
 
 pub struct Reply {
@@ -178,6 +199,8 @@ pub enum Body {
     Controllers(Box<StandardControllers>),
     Compare(Vec<(ControllerKind, ControllerRun)>),
     CompareTable(Box<VariationTable>),
+    Bode(Box<BodeSnapshot>),
+    CertifiedBox(Box<CertifiedBox>),
     Failed(String),
     Cancelled,
 }
@@ -228,7 +251,10 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
             plane,
         } => {
             let start = Instant::now();
-            let values = cost_surface(&problem, &ctx, &q, &plane);
+            let values = match &ctx {
+                Some(ctx) => cost_surface(&problem, ctx, &q, &plane),
+                None => cost_surface_gains(&problem, &q, &plane),
+            };
             reply(Body::Heatmap {
                 plane,
                 values,
@@ -310,6 +336,26 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
             };
             let r = comparison_table(&problem, &set, &gains, &settings, Some(&cancel), &progress);
             reply(outcome(r, |t| Body::CompareTable(Box::new(t))));
+        }
+        Work::Bode {
+            problem,
+            gains,
+            center,
+            settings,
+        } => {
+            let r = bode_about(&problem, &gains, &center, &settings, Some(&cancel));
+            reply(outcome(r, |b| Body::Bode(Box::new(b))));
+        }
+        Work::CertifiedBox { problem, ctx, seed } => {
+            let r = certified_box_cancellable(
+                &problem,
+                &ctx,
+                &seed,
+                Some(Coordinates::Eps),
+                &GrowthSettings::default(),
+                Some(&cancel),
+            );
+            reply(outcome(r, |b| Body::CertifiedBox(Box::new(b))));
         }
     }
 }

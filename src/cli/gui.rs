@@ -48,7 +48,7 @@ fn parse_size(s: &str) -> Result<[u32; 2], String> {
 pub struct RenderArgs {
     #[arg(long, value_name = "FILE")]
     pub config: Option<String>,
-    /// animation, swarm, robustness, convergence, comparison or all.
+    /// animation, swarm, robustness, bode, convergence, comparison or all.
     #[arg(long, value_parser = parse_view)]
     pub view: View,
     /// Frames to render (animation time steps, or PSO iterations for swarm).

@@ -10,6 +10,11 @@
 use crate::core::analysis::compare::{
     self, Controller, ControllerKind, ControllerRun, ControllerSummary, Law, VariationTable,
 };
+use crate::core::analysis::margins::{
+    DelayMargin, DiskMargin, FrequencyResponse, GainMargin, LoopBreak, LoopTransfer,
+    MarginSettings, Margins, PhaseMargin, bode_frequencies, frequency_response, margins,
+    tracking_loop,
+};
 use crate::core::analysis::metrics::{StepMetrics, average};
 use crate::core::analysis::montecarlo::{
     MonteCarloReport, MonteCarloSettings, RunResult, draw_points, draw_points_about, run_points,
@@ -79,6 +84,21 @@ pub fn cost_surface(problem: &Problem, ctx: &RegionContext, q: &[f64], plane: &P
                     f64::INFINITY
                 }
             })
+        })
+        .collect()
+}
+
+/// ISE at box coordinates `q` over a plane of gains (configured realization; the seeded
+/// search space of a design with no Algorithm 1), row-major from the bottom row; +∞ where
+/// the loop is unstable.
+pub fn cost_surface_gains(problem: &Problem, q: &[f64], plane: &Plane) -> Vec<f64> {
+    let cost = problem.cost_at(q);
+    let (nx, ny) = plane.resolution;
+    (0..ny)
+        .into_par_iter()
+        .flat_map_iter(|j| {
+            let cost = &cost;
+            (0..nx).map(move |i| cost.ise(&plane.point(i, j)))
         })
         .collect()
 }
@@ -524,6 +544,182 @@ pub fn check_point(problem: &Problem, q: &[f64], f: &[f64], sim: &SimSettings) -
         }
     }
     Ok(())
+}
+
+/// The worst of each margin over the draws whose closed loop is stable: the lower gain margin
+/// nearest 1 from below, the upper one nearest 1 from above, the phase margin of least |PM|,
+/// the least delay margin and the least disk margin.
+#[derive(Debug, Clone, Default)]
+pub struct WorstOfDraws {
+    pub lower_gain: Option<GainMargin>,
+    pub upper_gain: Option<GainMargin>,
+    pub phase: Option<PhaseMargin>,
+    pub delay: Option<DelayMargin>,
+    pub disk: Option<DiskMargin>,
+}
+
+/// The Bode view's data: the loop broken at the plant input at the centre (the sliders' q),
+/// its margins, and the band of magnitude and phase spanned by the robustness view's draws
+/// about the centre, on one frequency grid.
+#[derive(Debug, Clone)]
+pub struct BodeSnapshot {
+    /// rad/s, increasing.
+    pub frequencies: Vec<f64>,
+    pub nominal: FrequencyResponse,
+    /// Least and greatest magnitude (dB) and phase (deg) over the draws at each frequency;
+    /// NaN where no draw has a value. Each draw's phase is unwrapped, then shifted by a whole
+    /// number of turns to start nearest the nominal phase.
+    pub magnitude_band: [Vec<f64>; 2],
+    pub phase_band: [Vec<f64>; 2],
+    pub margins: Margins,
+    /// Where the nominal loop's margins are read, inside the grid: each gain crossover
+    /// (|L| = 1) and each phase crossover (∠L = −180° mod 360°, finite ω > 0) as (ω, the
+    /// phase there on the branch of the unwrapped nominal phase).
+    pub gain_crossovers: Vec<(f64, f64)>,
+    pub phase_crossovers: Vec<(f64, f64)>,
+    pub worst: WorstOfDraws,
+    pub draws: usize,
+    /// Draws whose closed loop is not stable (their margins are not counted).
+    pub unstable_draws: usize,
+    pub elapsed_s: f64,
+}
+
+/// Bode plot resolution: points per decade, and the widest span shown.
+const BODE_POINTS_PER_DECADE: usize = 60;
+const BODE_MAX_DECADES: f64 = 8.0;
+
+/// The loop broken at the plant input at `center` for gains `f`, its margins, and the band
+/// and worst margins of `settings.runs` draws ± `settings.variation` % about it (the draws
+/// of [`robustness_about`]). Stops with [`HipsoError::Cancelled`] when `cancel` is set.
+pub fn bode_about(
+    problem: &Problem,
+    f: &[f64],
+    center: &[f64],
+    settings: &MonteCarloSettings,
+    cancel: Option<&AtomicBool>,
+) -> Result<BodeSnapshot> {
+    let start = Instant::now();
+    let mut s = settings.clone();
+    s.sampling = crate::core::config::Sampling::Percent;
+    let grid = MarginSettings::default();
+    let l = tracking_loop(problem, center, f, LoopBreak::Input)?;
+    let at_center = margins(&l, &grid);
+    let crossings: Vec<f64> = at_center
+        .gain_margins
+        .iter()
+        .map(|g| g.frequency)
+        .chain(at_center.phase_margins.iter().map(|p| p.frequency))
+        .chain(at_center.disk_margin.iter().map(|d| d.frequency))
+        .collect();
+    let frequencies = bode_frequencies(&l, &crossings, BODE_POINTS_PER_DECADE, BODE_MAX_DECADES);
+    let nominal = frequency_response(&l, &frequencies);
+    // ∠L(jω) on the branch of the unwrapped nominal phase at the nearest grid frequency.
+    let on_branch = |w: f64| -> Option<(f64, f64)> {
+        let (lo, hi) = (*frequencies.first()?, *frequencies.last()?);
+        if !(w >= lo && w <= hi) {
+            return None;
+        }
+        let i = frequencies
+            .partition_point(|&x| x < w)
+            .min(frequencies.len() - 1);
+        let near = nominal
+            .phase_deg
+            .get(i)
+            .copied()
+            .filter(|p| p.is_finite())?;
+        let a = l.response(w).arg().to_degrees();
+        Some((w, a + 360.0 * ((near - a) / 360.0).round()))
+    };
+    let gain_crossovers = at_center
+        .phase_margins
+        .iter()
+        .filter_map(|p| on_branch(p.frequency))
+        .collect();
+    let phase_crossovers = at_center
+        .gain_margins
+        .iter()
+        .filter(|g| g.frequency > 0.0 && g.frequency.is_finite())
+        .filter_map(|g| on_branch(g.frequency))
+        .collect();
+    let qs = draw_points_about(problem, &s, center);
+    let mut draws: Vec<(FrequencyResponse, Margins)> = Vec::with_capacity(qs.len());
+    for chunk in qs.chunks(CHUNK) {
+        check_cancel(cancel)?;
+        draws.par_extend(chunk.par_iter().filter_map(|q| {
+            let l = tracking_loop(problem, q, f, LoopBreak::Input).ok()?;
+            Some((frequency_response(&l, &frequencies), margins(&l, &grid)))
+        }));
+    }
+    check_cancel(cancel)?;
+    let n = frequencies.len();
+    let mut mag = [vec![f64::INFINITY; n], vec![f64::NEG_INFINITY; n]];
+    let mut ph = [vec![f64::INFINITY; n], vec![f64::NEG_INFINITY; n]];
+    let first_nominal = nominal.phase_deg.iter().copied().find(|v| v.is_finite());
+    for (r, _) in &draws {
+        // Whole turns that bring the draw's first phase nearest the nominal one.
+        let shift = match (
+            first_nominal,
+            r.phase_deg.iter().copied().find(|v| v.is_finite()),
+        ) {
+            (Some(a), Some(b)) => 360.0 * ((a - b) / 360.0).round(),
+            _ => 0.0,
+        };
+        for i in 0..n {
+            let (m, p) = (r.magnitude_db[i], r.phase_deg[i] + shift);
+            if m.is_finite() {
+                mag[0][i] = mag[0][i].min(m);
+                mag[1][i] = mag[1][i].max(m);
+            }
+            if p.is_finite() {
+                ph[0][i] = ph[0][i].min(p);
+                ph[1][i] = ph[1][i].max(p);
+            }
+        }
+    }
+    for [lo, hi] in [&mut mag, &mut ph] {
+        for (a, b) in lo.iter_mut().zip(hi.iter_mut()) {
+            if *a > *b {
+                *a = f64::NAN;
+                *b = f64::NAN;
+            }
+        }
+    }
+    let stable: Vec<&Margins> = draws.iter().map(|(_, m)| m).filter(|m| m.stable).collect();
+    let worst = WorstOfDraws {
+        lower_gain: stable
+            .iter()
+            .filter_map(|m| m.lower_gain_margin())
+            .max_by(|a, b| a.factor.total_cmp(&b.factor)),
+        upper_gain: stable
+            .iter()
+            .filter_map(|m| m.upper_gain_margin())
+            .min_by(|a, b| a.factor.total_cmp(&b.factor)),
+        phase: stable
+            .iter()
+            .filter_map(|m| m.phase_margin)
+            .min_by(|a, b| a.degrees.abs().total_cmp(&b.degrees.abs())),
+        delay: stable
+            .iter()
+            .filter_map(|m| m.delay_margin)
+            .min_by(|a, b| a.seconds.total_cmp(&b.seconds)),
+        disk: stable
+            .iter()
+            .filter_map(|m| m.disk_margin)
+            .min_by(|a, b| a.alpha.total_cmp(&b.alpha)),
+    };
+    Ok(BodeSnapshot {
+        frequencies,
+        nominal,
+        magnitude_band: mag,
+        phase_band: ph,
+        margins: at_center,
+        gain_crossovers,
+        phase_crossovers,
+        worst,
+        draws: draws.len(),
+        unstable_draws: draws.len() - stable.len(),
+        elapsed_s: start.elapsed().as_secs_f64(),
+    })
 }
 
 #[cfg(test)]

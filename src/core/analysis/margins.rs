@@ -869,6 +869,135 @@ pub fn margins_at(
     Ok(margins(&tracking_loop(problem, q, f, at)?, settings))
 }
 
+/// A loop's frequency response on a grid: magnitude in dB and phase in degrees, the phase
+/// unwrapped along the grid (continuous, not folded into (−180°, 180°]) so that a Bode plot
+/// shows no false jumps.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrequencyResponse {
+    /// 20 log10 |L(jω)|; NaN where L is 0 or not finite.
+    pub magnitude_db: Vec<f64>,
+    /// ∠L(jω), unwrapped; NaN where L is 0 or not finite (the unwrapping restarts after).
+    pub phase_deg: Vec<f64>,
+}
+
+/// Frequencies (rad/s, increasing) for a Bode plot of `l`: log-spaced at `points_per_decade`
+/// from a decade below the slowest open- or closed-loop pole to a decade above the fastest
+/// (poles at the origin, or within 1e-9 of the fastest's modulus of it, do not count), and
+/// half a decade beyond every frequency of `include` (the crossings); at most `max_decades`
+/// wide, kept about the crossings (or the poles' geometric middle). Points are packed about
+/// every lightly damped pole's damped frequency so that a resonance peak is drawn.
+pub fn bode_frequencies(
+    l: &dyn LoopTransfer,
+    include: &[f64],
+    points_per_decade: usize,
+    max_decades: f64,
+) -> Vec<f64> {
+    let open = l.open_loop_poles();
+    let closed = l.closed_loop_poles();
+    let all: Vec<f64> = open
+        .iter()
+        .chain(&closed)
+        .map(|&(re, im)| re.hypot(im))
+        .filter(|m| m.is_finite())
+        .collect();
+    let fastest = all.iter().fold(0.0f64, |a, &m| a.max(m));
+    // A pole at the origin computed as a tiny modulus is not a break frequency.
+    let mods: Vec<f64> = all
+        .into_iter()
+        .filter(|&m| m > 1e-9 * fastest && m > 0.0)
+        .collect();
+    let (slow, fast) = mods
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &m| (a.min(m), b.max(m)));
+    let (mut lo, mut hi) = if mods.is_empty() {
+        (1e-2, 1e2)
+    } else {
+        (slow / 10.0, fast * 10.0)
+    };
+    let marks: Vec<f64> = include
+        .iter()
+        .copied()
+        .filter(|w| *w > 0.0 && w.is_finite())
+        .collect();
+    let half_decade = 10f64.sqrt();
+    for &w in &marks {
+        lo = lo.min(w / half_decade);
+        hi = hi.max(w * half_decade);
+    }
+    if hi / lo < 100.0 {
+        let mid = (lo * hi).sqrt();
+        (lo, hi) = (mid / 10.0, mid * 10.0);
+    }
+    let max_decades = max_decades.max(1.0);
+    if (hi / lo).log10() > max_decades {
+        let (a, b) = marks
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &w| (a.min(w), b.max(w)));
+        let mid = if marks.is_empty() {
+            (lo * hi).sqrt()
+        } else {
+            (a * b).sqrt()
+        };
+        let half = 10f64.powf(0.5 * max_decades);
+        (lo, hi) = (mid / half, mid * half);
+    }
+    let count = (((hi / lo).log10() * points_per_decade.max(2) as f64).ceil() as usize).max(2);
+    let mut ws: Vec<f64> = (0..=count)
+        .map(|k| lo * (hi / lo).powf(k as f64 / count as f64))
+        .collect();
+    for &(re, im) in open.iter().chain(&closed) {
+        let (wd, width) = (im.abs(), re.abs());
+        // A pole whose resonance is narrower than the grid's step.
+        let step = 10f64.powf(1.0 / points_per_decade.max(2) as f64) - 1.0;
+        if wd > lo && wd < hi && width < step * wd {
+            for k in [-4.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 4.0] {
+                let w = wd + k * width;
+                if w > lo && w < hi {
+                    ws.push(w);
+                }
+            }
+        }
+    }
+    ws.sort_by(f64::total_cmp);
+    ws.dedup();
+    ws
+}
+
+/// `l` at every frequency of `ws` (increasing), the phase unwrapped from its principal value
+/// at the first frequency, taken in (−360°, 0].
+pub fn frequency_response(l: &dyn LoopTransfer, ws: &[f64]) -> FrequencyResponse {
+    let mut out = FrequencyResponse {
+        magnitude_db: Vec::with_capacity(ws.len()),
+        phase_deg: Vec::with_capacity(ws.len()),
+    };
+    let mut prev: Option<f64> = None;
+    for &w in ws {
+        let z = l.response(w);
+        let norm = z.norm();
+        if !(norm > 0.0 && norm.is_finite()) {
+            out.magnitude_db.push(f64::NAN);
+            out.phase_deg.push(f64::NAN);
+            prev = None;
+            continue;
+        }
+        out.magnitude_db.push(20.0 * norm.log10());
+        let a = z.arg().to_degrees();
+        let ph = match prev {
+            None => {
+                if a > 0.0 {
+                    a - 360.0
+                } else {
+                    a
+                }
+            }
+            Some(p) => p + (a - p + 180.0).rem_euclid(360.0) - 180.0,
+        };
+        out.phase_deg.push(ph);
+        prev = Some(ph);
+    }
+    out
+}
+
 /// The worst-case search's budget.
 #[derive(Debug, Clone)]
 pub struct WorstMarginSettings {

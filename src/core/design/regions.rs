@@ -26,6 +26,7 @@ use crate::core::verify::gainbox::{GainMap, GrownBox, GrowthSettings, grow_box};
 use rand::RngExt;
 use rayon::prelude::*;
 use serde::Serialize;
+use std::sync::atomic::AtomicBool;
 
 /// The invertible, uncertainty-independent T of Remark 1, with [1; f] = T [1; g].
 #[derive(Debug, Clone)]
@@ -378,6 +379,18 @@ pub fn certified_box(
     coordinates: Option<Coordinates>,
     settings: &GrowthSettings,
 ) -> Result<CertifiedBox> {
+    certified_box_cancellable(problem, ctx, seed, coordinates, settings, None)
+}
+
+/// [`certified_box`], stopping with [`HipsoError::Cancelled`] when `cancel` is set.
+pub fn certified_box_cancellable(
+    problem: &Problem,
+    ctx: &RegionContext,
+    seed: &[f64],
+    coordinates: Option<Coordinates>,
+    settings: &GrowthSettings,
+    cancel: Option<&AtomicBool>,
+) -> Result<CertifiedBox> {
     problem.check_gains(seed)?;
     let eps = ctx.aug.eps_of(&ctx.transform, seed);
     let coordinates = coordinates.unwrap_or(if eps.is_some() {
@@ -398,7 +411,7 @@ pub fn certified_box(
         Coordinates::Gains => (GainMap::identity(seed.len()), seed.to_vec()),
     };
     let certifier = Certifier::new(problem)?;
-    let grown = grow_box(&certifier, &map, &z0, settings, None)?;
+    let grown = grow_box(&certifier, &map, &z0, settings, cancel)?;
     let volume: f64 = grown.volume();
     let ratio = |b: &[[f64; 2]]| {
         (coordinates == Coordinates::Eps && b.len() == grown.bounds.len())
