@@ -9,7 +9,6 @@ use hipso::core::analysis::worstcase::{Objective, WorstCaseSettings, worst_case}
 use hipso::core::config::Config;
 use hipso::core::design::modes::{Hooks, Mode, certify_candidates, design};
 use hipso::core::model::problem::Problem;
-use hipso::core::model::tracking::ClosedLoop;
 use hipso::core::numerics::interval::{Affine, Interval};
 use hipso::core::numerics::poly;
 use hipso::core::verify::certify::{
@@ -41,13 +40,7 @@ fn problem(toml: &str) -> Problem {
 }
 
 fn max_real_part(p: &Problem, f: &[f64], q: &[f64]) -> f64 {
-    let fa = p.to_augmented(f).unwrap();
-    let m = p.plant.linearize(&p.qbox.point(q));
-    ClosedLoop::new(&m, &p.reference, &fa)
-        .poles()
-        .iter()
-        .map(|z| z.0)
-        .fold(f64::NEG_INFINITY, f64::max)
+    p.closed_loop(&p.qbox.point(q), f).unwrap().max_real_part()
 }
 
 // ---------------------------------------------------------------------------------------------

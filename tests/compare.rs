@@ -8,13 +8,14 @@ use hipso::core::analysis::compare::mpc::{Mpc, discretize};
 use hipso::core::analysis::compare::pi::{PiController, exact_ise};
 use hipso::core::analysis::compare::proposed::{PAPER_GAINS_PRINTED, Proposed};
 use hipso::core::analysis::compare::{
-    CompareSettings, Controller, ControllerKind, Law, SampledLaw, augment_integrator, design_all,
-    nominal_model, run_points, run_variation, simulate,
+    CompareSettings, Controller, ControllerKind, Law, SampledLaw, SampledRun, augment_integrator,
+    design_all, nominal_model, run_points, run_variation, simulate,
 };
 use hipso::core::analysis::montecarlo::{MonteCarloSettings, draw_points};
-use hipso::core::analysis::sim::{SimSettings, simulate_linear};
+use hipso::core::analysis::sim::{SimSettings, initial_plant_state, simulate_linear};
 use hipso::core::config::{Config, Sampling};
 use hipso::core::error::HipsoError;
+use hipso::core::model::plant::Limits;
 use hipso::core::model::problem::Problem;
 use hipso::core::numerics::riccati::{care_general, care_residual, dare, dare_residual, lqr};
 use nalgebra::DMatrix;
@@ -256,24 +257,85 @@ fn mpc_unconstrained_law_is_schur_stable_at_nominal() {
     assert!(rho < 1.0, "spectral radius {rho}");
 }
 
+/// A static state feedback u = k·x, sampled every `period` and held in between.
+struct SampledFeedback {
+    k: Vec<f64>,
+    period: f64,
+}
+
+impl SampledRun for &SampledFeedback {
+    fn control(&mut self, x: &[f64], _x_r: &[f64]) -> Result<f64, HipsoError> {
+        Ok(self.k.iter().zip(x).map(|(k, x)| k * x).sum())
+    }
+}
+
+impl SampledLaw for SampledFeedback {
+    fn period(&self) -> f64 {
+        self.period
+    }
+    fn start(&self) -> Result<Box<dyn SampledRun + '_>, HipsoError> {
+        Ok(Box::new(self))
+    }
+    fn unconstrained_gain(&self) -> (Vec<f64>, Vec<f64>) {
+        (self.k.clone(), vec![0.0; 2])
+    }
+}
+
 #[test]
-fn proposed_controller_reproduces_the_engine_simulation() {
+fn a_sampled_law_is_held_between_its_samples() {
+    // The PI's inner LQR gain sampled at 1 kHz, the output every 0.1 ms: at the sample
+    // instants the simulation follows the discrete loop x_{k+1} = (A_d + B_d K) x_k, and the
+    // input holds its value for the ten output steps in between.
     let pb = problem();
-    let prop = Proposed::new(&pb, &PAPER_GAINS_PRINTED).unwrap();
-    let p = pb.qbox.nominal.clone();
+    let model = nominal_model(&pb);
+    let pi = PiController::design(&pb, &paper_compare()).unwrap();
+    let law = SampledFeedback {
+        k: pi.inner.clone(),
+        period: 1e-3,
+    };
+    let x0 = initial_plant_state(&model, 0.01);
     let sim = SimSettings {
-        horizon: 5.0,
-        dt: 0.01,
-        initial_angle_rad: 0.0,
+        horizon: 0.2,
+        dt: 1e-4,
+        initial_angle_rad: 0.01,
         nonlinear: false,
     };
-    let ours = simulate(&pb, &p, &prop, &sim).unwrap().trajectory;
-    let x0 = vec![0.0; 4];
-    let engine = simulate_linear(&pb, &p, &PAPER_GAINS_PRINTED, &x0, 5.0, 0.01).unwrap();
-    assert_eq!(ours.len(), engine.len());
-    let scale = engine.error.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    for (a, b) in ours.error.iter().zip(&engine.error) {
-        assert!((a - b).abs() < 1e-9 * scale, "{a} vs {b}");
+    let traj = simulate_linear(
+        &pb,
+        &model,
+        Law::Sampled(&law),
+        &x0,
+        &sim,
+        Limits::default(),
+    )
+    .unwrap();
+    assert!(!traj.diverged);
+    assert_eq!(traj.len(), 2001);
+    let (ad, bd) = discretize(&model, law.period).unwrap();
+    let k = DMatrix::from_row_slice(1, 4, &law.k);
+    let acl = &ad + &bd * &k;
+    let mut x = DMatrix::from_column_slice(4, 1, &x0);
+    let phi = traj.signal("phi").unwrap();
+    let scale = phi.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let u_scale = traj.u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for step in 0..200 {
+        let i = 10 * step;
+        assert!(
+            (phi[i] - x[1]).abs() <= 1e-9 * scale,
+            "sample {step}: {} vs {}",
+            phi[i],
+            x[1]
+        );
+        let u = (&k * &x)[0];
+        for j in i..i + 10 {
+            assert!((traj.u[j] - traj.u[i]).abs() <= 1e-12 * traj.u[i].abs());
+        }
+        assert!(
+            (traj.u[i] - u).abs() <= 1e-9 * u_scale,
+            "{} vs {u}",
+            traj.u[i]
+        );
+        x = &acl * x;
     }
 }
 

@@ -4,7 +4,10 @@
 
 use hipso::core::config::Config;
 use hipso::core::model::problem::Problem;
-use hipso::core::model::tracking::{ClosedLoop, LoopPolys, Realization};
+use hipso::core::model::state_space::StateSpace;
+use hipso::core::model::tracking::{
+    LoopPolys, Realization, closed_loop, initial_state, tracking_controller,
+};
 use hipso::core::numerics::linalg::{SmallMat, char_poly, expm_balanced};
 use hipso::core::numerics::poly;
 
@@ -15,7 +18,7 @@ fn problem() -> Problem {
 }
 
 /// ∫₀^t0 ε² by exact propagation over a graded grid with 5-point Gauss–Legendre per step.
-fn ise_by_quadrature(cl: &ClosedLoop, x0: &[f64], t0: f64) -> f64 {
+fn ise_by_quadrature(system: &StateSpace, x0: &[f64], t0: f64) -> f64 {
     let gl_x = [
         -0.906_179_845_938_664,
         -0.538_469_310_105_683,
@@ -30,7 +33,9 @@ fn ise_by_quadrature(cl: &ClosedLoop, x0: &[f64], t0: f64) -> f64 {
         0.478_628_670_499_366,
         0.236_926_885_056_189,
     ];
-    let n = cl.a.n;
+    let a = system.a_small();
+    let eps = system.c_row(1);
+    let n = a.n;
     let mut x = x0.to_vec();
     let mut t = 0.0;
     let mut total = 0.0;
@@ -42,16 +47,16 @@ fn ise_by_quadrature(cl: &ClosedLoop, x0: &[f64], t0: f64) -> f64 {
             continue;
         }
         let h = (until - t) / steps as f64;
-        let phi = expm_balanced(&cl.a, h).unwrap();
+        let phi = expm_balanced(&a, h).unwrap();
         let nodes: Vec<SmallMat> = gl_x
             .iter()
-            .map(|&xi| expm_balanced(&cl.a, 0.5 * h * (xi + 1.0)).unwrap())
+            .map(|&xi| expm_balanced(&a, 0.5 * h * (xi + 1.0)).unwrap())
             .collect();
         for _ in 0..steps {
             let mut s = 0.0;
             for (k, m) in nodes.iter().enumerate() {
                 m.mul_vec(&x, &mut tmp);
-                let e: f64 = cl.eps.iter().zip(&tmp).map(|(a, b)| a * b).sum();
+                let e: f64 = eps.iter().zip(&tmp).map(|(a, b)| a * b).sum();
                 s += gl_w[k] * e * e;
             }
             total += 0.5 * h * s;
@@ -106,15 +111,10 @@ fn w_star_matches_the_papers_definition() {
                 &p.reference,
             )
             .unwrap();
-            let cl = ClosedLoop::new(&model, &p.reference, &fa);
-            let m = nn;
-            let mut sub = SmallMat::zeros(m);
-            for i in 0..m {
-                for j in 0..m {
-                    sub.set(i, j, cl.a.get(i, j));
-                }
-            }
-            char_poly(&sub)
+            let controller = tracking_controller(&p.reference, Realization::Augmented, &fa);
+            let cl = closed_loop(&model, &controller).unwrap();
+            assert_eq!(cl.n_states, nn);
+            char_poly(&cl.a_small())
         };
         let a0 = alpha(&vec![0.0; nn]);
         for row in 0..=nn {
@@ -152,8 +152,9 @@ fn exact_ise_matches_fine_simulation_on_the_papers_design() {
         let cost = p.cost_at(&q);
         let exact = cost.ise(&PAPER_GAINS);
         let cl = p.closed_loop(&p.qbox.point(&q), &PAPER_GAINS).unwrap();
-        let x0 = cl.initial_state(&[0.0; 4], &p.reference);
-        let sim = ise_by_quadrature(&cl, &x0, p.t0());
+        let system = cl.driven_by(&p.reference.model());
+        let x0 = initial_state(&system, &[0.0; 4], &p.reference);
+        let sim = ise_by_quadrature(&system, &x0, p.t0());
         let rel = (exact - sim).abs() / sim;
         assert!(
             rel < 1e-8,

@@ -6,7 +6,7 @@ use hipso::core::design::modes::{Hooks, Mode, design};
 use hipso::core::design::pso::{HistoryObserver, PsoSettings, minimize};
 use hipso::core::model::problem::{Problem, rng};
 use hipso::core::model::tracking::{
-    ClosedLoop, LoopPolys, Realization, ReferenceGenerator, convert_gains,
+    LoopPolys, Realization, ReferenceGenerator, closed_loop, convert_gains, tracking_controller,
 };
 use hipso::core::numerics::poly;
 use rand::RngExt;
@@ -93,7 +93,8 @@ fn realizations_give_the_same_loop() {
         );
     }
     // Same poles, against the eigenvalues of the assembled loop.
-    let poles = ClosedLoop::new(&model, &p.reference, &aug).poles();
+    let controller = tracking_controller(&p.reference, Realization::Augmented, &aug);
+    let poles = closed_loop(&model, &controller).unwrap().poles();
     let mut roots = poly::roots(&pp);
     roots.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
     for (e, z) in poles.iter().zip(&roots) {

@@ -21,7 +21,7 @@
 //!   1 + L_out = A_cl / (D det(sI − A − b f_x)).
 //!
 //! In state-space form L = C (sI − 𝒜)⁻¹ B with state [x; x_c], and 𝒜 − B C is the plant and
-//! controller block of [`crate::core::model::tracking::ClosedLoop`] in both cases (a test checks
+//! controller block ([`crate::core::model::problem::Problem::closed_loop`]) in both cases (a test checks
 //! both identities). L(jω) is evaluated by a complex LU solve of (jωI − 𝒜) z = B on the
 //! balanced 𝒜 (a diagonal similarity by powers of two: exact, and it leaves L unchanged).
 //!
@@ -807,7 +807,7 @@ pub fn tracking_loop(
     problem.check_points(&[q])?;
     let model = problem.plant.linearize(&problem.qbox.point(q));
     let fa = problem.to_augmented(f)?;
-    let n = model.n;
+    let n = model.n_states;
     let r = problem.reference.order();
     let (fe, fx) = fa.split_at(r);
     let ad = problem.reference.matrix();

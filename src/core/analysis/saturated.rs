@@ -2,74 +2,61 @@
 //! u clamped to [lo, hi], so the loop is piecewise linear and is no longer propagated by one
 //! matrix exponential.
 //!
-//! With z = [x, x_c, x_r] and the loop matrix M of [`ClosedLoop`] (which feeds back the
-//! unclamped u = k·z), z' = M z + [b; 0; 0] (sat(u) − u). This is integrated by classical RK4
-//! at an internal step h = min(dt, 0.5/ρ), ρ the spectral radius of M (as the nonlinear
-//! simulation of [`crate::core::analysis::sim`]), with outputs every dt. Signals, divergence
-//! and the state bound are handled as in the unsaturated simulation; `u` records the input the
-//! plant received.
+//! With z = [x, x_k, x_r] and the matrix M of the tracking loop (a
+//! [`StateSpace`] with outputs [y_r, ε, u], which feeds back the unclamped u = k·z),
+//! z' = M z + [b; 0; 0] (sat(u) − u). This is integrated by classical RK4 at an internal step
+//! h = min(dt, 0.5/ρ), ρ the spectral radius of M (as the nonlinear simulation of
+//! [`crate::core::analysis::sim`]), with outputs every dt. Signals, divergence and the state
+//! bound are handled as in the unsaturated simulation, through the same
+//! [`crate::core::analysis::sim::Recorder`]; `u` records the input the plant received.
 //!
 //! [`Limits::input`]: crate::core::model::plant::Limits::input
-//! [`ClosedLoop`]: crate::core::model::tracking::ClosedLoop
 
 use crate::core::analysis::sim::{
-    DIVERGENCE_BOUND, Trajectory, check_inputs, sample_times, spectral_radius,
+    DIVERGENCE_BOUND, Recorder, Trajectory, dot, sample_times, spectral_radius,
 };
 use crate::core::error::Result;
-use crate::core::model::plant::SignalSource;
-use crate::core::model::problem::Problem;
+use crate::core::model::plant::{Limits, Signal};
+use crate::core::model::state_space::StateSpace;
 
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-/// As [`crate::core::analysis::sim::simulate_linear`], with the plant's input saturation.
-pub fn simulate_linear_saturated(
-    problem: &Problem,
-    p: &[f64],
-    f: &[f64],
-    x0_plant: &[f64],
+/// The tracking loop `system` (no input, outputs [y_r, ε, u], the plant's state first) of
+/// `plant`, from `z`, with the plant's input clamped by `limits`.
+pub(crate) fn simulate_saturated(
+    system: &StateSpace,
+    plant: &StateSpace,
+    mut z: Vec<f64>,
+    specs: &[Signal],
+    limits: Limits,
     horizon: f64,
     dt: f64,
 ) -> Result<Trajectory> {
-    check_inputs(problem, p, f, x0_plant, horizon, dt)?;
-    let model = problem.plant.linearize(p);
-    let cl = problem.closed_loop(p, f)?;
-    let limits = problem.plant.limits();
-    let n = cl.n;
-    let dim = cl.a.n;
-    let rho = spectral_radius(&cl);
+    let n = plant.n_states;
+    let dim = system.n_states;
+    let a = system.a_small();
+    let (eps_row, u_row) = (system.c_row(1), system.c_row(2));
+    let y_r_at = system
+        .c_row(0)
+        .iter()
+        .position(|&v| v != 0.0)
+        .unwrap_or(dim - 1);
+    let rho = spectral_radius(system);
     let h_max = if rho.is_finite() && rho > 0.0 {
         dt.min(0.5 / rho)
     } else {
         dt
     };
     let rhs = |z: &[f64], dz: &mut [f64]| {
-        cl.a.mul_vec(z, dz);
-        let u = dot(&cl.u, z);
+        a.mul_vec(z, dz);
+        let u = dot(u_row, z);
         let du = limits.saturate(u) - u;
         if du != 0.0 {
             for i in 0..n {
-                dz[i] += model.b[i] * du;
+                dz[i] += plant.b[i] * du;
             }
         }
     };
-    let specs = problem.plant.signals();
-    let names: Vec<String> = specs.iter().map(|s| s.name.to_string()).collect();
     let times = sample_times(horizon, dt);
-    let cap = times.len();
-    let mut traj = Trajectory {
-        t: Vec::with_capacity(cap),
-        signals: vec![Vec::with_capacity(cap); names.len()],
-        names,
-        y_ref: Vec::with_capacity(cap),
-        error: Vec::with_capacity(cap),
-        u: Vec::with_capacity(cap),
-        diverged: false,
-    };
-    let mut z = cl.initial_state(x0_plant, &problem.reference);
-    let mut prev = z.clone();
+    let mut rec = Recorder::new(specs, n, times.len());
     let mut k = [
         vec![0.0; dim],
         vec![0.0; dim],
@@ -79,7 +66,6 @@ pub fn simulate_linear_saturated(
     let mut tmp = vec![0.0; dim];
     for (step, &(t, interval)) in times.iter().enumerate() {
         if step > 0 {
-            prev.copy_from_slice(&z);
             let count = (interval / h_max).ceil().max(1.0) as usize;
             let h = interval / count as f64;
             for _ in 0..count {
@@ -103,29 +89,13 @@ pub fn simulate_linear_saturated(
             }
         }
         if z.iter().any(|v| !v.is_finite()) {
-            traj.diverged = true;
-            break;
+            return Ok(rec.finish(true));
         }
-        traj.t.push(t);
-        let (y_r, eps) = (z[n + cl.r], dot(&cl.eps, &z));
-        for (s, spec) in traj.signals.iter_mut().zip(specs) {
-            let v = match spec.source {
-                SignalSource::State(i) => z[i],
-                SignalSource::Integral(i) => match s.last() {
-                    None => 0.0,
-                    Some(&last) => last + 0.5 * interval * (prev[i] + z[i]),
-                },
-                SignalSource::Output => eps + y_r,
-            };
-            s.push(v);
-        }
-        traj.y_ref.push(y_r);
-        traj.error.push(eps);
-        traj.u.push(limits.saturate(dot(&cl.u, &z)));
+        let u = limits.saturate(dot(u_row, &z));
+        rec.linear(t, interval, &z[..n], z[y_r_at], dot(eps_row, &z), u);
         if z.iter().any(|v| v.abs() > DIVERGENCE_BOUND) || limits.out_of_bounds(&z[..n]) {
-            traj.diverged = true;
-            break;
+            return Ok(rec.finish(true));
         }
     }
-    Ok(traj)
+    Ok(rec.finish(false))
 }

@@ -1,31 +1,41 @@
-//! Time responses of the closed loop (plant + tracking controller + reference generator) at one
-//! full parameter vector `p` and one gain vector `f` (in the problem's configured realization).
+//! Time responses of a closed loop at one full parameter vector `p`: the plant under a control
+//! law (the tracking controller of gains `f`, or any [`Law`]) and the reference generator.
 //!
-//! - **Linear plant:** the closed loop of [`ClosedLoop`] (state [x (n), x_c (r), x_r (r)]) is
-//!   propagated exactly at the output step: x_{k+1} = e^{A dt} x_k, with a balanced
-//!   scaling-and-squaring exponential. No ODE time stepping. Signals of kind
-//!   [`SignalSource::Integral`] (the cart position) are integrated from the samples by the
-//!   trapezoid rule.
+//! - **Linear plant: one propagator.** The plant ([`StateSpace`]), the law and the reference
+//!   generator make one system with no input, state z = [x (n), …], outputs [y_r, ε, u]:
+//!   under a continuous LTI law, the loop of [`closed_loop`] driven by the reference generator
+//!   (state [x, x_k, x_r]); under a law sampled every T_s, the plant and the reference
+//!   generator with the input held as a state (state [x, x_r, u], zero-order hold), the law
+//!   resetting u at its sample instants. [`propagate`] steps it exactly at the output step,
+//!   z_{k+1} = e^{A dt} z_k, with a balanced scaling-and-squaring exponential: no ODE time
+//!   stepping. Signals of kind [`SignalSource::Integral`] (the cart position) are integrated
+//!   from the samples by the trapezoid rule.
+//! - **Input saturation** ([`Limits::input`]): the plant receives u clamped to [lo, hi], so a
+//!   continuous loop is piecewise linear and is integrated by RK4 instead
+//!   ([`crate::core::analysis::saturated`]); a sampled law's held input is clamped.
 //! - **Nonlinear plant:** the plant's full state ([`NonlinearPlant`]) is simulated with the same
-//!   controller: x_c' = A_D x_c + e_r ε, x_r' = A_r x_r, u = f_x·x_lin + f_e·x_c, with
-//!   x_lin = `to_linear(s)` and ε = c·x_lin − y_r. Classical RK4 at an internal step
-//!   h = min(dt, 0.5/ρ), ρ the spectral radius of the linear closed-loop matrix at the same `p`
-//!   (the pressure pole is fast, about 1e4 rad/s, so h is about 4e-5 s). Outputs every dt.
+//!   tracking controller (augmented realization): x_c' = A_D x_c + e_r ε, x_r' = A_r x_r,
+//!   u = f_x·x_lin + f_e·x_c, with x_lin = `to_linear(s)` and ε = c·x_lin − y_r. Classical RK4
+//!   at an internal step h = min(dt, 0.5/ρ), ρ the spectral radius of the linear loop's matrix
+//!   at the same `p` (the pressure pole is fast, about 1e4 rad/s, so h is about 4e-5 s).
+//!   Outputs every dt.
 //!
-//! Both stop and mark the trajectory `diverged` when a value becomes non-finite or exceeds
-//! [`DIVERGENCE_BOUND`], or when the linear state leaves the plant's state bound
-//! ([`Limits::state`]; for the pendulum |φ| ≤ π/2: it has fallen over). The sample that first
-//! exceeds a bound is kept if it is finite. A plant with an input saturation
-//! ([`Limits::input`]) receives the clamped input; its linear loop is then no longer linear
-//! and is simulated by [`crate::core::analysis::saturated`].
+//! Every path fills the [`Trajectory`] through one [`Recorder`], and stops and marks it
+//! `diverged` when a value becomes non-finite or exceeds [`DIVERGENCE_BOUND`], or when the
+//! linear state leaves the plant's state bound ([`Limits::state`]; for the pendulum
+//! |φ| ≤ π/2: it has fallen over). The sample that first exceeds a bound is kept if it is
+//! finite. The comparison study (Section 6) runs its controllers on the linear model with no
+//! limits ([`Limits::default`]).
 
 use crate::core::config::limits;
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::{Limits, NonlinearPlant, SignalSource};
+use crate::core::model::plant::{Limits, NonlinearPlant, Signal, SignalSource};
 use crate::core::model::problem::Problem;
-use crate::core::model::tracking::ClosedLoop;
-use crate::core::numerics::linalg::{SmallMat, eigenvalues, expm_balanced};
+use crate::core::model::state_space::{Label, StateSpace};
+use crate::core::model::tracking::{ReferenceGenerator, closed_loop, initial_state};
+use crate::core::numerics::linalg::{MAX_DIM, SmallMat, eigenvalues, expm_balanced};
 use serde::Serialize;
+use std::ops::Range;
 
 /// |value| above which a simulation counts as diverged (any state component).
 pub const DIVERGENCE_BOUND: f64 = 1e12;
@@ -54,19 +64,6 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    fn with_capacity(names: Vec<String>, cap: usize) -> Self {
-        let k = names.len();
-        Trajectory {
-            t: Vec::with_capacity(cap),
-            names,
-            signals: vec![Vec::with_capacity(cap); k],
-            y_ref: Vec::with_capacity(cap),
-            error: Vec::with_capacity(cap),
-            u: Vec::with_capacity(cap),
-            diverged: false,
-        }
-    }
-
     pub fn len(&self) -> usize {
         self.t.len()
     }
@@ -93,7 +90,99 @@ impl Trajectory {
     }
 }
 
-/// What to simulate.
+/// Fills a [`Trajectory`] one sample at a time: the plant's signals, y_r, ε and u.
+pub struct Recorder<'a> {
+    specs: &'a [Signal],
+    traj: Trajectory,
+    /// The plant's linear state at the previous sample (for integrated signals).
+    prev: Vec<f64>,
+}
+
+impl<'a> Recorder<'a> {
+    /// For the plant's `specs` on a linear state of `n` entries, room for `cap` samples.
+    pub fn new(specs: &'a [Signal], n: usize, cap: usize) -> Self {
+        let k = specs.len();
+        Recorder {
+            specs,
+            traj: Trajectory {
+                t: Vec::with_capacity(cap),
+                names: specs.iter().map(|s| s.name.to_string()).collect(),
+                signals: vec![Vec::with_capacity(cap); k],
+                y_ref: Vec::with_capacity(cap),
+                error: Vec::with_capacity(cap),
+                u: Vec::with_capacity(cap),
+                diverged: false,
+            },
+            prev: vec![0.0; n],
+        }
+    }
+
+    /// A sample at time `t`, a step `h` after the previous one, with the signals read from the
+    /// plant's linear state `x`.
+    pub fn linear(&mut self, t: f64, h: f64, x: &[f64], y_r: f64, eps: f64, u: f64) {
+        for (s, spec) in self.traj.signals.iter_mut().zip(self.specs) {
+            let v = match spec.source {
+                SignalSource::State(i) => x[i],
+                SignalSource::Integral(i) => match s.last() {
+                    None => 0.0,
+                    Some(&last) => last + 0.5 * h * (self.prev[i] + x[i]),
+                },
+                SignalSource::Output => eps + y_r,
+            };
+            s.push(v);
+        }
+        self.prev.copy_from_slice(x);
+        self.push(t, y_r, eps, u);
+    }
+
+    /// A sample at time `t` with the signals' values given.
+    pub fn values(&mut self, t: f64, values: &[f64], y_r: f64, eps: f64, u: f64) {
+        for (s, v) in self.traj.signals.iter_mut().zip(values) {
+            s.push(*v);
+        }
+        self.push(t, y_r, eps, u);
+    }
+
+    fn push(&mut self, t: f64, y_r: f64, eps: f64, u: f64) {
+        self.traj.t.push(t);
+        self.traj.y_ref.push(y_r);
+        self.traj.error.push(eps);
+        self.traj.u.push(u);
+    }
+
+    pub fn finish(mut self, diverged: bool) -> Trajectory {
+        self.traj.diverged = diverged;
+        self.traj
+    }
+}
+
+/// A controller sampled every [`SampledLaw::period`] with a zero-order hold.
+pub trait SampledLaw: Send + Sync {
+    /// Sample time T_s [s].
+    fn period(&self) -> f64;
+    /// A fresh run of the law (internal state at rest).
+    fn start(&self) -> Result<Box<dyn SampledRun + '_>>;
+    /// The law when no constraint is active, u = k_x·x + k_r·x_r, for the stability check.
+    fn unconstrained_gain(&self) -> (Vec<f64>, Vec<f64>);
+}
+
+/// One run of a sampled law.
+pub trait SampledRun {
+    /// The input to hold over the next period, from the plant state `x` and the reference
+    /// generator's state `x_r`.
+    fn control(&mut self, x: &[f64], x_r: &[f64]) -> Result<f64>;
+}
+
+/// How a controller acts on the plant.
+#[derive(Clone, Copy)]
+pub enum Law<'a> {
+    /// A continuous LTI controller with input w = [x; ε] and output u.
+    Continuous(&'a StateSpace),
+    /// A law sampled with a zero-order hold.
+    Sampled(&'a dyn SampledLaw),
+}
+
+/// What one simulation asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SimSettings {
     /// Simulated time [s].
@@ -108,32 +197,40 @@ pub struct SimSettings {
 
 impl SimSettings {
     pub fn validate(&self) -> Result<()> {
-        if !(self.horizon > 0.0 && self.horizon.is_finite()) {
-            return Err(HipsoError::invalid(
-                "horizon",
-                "must be positive and finite",
-            ));
-        }
-        if !(self.dt > 0.0 && self.dt.is_finite() && self.dt <= self.horizon) {
-            return Err(HipsoError::invalid(
-                "dt",
-                "must be positive and at most the horizon",
-            ));
-        }
+        check_time_grid(self.horizon, self.dt)?;
         if !self.initial_angle_rad.is_finite() {
             return Err(HipsoError::invalid("initial_angle_deg", "must be finite"));
         }
-        limits::check_count(
-            "horizon",
-            "samples (horizon / dt)",
-            limits::sim_samples(self.horizon, self.dt),
-            limits::MAX_SIM_SAMPLES,
-        )
+        Ok(())
     }
 }
 
-/// Simulate per `settings`: linear or nonlinear, from the plant state whose output is the
-/// initial angle (see [`initial_plant_state`]).
+/// Error unless the horizon and the output step make a grid of at most
+/// [`limits::MAX_SIM_SAMPLES`] samples.
+fn check_time_grid(horizon: f64, dt: f64) -> Result<()> {
+    if !(horizon > 0.0 && horizon.is_finite()) {
+        return Err(HipsoError::invalid(
+            "horizon",
+            "must be positive and finite",
+        ));
+    }
+    if !(dt > 0.0 && dt.is_finite() && dt <= horizon) {
+        return Err(HipsoError::invalid(
+            "dt",
+            "must be positive and at most the horizon",
+        ));
+    }
+    limits::check_count(
+        "horizon",
+        "samples (horizon / dt)",
+        limits::sim_samples(horizon, dt),
+        limits::MAX_SIM_SAMPLES,
+    )
+}
+
+/// Simulate the tracking controller of gains `f` per `settings`: linear or nonlinear, from the
+/// plant state whose output is the initial angle (see [`initial_plant_state`]), under the
+/// plant's limits.
 pub fn simulate(
     problem: &Problem,
     p: &[f64],
@@ -141,27 +238,28 @@ pub fn simulate(
     settings: &SimSettings,
 ) -> Result<Trajectory> {
     settings.validate()?;
-    let x0 = initial_plant_state(problem, p, settings.initial_angle_rad);
+    check_parameters(problem, p)?;
+    let plant = problem.plant.linearize(p);
+    let x0 = initial_plant_state(&plant, settings.initial_angle_rad);
     if settings.nonlinear {
         simulate_nonlinear(problem, p, f, &x0, settings.horizon, settings.dt)
-    } else if problem.plant.limits().input.is_some() {
-        crate::core::analysis::saturated::simulate_linear_saturated(
-            problem,
-            p,
-            f,
-            &x0,
-            settings.horizon,
-            settings.dt,
-        )
     } else {
-        simulate_linear(problem, p, f, &x0, settings.horizon, settings.dt)
+        let controller = problem.tracking_controller(f)?;
+        simulate_linear(
+            problem,
+            &plant,
+            Law::Continuous(&controller),
+            &x0,
+            settings,
+            problem.plant.limits(),
+        )
     }
 }
 
 /// The linear plant state with output y0 and the least norm: x0 = y0·c/|c|². For the hydraulic
 /// pendulum (c = [0, 1, 0, 0]) this is [0, φ0, 0, 0].
-pub fn initial_plant_state(problem: &Problem, p: &[f64], y0: f64) -> Vec<f64> {
-    let c = problem.plant.linearize(p).c;
+pub fn initial_plant_state(plant: &StateSpace, y0: f64) -> Vec<f64> {
+    let c = plant.c_row(0);
     let c2: f64 = c.iter().map(|v| v * v).sum();
     if c2 == 0.0 || y0 == 0.0 {
         return vec![0.0; c.len()];
@@ -186,14 +284,8 @@ pub fn sample_times(horizon: f64, dt: f64) -> Vec<(f64, f64)> {
     t
 }
 
-pub(crate) fn check_inputs(
-    problem: &Problem,
-    p: &[f64],
-    f: &[f64],
-    x0: &[f64],
-    horizon: f64,
-    dt: f64,
-) -> Result<()> {
+/// Error unless `p` has one entry per plant parameter.
+pub fn check_parameters(problem: &Problem, p: &[f64]) -> Result<()> {
     if p.len() != problem.plant.parameters().len() {
         return Err(HipsoError::invalid(
             "p",
@@ -204,29 +296,17 @@ pub(crate) fn check_inputs(
             ),
         ));
     }
-    if f.len() != problem.gains_dim() {
-        return Err(HipsoError::invalid(
-            "gains",
-            format!("has {} entries, expected {}", f.len(), problem.gains_dim()),
-        ));
-    }
-    if x0.len() != problem.plant.order() {
+    Ok(())
+}
+
+fn check_initial_state(plant_order: usize, x0: &[f64]) -> Result<()> {
+    if x0.len() != plant_order {
         return Err(HipsoError::invalid(
             "x0",
-            format!(
-                "has {} entries, the plant order is {}",
-                x0.len(),
-                problem.plant.order()
-            ),
+            format!("has {} entries, the plant order is {plant_order}", x0.len()),
         ));
     }
-    SimSettings {
-        horizon,
-        dt,
-        initial_angle_rad: 0.0,
-        nonlinear: false,
-    }
-    .validate()
+    Ok(())
 }
 
 fn expm_or_err(a: &SmallMat, t: f64) -> Result<SmallMat> {
@@ -237,87 +317,228 @@ fn expm_or_err(a: &SmallMat, t: f64) -> Result<SmallMat> {
 }
 
 #[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// Linear closed loop from plant state `x0`, controller at rest and reference at its x_r(0),
-/// propagated exactly with e^{A dt}.
+/// The linear `plant` under `law`, tracking the problem's reference, from plant state `x0`,
+/// the controller at rest and the reference at its x_r(0), with `limits` applied (the plant's
+/// own, or none).
 pub fn simulate_linear(
     problem: &Problem,
-    p: &[f64],
-    f: &[f64],
-    x0_plant: &[f64],
+    plant: &StateSpace,
+    law: Law<'_>,
+    x0: &[f64],
+    settings: &SimSettings,
+    limits: Limits,
+) -> Result<Trajectory> {
+    check_initial_state(plant.n_states, x0)?;
+    settings.validate()?;
+    let (horizon, dt) = (settings.horizon, settings.dt);
+    let reference = &problem.reference;
+    let specs = problem.plant.signals();
+    let n = plant.n_states;
+    match law {
+        Law::Continuous(controller) => {
+            let system = closed_loop(plant, controller)?.driven_by(&reference.model());
+            let z0 = initial_state(&system, x0, reference);
+            if limits.input.is_some() {
+                return crate::core::analysis::saturated::simulate_saturated(
+                    &system, plant, z0, specs, limits, horizon, dt,
+                );
+            }
+            let mut rec = Recorder::new(specs, n, sample_times(horizon, dt).len());
+            let diverged = propagate(&system, z0, None, horizon, dt, |t, h, z, [y_r, e, u]| {
+                rec.linear(t, h, &z[..n], y_r, e, u);
+                within_bounds(z, n, &limits)
+            })?;
+            Ok(rec.finish(diverged))
+        }
+        Law::Sampled(law) => {
+            let every = samples_per_period(law.period(), dt)?;
+            let r = reference.order();
+            let system = held_input(plant, reference);
+            let mut z0 = vec![0.0; system.n_states];
+            z0[..n].copy_from_slice(x0);
+            z0[n..n + r].copy_from_slice(&reference.x0);
+            let hold = Hold {
+                run: law.start()?,
+                every,
+                x_r: n..n + r,
+                u: n + r,
+                limits,
+            };
+            let mut rec = Recorder::new(specs, n, sample_times(horizon, dt).len());
+            let diverged = propagate(&system, z0, Some(hold), horizon, dt, |t, h, z, o| {
+                let [y_r, e, u] = o;
+                rec.linear(t, h, &z[..n], y_r, e, u);
+                within_bounds(z, n, &limits)
+            })?;
+            Ok(rec.finish(diverged))
+        }
+    }
+}
+
+/// True while every state is below [`DIVERGENCE_BOUND`] and the plant's state `z[..n]` is
+/// within the state bound of `limits`.
+#[inline]
+fn within_bounds(z: &[f64], n: usize, limits: &Limits) -> bool {
+    !(z.iter().any(|v| v.abs() > DIVERGENCE_BOUND) || limits.out_of_bounds(&z[..n]))
+}
+
+/// The number of output steps in one period of a sampled law: a whole number, at least 1.
+fn samples_per_period(period: f64, dt: f64) -> Result<usize> {
+    let ratio = period / dt;
+    let per = ratio.round();
+    if !(per >= 1.0 && (ratio - per).abs() < 1e-9 * ratio) {
+        return Err(HipsoError::invalid(
+            "compare.mpc.sample_time",
+            format!("{period} s must be a whole multiple of the output step {dt} s"),
+        ));
+    }
+    Ok(per as usize)
+}
+
+/// The plant and the reference generator side by side with the plant's input held as a state
+/// (u' = 0 between samples): state [x (n), x_r (r), u], no input, outputs [y_r, ε, u].
+fn held_input(plant: &StateSpace, reference: &ReferenceGenerator) -> StateSpace {
+    let generator = reference.model();
+    let (n, r) = (plant.n_states, generator.n_states);
+    let dim = n + r + 1;
+    let mut a = vec![0.0; dim * dim];
+    for i in 0..n {
+        for j in 0..n {
+            a[i * dim + j] = plant.a(i, j);
+        }
+        a[i * dim + n + r] = plant.b[i];
+    }
+    for i in 0..r {
+        for j in 0..r {
+            a[(n + i) * dim + n + j] = generator.a(i, j);
+        }
+    }
+    let mut c = vec![0.0; 3 * dim];
+    c[dim..dim + n].copy_from_slice(plant.c_row(0));
+    for (j, &cr) in generator.c_row(0).iter().enumerate() {
+        c[n + j] = cr;
+        c[dim + n + j] = -cr;
+    }
+    c[3 * dim - 1] = 1.0;
+    let mut states = Label::concat(&plant.states, &generator.states);
+    states.push(Label::new("u", ""));
+    StateSpace::new(dim, 0, 3, a, Vec::new(), c, Vec::new()).with_labels(
+        states,
+        Vec::new(),
+        vec![
+            Label::new("y_r", ""),
+            Label::new("error", ""),
+            Label::new("u", ""),
+        ],
+    )
+}
+
+/// A sampled law during a run: it reads the plant state and x_r, and sets the held input
+/// (clamped to the input range of `limits`) every `every` output steps.
+pub struct Hold<'a> {
+    run: Box<dyn SampledRun + 'a>,
+    every: usize,
+    x_r: Range<usize>,
+    u: usize,
+    limits: Limits,
+}
+
+/// An output row: one state read directly, or a dense row of C.
+enum Row {
+    State(usize),
+    Dense(Vec<f64>),
+}
+
+impl Row {
+    fn new(row: &[f64]) -> Self {
+        let mut nonzero = row.iter().enumerate().filter(|e| *e.1 != 0.0);
+        match (nonzero.next(), nonzero.next()) {
+            (Some((j, &v)), None) if v == 1.0 => Row::State(j),
+            _ => Row::Dense(row.to_vec()),
+        }
+    }
+
+    #[inline]
+    fn read(&self, z: &[f64]) -> f64 {
+        match self {
+            Row::State(j) => z[*j],
+            Row::Dense(c) => dot(c, z),
+        }
+    }
+}
+
+/// Exact propagation of `system` (no input, outputs [y_r, ε, u]) from `z`, sampled every `dt`
+/// up to `horizon` ([`sample_times`]): z_{k+1} = e^{A h} z_k, with `hold` resetting its held
+/// input at its sample instants. `sample(t, h, z, [y_r, ε, u])` sees every sample and returns
+/// false to stop. Returns whether the run stopped early: a non-finite matrix, exponential or
+/// state (before that sample is seen), or `sample` asking to stop.
+pub fn propagate(
+    system: &StateSpace,
+    mut z: Vec<f64>,
+    mut hold: Option<Hold<'_>>,
     horizon: f64,
     dt: f64,
-) -> Result<Trajectory> {
-    check_inputs(problem, p, f, x0_plant, horizon, dt)?;
-    let cl = problem.closed_loop(p, f)?;
-    let n = cl.n;
-    let dim = cl.a.n;
-    let specs = problem.plant.signals();
-    let limits = problem.plant.limits();
-    let names = specs.iter().map(|s| s.name.to_string()).collect();
+    mut sample: impl FnMut(f64, f64, &[f64], [f64; 3]) -> bool,
+) -> Result<bool> {
+    let dim = system.n_states;
+    if dim > MAX_DIM {
+        return Err(HipsoError::invalid(
+            "controller",
+            format!("the loop has {dim} states, at most {MAX_DIM}"),
+        ));
+    }
+    let a = system.a_small();
     // A loop whose matrix or exponential overflows has diverged before the first step.
-    let Some(phi) = expm_balanced(&cl.a, dt).filter(|_| cl.a.is_finite()) else {
-        let mut traj = Trajectory::with_capacity(names, 0);
-        traj.diverged = true;
-        return Ok(traj);
+    let Some(phi) = expm_balanced(&a, dt).filter(|_| a.is_finite()) else {
+        return Ok(true);
     };
+    let rows: [Row; 3] = std::array::from_fn(|k| Row::new(system.c_row(k)));
     let times = sample_times(horizon, dt);
-    let mut traj = Trajectory::with_capacity(names, times.len());
-    let mut x = cl.initial_state(x0_plant, &problem.reference);
     let mut next = vec![0.0; dim];
-    let mut prev_state = x.clone();
     for (k, &(t, h)) in times.iter().enumerate() {
         if k > 0 {
             if h == dt {
-                phi.mul_vec(&x, &mut next);
+                phi.mul_vec(&z, &mut next);
             } else {
-                expm_or_err(&cl.a, h)?.mul_vec(&x, &mut next);
+                expm_or_err(&a, h)?.mul_vec(&z, &mut next);
             }
-            prev_state.copy_from_slice(&x);
-            x.copy_from_slice(&next);
+            z.copy_from_slice(&next);
         }
-        if x.iter().any(|v| !v.is_finite()) {
-            traj.diverged = true;
-            break;
+        if z.iter().any(|v| !v.is_finite()) {
+            return Ok(true);
         }
-        traj.t.push(t);
-        let (y_r, eps) = (x[n + cl.r], dot(&cl.eps, &x));
-        for (s, spec) in traj.signals.iter_mut().zip(specs) {
-            let v = match spec.source {
-                SignalSource::State(i) => x[i],
-                SignalSource::Integral(i) => match s.last() {
-                    None => 0.0,
-                    Some(&last) => last + 0.5 * h * (prev_state[i] + x[i]),
-                },
-                SignalSource::Output => eps + y_r,
-            };
-            s.push(v);
+        if let Some(hold) = &mut hold
+            && k % hold.every == 0
+            && k + 1 < times.len()
+        {
+            let u = hold
+                .run
+                .control(&z[..hold.x_r.start], &z[hold.x_r.clone()])?;
+            z[hold.u] = hold.limits.saturate(u);
         }
-        traj.y_ref.push(y_r);
-        traj.error.push(eps);
-        traj.u.push(dot(&cl.u, &x));
-        if x.iter().any(|v| v.abs() > DIVERGENCE_BOUND) || limits.out_of_bounds(&x[..n]) {
-            traj.diverged = true;
-            break;
+        let out = [rows[0].read(&z), rows[1].read(&z), rows[2].read(&z)];
+        if !sample(t, h, &z, out) {
+            return Ok(true);
         }
     }
-    Ok(traj)
+    Ok(false)
 }
 
-/// Spectral radius max |λ| of the whole linear closed-loop matrix.
-pub fn spectral_radius(cl: &ClosedLoop) -> f64 {
-    eigenvalues(&cl.a.to_dmatrix())
+/// Spectral radius max |λ| of a system's A.
+pub fn spectral_radius(system: &StateSpace) -> f64 {
+    eigenvalues(&system.a_small().to_dmatrix())
         .iter()
         .map(|(re, im)| re.hypot(*im))
         .fold(0.0, f64::max)
 }
 
-/// The nonlinear plant with the tracking controller and reference generator. `x0_plant` is the
-/// initial deviation in linear coordinates (mapped by `lift_linear`); the controller starts at
-/// rest and the reference at its x_r(0).
+/// The nonlinear plant with the tracking controller of gains `f` and the reference generator.
+/// `x0_plant` is the initial deviation in linear coordinates (mapped by `lift_linear`); the
+/// controller starts at rest and the reference at its x_r(0).
 pub fn simulate_nonlinear(
     problem: &Problem,
     p: &[f64],
@@ -326,7 +547,10 @@ pub fn simulate_nonlinear(
     horizon: f64,
     dt: f64,
 ) -> Result<Trajectory> {
-    check_inputs(problem, p, f, x0_plant, horizon, dt)?;
+    check_parameters(problem, p)?;
+    let linear = problem.tracking_loop(p, f)?;
+    check_initial_state(problem.plant.order(), x0_plant)?;
+    check_time_grid(horizon, dt)?;
     let Some(nl) = problem.plant.nonlinear() else {
         return Err(HipsoError::invalid(
             "montecarlo.nonlinear",
@@ -336,9 +560,7 @@ pub fn simulate_nonlinear(
             ),
         ));
     };
-    let model = problem.plant.linearize(p);
-    let cl = problem.closed_loop(p, f)?;
-    let rho = spectral_radius(&cl);
+    let rho = spectral_radius(&linear);
     let h_max = if rho.is_finite() && rho > 0.0 {
         dt.min(0.5 / rho)
     } else {
@@ -350,6 +572,7 @@ pub fn simulate_nonlinear(
         (horizon / h_max).ceil(),
         MAX_RK4_STEPS,
     )?;
+    let model = problem.plant.linearize(p);
     let f_aug = problem.to_augmented(f)?;
     let r = problem.reference.order();
     let (fe, fx) = f_aug.split_at(r);
@@ -357,12 +580,12 @@ pub fn simulate_nonlinear(
         nl,
         limits: problem.plant.limits(),
         p,
-        c: &model.c,
+        c: model.c_row(0),
         fx,
         fe,
         a_ref: problem.reference.matrix(),
         ds: nl.dim(),
-        n: model.n,
+        n: model.n_states,
         r,
     };
     let dim = sys.ds + 2 * r;
@@ -372,8 +595,7 @@ pub fn simulate_nonlinear(
 
     let times = sample_times(horizon, dt);
     let specs = problem.plant.signals();
-    let names = specs.iter().map(|s| s.name.to_string()).collect();
-    let mut traj = Trajectory::with_capacity(names, times.len());
+    let mut rec = Recorder::new(specs, sys.n, times.len());
     let mut ws = Rk4Work::new(dim, sys.n);
     let mut sig = vec![0.0; specs.len()];
     for (k, &(t, interval)) in times.iter().enumerate() {
@@ -385,27 +607,22 @@ pub fn simulate_nonlinear(
             }
         }
         if z.iter().any(|v| !v.is_finite()) {
-            traj.diverged = true;
-            break;
+            return Ok(rec.finish(true));
         }
         let (y, yr, u) = sys.outputs(&z, &mut ws.xlin);
         nl.signal_values(&z[..sys.ds], &mut sig);
-        traj.t.push(t);
-        for (s, v) in traj.signals.iter_mut().zip(&sig) {
-            s.push(*v);
-        }
-        traj.y_ref.push(yr);
-        traj.error.push(y - yr);
-        traj.u.push(u);
+        rec.values(t, &sig, yr, y - yr, u);
         if sys.limits.out_of_bounds(&ws.xlin) || z.iter().any(|v| v.abs() > DIVERGENCE_BOUND) {
-            traj.diverged = true;
-            break;
+            return Ok(rec.finish(true));
         }
     }
-    Ok(traj)
+    Ok(rec.finish(false))
 }
 
-/// The nonlinear closed loop's right-hand side, state z = [s (ds), x_c (r), x_r (r)].
+/// The nonlinear closed loop's right-hand side, state z = [s (ds), x_c (r), x_r (r)], with the
+/// tracking controller in the augmented realization
+/// ([`crate::core::model::tracking::tracking_controller`]): x_c' = A_D x_c + e_r ε,
+/// u = sat(f_x·x_lin + f_e·x_c).
 struct NlLoop<'a> {
     nl: &'a dyn NonlinearPlant,
     limits: Limits,
@@ -413,7 +630,7 @@ struct NlLoop<'a> {
     c: &'a [f64],
     fx: &'a [f64],
     fe: &'a [f64],
-    /// A_r; also A_D, the controller's companion matrix (as in [`ClosedLoop::new`]).
+    /// A_r; also A_D, the controller's companion matrix.
     a_ref: SmallMat,
     ds: usize,
     n: usize,

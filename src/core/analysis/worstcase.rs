@@ -22,7 +22,8 @@ use crate::core::config::BoundHandling;
 use crate::core::design::pso::{PsoSettings, minimize};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::{Problem, rng, stream};
-use crate::core::model::tracking::ClosedLoop;
+use crate::core::model::state_space::StateSpace;
+use crate::core::model::tracking::closed_loop;
 use crate::core::numerics::linalg::spectral_abscissa;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -93,14 +94,15 @@ struct Evaluator<'a> {
     problem: &'a Problem,
     objective: Objective,
     gains: Vec<f64>,
-    gains_augmented: Vec<f64>,
+    /// The tracking controller of `gains`.
+    controller: StateSpace,
 }
 
 impl Evaluator<'_> {
     fn max_real_part(&self, q: &[f64]) -> f64 {
         let model = self.problem.plant.linearize(&self.problem.qbox.point(q));
-        let cl = ClosedLoop::new(&model, &self.problem.reference, &self.gains_augmented);
-        spectral_abscissa(&cl.poles())
+        closed_loop(&model, &self.controller)
+            .map_or(f64::INFINITY, |cl| spectral_abscissa(&cl.poles()))
     }
 
     fn value(&self, q: &[f64]) -> f64 {
@@ -132,7 +134,7 @@ pub fn worst_case(
         problem,
         objective,
         gains: f.to_vec(),
-        gains_augmented: problem.to_augmented(f)?,
+        controller: problem.tracking_controller(f)?,
     };
 
     // 1. The paper's check: grid plus random samples.

@@ -148,7 +148,7 @@ pub struct Verification {
 /// ([`combine`]): `robust_stable` holds exactly when `max_real_part < 0`, and `worst_q` is
 /// where `max_real_part` occurs.
 pub fn verify(problem: &Problem, f: &[f64], cases: &CaseSet) -> Result<Verification> {
-    let fa = problem.to_augmented(f)?;
+    let controller = problem.tracking_controller(f)?;
     let worst: Vec<(f64, usize)> = cases
         .qs
         .par_iter()
@@ -156,10 +156,10 @@ pub fn verify(problem: &Problem, f: &[f64], cases: &CaseSet) -> Result<Verificat
         .enumerate()
         .map(|(i, (q, cost))| {
             let model = problem.plant.linearize(&problem.qbox.point(q));
-            let cl = crate::core::model::tracking::ClosedLoop::new(&model, &problem.reference, &fa);
-            (combine(cost.is_stable(f), &cl.poles()).max_real_part, i)
+            let cl = crate::core::model::tracking::closed_loop(&model, &controller)?;
+            Ok((combine(cost.is_stable(f), &cl.poles()).max_real_part, i))
         })
-        .collect();
+        .collect::<Result<_>>()?;
     let (max_re, idx) = worst
         .iter()
         .copied()

@@ -39,13 +39,14 @@
 //!
 //! [`Limits::input`]: crate::core::model::plant::Limits::input
 
+use crate::core::analysis::sim::propagate;
 use crate::core::config::{BoundsSpec, Realization};
 use crate::core::design::cost::CaseSet;
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::LinearModel;
 use crate::core::model::problem::{Problem, rng, stream};
-use crate::core::model::tracking::convert_gains;
-use crate::core::numerics::linalg::{balance_strided, expm_balanced};
+use crate::core::model::state_space::StateSpace;
+use crate::core::model::tracking::{convert_gains, initial_state};
+use crate::core::numerics::linalg::balance_strided;
 use crate::core::numerics::poly;
 use crate::core::numerics::riccati::lqr;
 use nalgebra::DMatrix;
@@ -92,9 +93,9 @@ pub fn uses_algorithm1(problem: &Problem) -> bool {
 
 /// Error unless no root of the reference's D(s) is a zero of the plant at nominal q:
 /// |c (λI − A)⁻¹ b| ≤ 1e-8 ‖c‖ ‖(λI − A)⁻¹ b‖ in balanced coordinates.
-fn check_reference_modes(problem: &Problem, model: &LinearModel) -> Result<()> {
+fn check_reference_modes(problem: &Problem, model: &StateSpace) -> Result<()> {
     use nalgebra::{Complex, DVector};
-    let n = model.n;
+    let n = model.n_states;
     let mut bal = model.a.clone();
     let d = balance_strided(&mut bal, n, n);
     let roots = poly::roots(&problem.reference.denominator());
@@ -139,7 +140,7 @@ fn reference_scale(problem: &Problem, horizon: f64) -> f64 {
 /// [`WEIGHTS`] that has one.
 fn lqr_candidates(problem: &Problem) -> Result<Vec<LqrCandidate>> {
     let model = problem.plant.linearize(&problem.qbox.nominal);
-    let n = model.n;
+    let n = model.n_states;
     let r = problem.reference.order();
     let m = n + r;
     check_reference_modes(problem, &model)?;
@@ -268,7 +269,7 @@ fn box_fraction(problem: &Problem, checks: &CaseSet, bounds: &[[f64; 2]], sample
 /// Peak |u| of the nominal linear loop's response to the reference over `montecarlo.horizon`,
 /// from rest, sampled exactly every `montecarlo.dt` (at least 1000 samples and at most 5000).
 pub fn peak_input(problem: &Problem, f: &[f64]) -> f64 {
-    let Ok(cl) = problem.closed_loop(&problem.qbox.nominal, f) else {
+    let Ok(system) = problem.tracking_loop(&problem.qbox.nominal, f) else {
         return f64::INFINITY;
     };
     if !problem.cost_at(&problem.qbox.nominal_q()).is_stable(f) {
@@ -277,23 +278,19 @@ pub fn peak_input(problem: &Problem, f: &[f64]) -> f64 {
     let mc = &problem.config.montecarlo;
     let steps = ((mc.horizon / mc.dt).ceil() as usize).clamp(1000, 5000);
     let dt = mc.horizon / steps as f64;
-    let Some(phi) = expm_balanced(&cl.a, dt) else {
-        return f64::INFINITY;
-    };
-    let x0 = vec![0.0; cl.n];
-    let mut x = cl.initial_state(&x0, &problem.reference);
-    let mut next = vec![0.0; x.len()];
+    let z0 = initial_state(
+        &system,
+        &vec![0.0; problem.plant.order()],
+        &problem.reference,
+    );
     let mut peak: f64 = 0.0;
-    for _ in 0..=steps {
-        let u: f64 = cl.u.iter().zip(&x).map(|(a, b)| a * b).sum();
+    let run = propagate(&system, z0, None, mc.horizon, dt, |_, _, _, [_, _, u]| {
         peak = peak.max(u.abs());
-        phi.mul_vec(&x, &mut next);
-        std::mem::swap(&mut x, &mut next);
-    }
-    if peak.is_finite() {
-        peak
-    } else {
-        f64::INFINITY
+        true
+    });
+    match run {
+        Ok(false) if peak.is_finite() => peak,
+        _ => f64::INFINITY,
     }
 }
 

@@ -4,6 +4,7 @@
 
 pub mod plant;
 pub mod problem;
+pub mod state_space;
 pub mod tracking;
 pub mod typed;
 pub mod uncertainty;

@@ -1,9 +1,11 @@
 //! Plant models behind one small trait, so a second SISO plant can be added without touching
-//! the design code: the design engine only ever asks for the linear model (A(q), b(q), c(q))
-//! at a full parameter vector, and the simulator for the nonlinear right-hand side. The
+//! the design code: the design engine only ever asks for the linear model (A(q), b(q), c(q), a
+//! [`StateSpace`] with one input and one output) at a full parameter vector, and the simulator
+//! for the nonlinear right-hand side. The
 //! built-in plant is the paper's ([`HydraulicPendulum`]); any other is written in the
 //! configuration ([`crate::core::model::typed::TypedPlant`]).
 
+use crate::core::model::state_space::{Label, StateSpace};
 use crate::core::numerics::interval::Affine;
 use std::borrow::Cow;
 
@@ -26,21 +28,6 @@ pub struct ParamSpec {
     pub unit: Cow<'static, str>,
     pub domain: Domain,
     pub description: Cow<'static, str>,
-}
-
-/// x' = A x + b u, y = c x, dense row-major.
-#[derive(Debug, Clone)]
-pub struct LinearModel {
-    pub n: usize,
-    pub a: Vec<f64>,
-    pub b: Vec<f64>,
-    pub c: Vec<f64>,
-}
-
-impl LinearModel {
-    pub fn a(&self, i: usize, j: usize) -> f64 {
-        self.a[i * self.n + j]
-    }
 }
 
 /// The linear model in descriptor form E x' = F x + g u, y = c x, with entries in affine
@@ -125,8 +112,9 @@ pub trait Plant: Send + Sync {
     fn parameters(&self) -> &[ParamSpec];
     /// Order n of the linear model.
     fn order(&self) -> usize;
-    /// The linear model about the operating point at parameters `p`.
-    fn linearize(&self, p: &[f64]) -> LinearModel;
+    /// The linear model about the operating point at parameters `p`: one input u, one output
+    /// y, D = 0, states labelled.
+    fn linearize(&self, p: &[f64]) -> StateSpace;
     /// The linear model of [`Plant::linearize`] in descriptor form, over a box of parameters
     /// given as affine forms (a noise symbol for each uncertain parameter, constants otherwise):
     /// every entry encloses the exact entry at every parameter vector of the box. `None` when
@@ -302,6 +290,15 @@ const HYDRAULIC_SIGNALS: [Signal; 5] = [
     },
 ];
 
+static HYDRAULIC_STATES: [Label; 4] = [
+    Label::new("cart_velocity", "m/s"),
+    Label::new("phi", "rad"),
+    Label::new("phi_dot", "rad/s"),
+    Label::new("P_L", "Pa"),
+];
+static HYDRAULIC_INPUT: [Label; 1] = [Label::new("x_v", "m")];
+static HYDRAULIC_OUTPUT: [Label; 1] = [Label::new("phi", "rad")];
+
 impl Plant for HydraulicPendulum {
     fn name(&self) -> &str {
         "hydraulic-pendulum"
@@ -313,7 +310,7 @@ impl Plant for HydraulicPendulum {
         4
     }
     /// Eq. 23 with the state x = [x1', φ, φ', P_L], u = x_v, y = φ.
-    fn linearize(&self, p: &[f64]) -> LinearModel {
+    fn linearize(&self, p: &[f64]) -> StateSpace {
         use idx::*;
         let (m1, m2, i2, l, g, b) = (p[M1], p[M2], p[I2], p[L], p[G], p[B]);
         let (ap, vt, kq, cleak, kc, beta) = (p[AP], p[VT], p[KQ], p[CLEAK], p[KC], p[BETA]);
@@ -328,8 +325,10 @@ impl Plant for HydraulicPendulum {
         let a7 = -4.0 * ap * beta / vt;
         let a8 = -4.0 * (cleak + kc) * beta / vt;
         let b1 = 4.0 * kq * beta / vt;
-        LinearModel {
-            n: 4,
+        StateSpace {
+            n_states: 4,
+            n_inputs: 1,
+            n_outputs: 1,
             a: vec![
                 a1, a2, 0.0, a3, //
                 0.0, 0.0, 1.0, 0.0, //
@@ -338,6 +337,10 @@ impl Plant for HydraulicPendulum {
             ],
             b: vec![0.0, 0.0, 0.0, b1],
             c: vec![0.0, 1.0, 0.0, 0.0],
+            d: vec![0.0],
+            states: Cow::Borrowed(&HYDRAULIC_STATES),
+            inputs: Cow::Borrowed(&HYDRAULIC_INPUT),
+            outputs: Cow::Borrowed(&HYDRAULIC_OUTPUT),
         }
     }
     /// Eqs. 17–19 linearized about upright, before solving for the accelerations:

@@ -5,7 +5,10 @@
 use crate::core::config::{Config, NamedTransform, Realization, TransformSpec, limits};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::{Plant, Signal, SignalSource};
-use crate::core::model::tracking::{ClosedLoop, LoopPolys, ReferenceGenerator, convert_gains};
+use crate::core::model::state_space::StateSpace;
+use crate::core::model::tracking::{
+    LoopPolys, ReferenceGenerator, closed_loop, convert_gains, tracking_controller,
+};
 use crate::core::model::uncertainty::{UncertainBox, plant_for};
 use crate::core::numerics::linalg::MAX_DIM;
 use rand::{RngExt, SeedableRng};
@@ -302,15 +305,35 @@ impl Problem {
         )
     }
 
-    /// The closed loop at full parameter vector `p` with gains `f`; an error (not a panic)
-    /// when `f` does not fit the loop.
-    pub fn closed_loop(&self, p: &[f64], f: &[f64]) -> Result<ClosedLoop> {
+    /// The tracking controller of gains `f` (configured realization), realized with the
+    /// augmented gains: the form the simulations and eigenvalue checks use. An error (not a
+    /// panic) when `f` does not fit the loop or is not finite.
+    pub fn tracking_controller(&self, f: &[f64]) -> Result<StateSpace> {
+        if f.len() != self.gains_dim() {
+            return Err(HipsoError::invalid(
+                "gains",
+                format!("has {} entries, expected {}", f.len(), self.gains_dim()),
+            ));
+        }
         self.check_gains(f)?;
-        let model = self.plant.linearize(p);
-        Ok(ClosedLoop::new(
-            &model,
+        Ok(tracking_controller(
             &self.reference,
+            Realization::Augmented,
             &self.to_augmented(f)?,
         ))
+    }
+
+    /// The loop of the plant at parameters `p` and the tracking controller of gains `f`
+    /// ([`closed_loop`], state [x, x_c], input y_r, outputs [ε, u]): its poles are the
+    /// closed-loop poles. An error (not a panic) when `f` does not fit the loop.
+    pub fn closed_loop(&self, p: &[f64], f: &[f64]) -> Result<StateSpace> {
+        self.check_gains(f)?;
+        closed_loop(&self.plant.linearize(p), &self.tracking_controller(f)?)
+    }
+
+    /// The whole tracking loop at `p`: [`Problem::closed_loop`] driven by the reference
+    /// generator, state [x (n), x_c (r), x_r (r)], no input, outputs [y_r, ε, u].
+    pub fn tracking_loop(&self, p: &[f64], f: &[f64]) -> Result<StateSpace> {
+        Ok(self.closed_loop(p, f)?.driven_by(&self.reference.model()))
     }
 }

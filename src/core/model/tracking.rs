@@ -10,9 +10,15 @@
 //! Both give a controller N(s)/D(s) whose numerator is linear in the first r gains, so the
 //! closed-loop characteristic polynomial is affine in f in either (eq. 12), and the gains
 //! convert by an r×r linear map.
+//!
+//! Every part is a [`StateSpace`]: the reference generator ([`ReferenceGenerator::model`]), the
+//! controller ([`tracking_controller`], input w = [x; ε]), the loop of plant and controller
+//! ([`closed_loop`], driven by y_r) and that loop driven by the reference generator
+//! ([`StateSpace::driven_by`]).
 
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::LinearModel;
+use crate::core::model::state_space::{Label, StateSpace};
+use crate::core::numerics::expr::Scalar;
 use crate::core::numerics::linalg::SmallMat;
 use crate::core::numerics::poly;
 
@@ -52,6 +58,33 @@ impl ReferenceGenerator {
         c[0] = 1.0;
         numerator(&self.matrix(), &self.denominator(), &self.x0, &c)
     }
+    /// Eq. 2 as a system with no input: x_r' = A_r x_r, y_r = c_r x_r.
+    pub fn model(&self) -> StateSpace {
+        let r = self.order();
+        let a = self.matrix();
+        let mut c = vec![0.0; r];
+        c[0] = 1.0;
+        StateSpace::new(r, 0, 1, flat(&a), Vec::new(), c, Vec::new()).with_labels(
+            Label::numbered("x_r", r, ""),
+            Vec::new(),
+            vec![Label::new("y_r", "")],
+        )
+    }
+
+    /// A_c of the printed realization: the observer companion form of D, first column
+    /// [−d1, …, −dr], superdiagonal ones.
+    fn observer_matrix(&self) -> SmallMat {
+        let r = self.order();
+        let mut ac = SmallMat::zeros(r);
+        for i in 0..r {
+            ac.set(i, 0, -self.d[i]);
+            if i + 1 < r {
+                ac.set(i, i + 1, 1.0);
+            }
+        }
+        ac
+    }
+
     /// y_r(t) = c_r e^{A_r t} x_r(0).
     pub fn value(&self, t: f64) -> f64 {
         let e = crate::core::numerics::linalg::expm_balanced(&self.matrix(), t);
@@ -91,14 +124,7 @@ pub use crate::core::config::Realization;
 pub fn printed_to_augmented_map(reference: &ReferenceGenerator) -> Vec<f64> {
     let r = reference.order();
     let dpoly = reference.denominator();
-    // A_c: observer companion, first column [−d1, …, −dr], superdiagonal ones.
-    let mut ac = SmallMat::zeros(r);
-    for i in 0..r {
-        ac.set(i, 0, -reference.d[i]);
-        if i + 1 < r {
-            ac.set(i, i + 1, 1.0);
-        }
-    }
+    let ac = reference.observer_matrix();
     let mut cc = vec![0.0; r];
     cc[r - 1] = 1.0;
     let mut m = vec![0.0; r * r];
@@ -164,68 +190,161 @@ pub fn convert_gains(
     Ok(out)
 }
 
-/// The closed loop of plant, controller (augmented gains, controllable realization with
-/// x_c(0) = 0) and reference generator, with state [x (n), x_c (r), x_r (r)].
-pub struct ClosedLoop {
-    pub n: usize,
-    pub r: usize,
-    pub a: SmallMat,
-    /// Row giving ε = c x − c_r x_r.
-    pub eps: Vec<f64>,
-    /// Row giving u.
-    pub u: Vec<f64>,
+/// The tracking controller (eqs. 3–5) for gains `f` (length r + n) written in `realization`,
+/// exactly as given: input w = [x; ε], output u = f_x·x + c_c x_c, state x_c (r), at rest at
+/// t = 0. The gains may be numbers or enclosures (the certificate's box of gains); `f` has at
+/// least r entries.
+/// - `Printed`: x_c' = A_c x_c + b_c ε, A_c the observer companion of D,
+///   b_c = [f_r, …, f_1]ᵀ, c_c = e_r.
+/// - `Augmented`: x_c' = A_D x_c + e_r ε, A_D the controllable companion of D, c_c = f_e.
+pub fn tracking_controller<T: Scalar>(
+    reference: &ReferenceGenerator,
+    realization: Realization,
+    f: &[T],
+) -> StateSpace<T> {
+    let r = reference.order();
+    let n = f.len() - r;
+    let (fe, fx) = f.split_at(r);
+    let w = n + 1;
+    let (zero, one) = (T::from_f64(0.0), T::from_f64(1.0));
+    let mut b = vec![zero; r * w];
+    let mut c = vec![zero; r];
+    let ac = match realization {
+        Realization::Printed => {
+            for j in 0..r {
+                b[(r - 1 - j) * w + n] = fe[j];
+            }
+            c[r - 1] = one;
+            reference.observer_matrix()
+        }
+        Realization::Augmented => {
+            b[(r - 1) * w + n] = one;
+            c.copy_from_slice(fe);
+            reference.matrix()
+        }
+    };
+    let a = flat(&ac).into_iter().map(T::from_f64).collect();
+    let mut d = fx.to_vec();
+    d.push(zero);
+    StateSpace::new(r, w, 1, a, b, c, d).with_labels(
+        Label::numbered("x_c", r, ""),
+        controller_inputs(n),
+        vec![Label::new("u", "")],
+    )
 }
 
-impl ClosedLoop {
-    pub fn new(model: &LinearModel, reference: &ReferenceGenerator, f_aug: &[f64]) -> Self {
-        let n = model.n;
-        let r = reference.order();
-        let dim = n + 2 * r;
-        let mut a = SmallMat::zeros(dim);
-        let (fe, fx) = f_aug.split_at(r);
-        // u = fx·x + fe·x_c
-        let mut u = vec![0.0; dim];
-        u[..n].copy_from_slice(fx);
-        u[n..n + r].copy_from_slice(fe);
-        let mut eps = vec![0.0; dim];
-        eps[..n].copy_from_slice(&model.c);
-        eps[n + r] = -1.0;
-        for i in 0..n {
-            for j in 0..n {
-                a.set(i, j, model.a(i, j));
-            }
-            for j in 0..dim {
-                a.add_to(i, j, model.b[i] * u[j]);
-            }
+/// Labels of a controller's input w = [x (n); ε].
+pub fn controller_inputs(n: usize) -> Vec<Label> {
+    let mut w = Label::numbered("x", n, "");
+    w.push(Label::new("error", ""));
+    w
+}
+
+/// The loop of `plant` (one input u, one output y, D = 0) and a `controller` with input
+/// w = [x; ε], ε = y − y_r, and output u: state [x (n); x_k (m)], input y_r, outputs [ε; u].
+/// Its poles are the closed-loop poles; driven by the reference generator
+/// ([`StateSpace::driven_by`]) it is the whole tracking loop, state [x, x_k, x_r].
+pub fn closed_loop(plant: &StateSpace, controller: &StateSpace) -> Result<StateSpace> {
+    let n = plant.n_states;
+    let m = controller.n_states;
+    if plant.n_inputs != 1 || plant.n_outputs != 1 || plant.d[0] != 0.0 {
+        return Err(HipsoError::invalid(
+            "plant",
+            "the loop needs one input, one output and no feedthrough",
+        ));
+    }
+    if controller.n_inputs != n + 1 || controller.n_outputs != 1 {
+        return Err(HipsoError::invalid(
+            "controller",
+            format!(
+                "takes {} inputs and gives {} outputs; the plant of order {n} needs n + 1 and 1",
+                controller.n_inputs, controller.n_outputs
+            ),
+        ));
+    }
+    let dim = n + m;
+    // w = W [x; x_k] + w_r y_r: x itself, then ε = c x − y_r.
+    let c = &plant.c;
+    let w_row = |k: usize, j: usize| -> f64 {
+        if k < n {
+            if j == k { 1.0 } else { 0.0 }
+        } else if j < n {
+            c[j]
+        } else {
+            0.0
         }
-        // x_c' = A_D x_c + e_r ε, A_D the controllable companion of D.
-        let ad = reference.matrix();
-        for i in 0..r {
-            for j in 0..r {
-                a.set(n + i, n + j, ad.get(i, j));
-                a.set(n + r + i, n + r + j, ad.get(i, j));
-            }
+    };
+    let w_ref = |k: usize| if k < n { 0.0 } else { -1.0 };
+    // u = C_k x_k + D_k w, as a row over [x; x_k] and a coefficient of y_r.
+    let mut u = vec![0.0; dim];
+    for (j, uj) in u.iter_mut().enumerate() {
+        let mut v = 0.0;
+        for k in 0..=n {
+            v += controller.d(0, k) * w_row(k, j);
+        }
+        if j >= n {
+            v += controller.c(0, j - n);
+        }
+        *uj = v;
+    }
+    let mut u_ref = 0.0;
+    for k in 0..=n {
+        u_ref += controller.d(0, k) * w_ref(k);
+    }
+    let mut a = vec![0.0; dim * dim];
+    let mut b = vec![0.0; dim];
+    for i in 0..n {
+        for j in 0..n {
+            a[i * dim + j] = plant.a(i, j);
         }
         for j in 0..dim {
-            a.add_to(n + r - 1, j, eps[j]);
+            a[i * dim + j] += plant.b[i] * u[j];
         }
-        ClosedLoop { n, r, a, eps, u }
+        b[i] += plant.b[i] * u_ref;
     }
+    for i in 0..m {
+        for j in 0..m {
+            a[(n + i) * dim + n + j] += controller.a(i, j);
+        }
+        for j in 0..dim {
+            let mut v = 0.0;
+            for k in 0..=n {
+                v += controller.b(i, k) * w_row(k, j);
+            }
+            a[(n + i) * dim + j] += v;
+        }
+        let mut v = 0.0;
+        for k in 0..=n {
+            v += controller.b(i, k) * w_ref(k);
+        }
+        b[n + i] += v;
+    }
+    let mut cm = vec![0.0; 2 * dim];
+    cm[..n].copy_from_slice(c);
+    cm[dim..].copy_from_slice(&u);
+    let states = Label::concat(&plant.states, &controller.states);
+    Ok(
+        StateSpace::new(dim, 1, 2, a, b, cm, vec![-1.0, u_ref]).with_labels(
+            states,
+            vec![Label::new("y_r", "")],
+            vec![Label::new("error", ""), Label::new("u", "")],
+        ),
+    )
+}
 
-    /// Initial state: plant at `x0`, controller at rest, reference at its x_r(0).
-    pub fn initial_state(&self, x0: &[f64], reference: &ReferenceGenerator) -> Vec<f64> {
-        let mut s = vec![0.0; self.n + 2 * self.r];
-        s[..self.n].copy_from_slice(x0);
-        s[self.n + self.r..].copy_from_slice(&reference.x0);
-        s
-    }
+/// Initial state of a tracking loop driven by `reference` (state [x (n), x_k, x_r (r)]): the
+/// plant at `x0`, the controller at rest, the reference at its x_r(0).
+pub fn initial_state(system: &StateSpace, x0: &[f64], reference: &ReferenceGenerator) -> Vec<f64> {
+    let dim = system.n_states;
+    let mut s = vec![0.0; dim];
+    s[..x0.len()].copy_from_slice(x0);
+    s[dim - reference.order()..].copy_from_slice(&reference.x0);
+    s
+}
 
-    /// Eigenvalues of the plant–controller part (the reference modes are excluded).
-    pub fn poles(&self) -> Vec<(f64, f64)> {
-        let m = self.n + self.r;
-        let dm = nalgebra::DMatrix::from_fn(m, m, |i, j| self.a.get(i, j));
-        crate::core::numerics::linalg::eigenvalues(&dm)
-    }
+fn flat(m: &SmallMat) -> Vec<f64> {
+    let n = m.n;
+    (0..n * n).map(|k| m.get(k / n, k % n)).collect()
 }
 
 /// Per-q polynomial data of the loop: the paper's W*(q) (eq. 12) and the matching numerator of
@@ -248,11 +367,11 @@ pub struct LoopPolys {
 
 impl LoopPolys {
     pub fn new(
-        model: &LinearModel,
+        model: &StateSpace,
         reference: &ReferenceGenerator,
         realization: Realization,
     ) -> Self {
-        let n = model.n;
+        let n = model.n_states;
         let r = reference.order();
         let big_n = n + r;
         let mut am = SmallMat::zeros(n);

@@ -42,9 +42,10 @@
 use crate::core::config::Config;
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::{
-    DescriptorModel, Domain, Limits, LinearModel, NonlinearPlant, ParamSpec, Plant, Signal,
-    SignalSource, StateBound,
+    DescriptorModel, Domain, Limits, NonlinearPlant, ParamSpec, Plant, Signal, SignalSource,
+    StateBound,
 };
+use crate::core::model::state_space::{Label, StateSpace};
 use crate::core::numerics::expr::{Expr, Scalar};
 use crate::core::numerics::interval::Affine;
 use crate::core::numerics::linalg::{MAX_DIM, SmallMat, solve};
@@ -118,11 +119,16 @@ pub struct TypedPlant {
     f: Vec<Expr>,
     g: Vec<Expr>,
     c: Vec<Expr>,
+    /// Labels of the linear state (`plant.states`).
+    states: Vec<Label>,
     signals: Vec<Signal>,
     limits: Limits,
     gains: Option<Vec<f64>>,
     nonlinear: Option<TypedNonlinear>,
 }
+
+static TYPED_INPUT: [Label; 1] = [Label::new("u", "")];
+static TYPED_OUTPUT: [Label; 1] = [Label::new("y", "")];
 
 fn invalid(field: impl Into<String>, reason: impl Into<String>) -> HipsoError {
     HipsoError::invalid(field, reason)
@@ -389,6 +395,7 @@ impl TypedPlant {
             f,
             g,
             c,
+            states: state_names.iter().map(|s| Label::named(s, "")).collect(),
             signals: Vec::new(),
             limits: Limits::default(),
             gains: None,
@@ -968,13 +975,13 @@ impl TypedPlant {
     }
 
     /// The linear model from the slot values (parameters, then definitions).
-    fn linear_at(&self, slots: &[f64]) -> LinearModel {
+    fn linear_at(&self, slots: &[f64]) -> StateSpace {
         let n = self.n;
         let f: Vec<f64> = self.f.iter().map(|x| x.eval_f64(slots)).collect();
         let g: Vec<f64> = self.g.iter().map(|x| x.eval_f64(slots)).collect();
         let c: Vec<f64> = self.c.iter().map(|x| x.eval_f64(slots)).collect();
         let Some(e) = &self.e else {
-            return LinearModel { n, a: f, b: g, c };
+            return self.model(f, g, c);
         };
         // A = E⁻¹F, b = E⁻¹g in one solve with the n + 1 right-hand sides [F g].
         let mut em = SmallMat::zeros(n);
@@ -1008,7 +1015,16 @@ impl TypedPlant {
                 b[i] = x.get(i, 0);
             }
         }
-        LinearModel { n, a, b, c }
+        self.model(a, b, c)
+    }
+
+    /// The linear model of matrices A, b and c, with the plant's labels.
+    fn model(&self, a: Vec<f64>, b: Vec<f64>, c: Vec<f64>) -> StateSpace {
+        StateSpace::new(self.n, 1, 1, a, b, c, vec![0.0]).with_labels(
+            self.states.clone(),
+            Cow::Borrowed(&TYPED_INPUT[..]),
+            Cow::Borrowed(&TYPED_OUTPUT[..]),
+        )
     }
 
     fn slots<T: Scalar>(&self, p: &[T]) -> Vec<T> {
@@ -1035,7 +1051,7 @@ impl Plant for TypedPlant {
     fn order(&self) -> usize {
         self.n
     }
-    fn linearize(&self, p: &[f64]) -> LinearModel {
+    fn linearize(&self, p: &[f64]) -> StateSpace {
         self.linear_at(&self.slots(p))
     }
     /// E, F, g and c of the file, each entry evaluated over the affine parameters (E = I

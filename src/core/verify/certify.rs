@@ -36,7 +36,7 @@
 //!    `certified`), a point is found where the loop is unstable (`unstable`), or the budget of
 //!    box evaluations runs out (`undecided`, with the certified volume fraction). Counterexamples
 //!    are sought at the corners of Q and at the midpoint of every undecided box; a point is
-//!    accepted only when the eigenvalues of the closed loop, from [`ClosedLoop::poles`]
+//!    accepted only when the eigenvalues of the closed loop, from [`StateSpace::poles`]
 //!    (independent code), have a real part ≥ 0, and an interval Routh table at the point says
 //!    whether the instability is also proven.
 //!
@@ -55,12 +55,13 @@
 //! of boxes is evaluated in parallel and merged in box order, so the result does not depend on
 //! the number of threads.
 //!
-//! [`ClosedLoop::poles`]: crate::core::model::tracking::ClosedLoop::poles
+//! [`StateSpace::poles`]: crate::core::model::state_space::StateSpace::poles
 
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::DescriptorModel;
 use crate::core::model::problem::Problem;
-use crate::core::model::tracking::{Realization, ReferenceGenerator};
+use crate::core::model::state_space::StateSpace;
+use crate::core::model::tracking::tracking_controller;
 use crate::core::numerics::interval::{Affine, Enclosure, Interval, MAX_SYMBOLS};
 use crate::core::numerics::linalg::spectral_abscissa;
 use rayon::prelude::*;
@@ -189,80 +190,6 @@ pub struct Certificate {
     /// Points checked for a counterexample.
     pub points_checked: usize,
     pub elapsed_s: f64,
-}
-
-/// The controller as a state-space system in its own realization, from the gains exactly as
-/// given (no conversion between realizations, which would round them). The gains may be
-/// enclosures (a box of gains): then `lead` is the positive factor h of homogeneous gains
-/// f̃ = h f, and the loop polynomial is computed times h (see [`loop_poly`]).
-#[derive(Debug, Clone)]
-pub(super) struct ControllerSs {
-    r: usize,
-    /// r×r, row-major.
-    ac: Vec<f64>,
-    /// Input vector of ε.
-    bc: Vec<Affine>,
-    /// u = cc·x_c + fx·x.
-    cc: Vec<Affine>,
-    fx: Vec<Affine>,
-    /// h of homogeneous gains; `None` for h = 1 exactly.
-    lead: Option<Affine>,
-}
-
-impl ControllerSs {
-    fn new(reference: &ReferenceGenerator, realization: Realization, f: &[f64]) -> Self {
-        let f: Vec<Affine> = f.iter().map(|&x| Affine::constant(x)).collect();
-        Self::homogeneous(reference, realization, None, &f)
-    }
-
-    /// The controller for gains f = f̃/h, with f̃ and h enclosures (h = 1 when `None`).
-    pub(super) fn homogeneous(
-        reference: &ReferenceGenerator,
-        realization: Realization,
-        lead: Option<Affine>,
-        f: &[Affine],
-    ) -> Self {
-        let r = reference.order();
-        let zero = Affine::constant(0.0);
-        let one = Affine::constant(1.0);
-        let mut ac = vec![0.0; r * r];
-        let mut bc = vec![zero; r];
-        let mut cc = vec![zero; r];
-        match realization {
-            Realization::Printed => {
-                // Eqs. 3–5: A_c the observer companion of D, b_c = [f_r, …, f_1], c_c = e_r.
-                for i in 0..r {
-                    ac[i * r] = -reference.d[i];
-                    if i + 1 < r {
-                        ac[i * r + i + 1] = 1.0;
-                    }
-                }
-                for j in 0..r {
-                    bc[r - 1 - j] = f[j];
-                }
-                cc[r - 1] = one;
-            }
-            Realization::Augmented => {
-                // As ClosedLoop::new: A_D the controllable companion, input e_r, u = f_e·x_c.
-                let ad = reference.matrix();
-                for i in 0..r {
-                    for j in 0..r {
-                        ac[i * r + j] = ad.get(i, j);
-                    }
-                }
-                bc[r - 1] = one;
-                cc.copy_from_slice(&f[..r]);
-            }
-        }
-        ControllerSs {
-            r,
-            ac,
-            bc,
-            cc,
-            fx: f[r..].to_vec(),
-            lead,
-        }
-    }
 }
 
 /// Polynomials of enclosures, lowest power first.
@@ -468,7 +395,10 @@ fn combine<T: Enclosure>(cof: &[EPoly<T>], v: &[T]) -> EPoly<T> {
 ///
 /// P(s) = D(s) det X − Σ_j g_j [D(s) Σ_i f_{x,i} C_{j,i} + N_c(s) Σ_i c_i C_{j,i}],
 ///
-/// X = sE − F, C_{j,i} its cofactors, D = det(sI − A_c), N_c = c_c adj(sI − A_c) b_c. This is
+/// X = sE − F, C_{j,i} its cofactors, D = det(sI − A_c), N_c = c_c adj(sI − A_c) b_c, for the
+/// controller `k` of [`tracking_controller`] in its own realization, from the gains exactly as
+/// given (no conversion between realizations, which would round them): input w = [x; ε],
+/// x_c' = A_c x_c + b_c ε (its B has no x columns), u = f_x·x + c_c x_c. This is
 /// the determinant lemma on the Schur complement of the loop matrix (as in `LoopPolys`:
 /// D a − D f_x·adj(sI − A) b − N_c c·adj(sI − A) b, the polynomial W*(q) [1; f] of eq. 12),
 /// written for the descriptor form, where det(sE − F − g k) = det X − k·adj(X) g and
@@ -478,28 +408,33 @@ fn combine<T: Enclosure>(cof: &[EPoly<T>], v: &[T]) -> EPoly<T> {
 /// first order. Multiplying by det E changes no root; its sign is checked through the leading
 /// coefficient.
 ///
-/// For homogeneous gains (a box of gains f = f̃/h, h > 0, `k.lead` = h) the same expression
+/// For homogeneous gains (a box of gains f = f̃/h, h > 0, `lead` = h; `None` for h = 1) the
+/// controller holds f̃ and the same expression
 /// with f̃ in place of f and h·D det X in place of D det X is h·P(s): the gains enter P
 /// affinely (through N_c and f_x), so it is affine in f̃ and h, and h > 0 changes no root.
-pub(super) fn loop_poly(model: &DescriptorModel, k: &ControllerSs) -> Option<Vec<Affine>> {
+pub(super) fn loop_poly(
+    model: &DescriptorModel,
+    k: &StateSpace<Affine>,
+    lead: Option<Affine>,
+) -> Option<Vec<Affine>> {
     let n = model.n;
-    let r = k.r;
+    let r = k.n_states;
     let e = Some(&model.e[..]);
     let xdet = Minors::new(e, &model.f, n, None).full();
-    let ac: Vec<Affine> = k.ac.iter().map(|&x| Affine::constant(x)).collect();
-    let dpoly = Minors::new(None, &ac, r, None).full();
-    let cc = &k.cc;
-    let bc = &k.bc;
+    let ac = &k.a;
+    let dpoly = Minors::new(None, ac, r, None).full();
+    let cc = k.c_row(0);
+    let bc = k.b_col(n);
     let mut ncpoly: EPoly<Affine> = vec![Affine::constant(0.0)];
     for j in 0..r {
         if !bc[j].is_zero() {
-            let cof = Minors::new(None, &ac, r, Some(j)).cofactors(j);
+            let cof = Minors::new(None, ac, r, Some(j)).cofactors(j);
             padd(&mut ncpoly, &pscale(&combine(&cof, cc), bc[j]), false);
         }
     }
-    let fx = &k.fx;
+    let fx = &k.d_row(0)[..n];
     let mut out = pmul(&dpoly, &xdet);
-    if let Some(h) = k.lead {
+    if let Some(h) = lead {
         out = pscale(&out, h);
     }
     for j in 0..n {
@@ -640,7 +575,8 @@ pub struct Certifier<'a> {
 
 /// Gains checked and turned into the controller's state-space form.
 pub struct PreparedGains {
-    ctrl: ControllerSs,
+    /// The tracking controller in the configured realization, gains exactly as given.
+    ctrl: StateSpace<Affine>,
     gains: Vec<f64>,
 }
 
@@ -696,7 +632,11 @@ impl<'a> Certifier<'a> {
     pub fn prepare(&self, f: &[f64]) -> Result<PreparedGains> {
         self.problem.check_gains(f)?;
         Ok(PreparedGains {
-            ctrl: ControllerSs::new(&self.problem.reference, self.problem.realization(), f),
+            ctrl: tracking_controller(
+                &self.problem.reference,
+                self.problem.realization(),
+                &f.iter().map(|&x| Affine::constant(x)).collect::<Vec<_>>(),
+            ),
             gains: f.to_vec(),
         })
     }
@@ -717,7 +657,7 @@ impl<'a> Certifier<'a> {
     pub fn coefficients(&self, g: &PreparedGains, lo: &[f64], hi: &[f64]) -> Option<Vec<Affine>> {
         let p = self.affine_params(lo, hi)?;
         let model = self.problem.plant.descriptor_affine(&p)?;
-        loop_poly(&model, &g.ctrl)
+        loop_poly(&model, &g.ctrl, None)
     }
 
     /// The coefficient ranges over [lo, hi].
@@ -755,7 +695,7 @@ impl<'a> Certifier<'a> {
     }
 
     /// Largest real part of the closed-loop poles at q, by eigenvalues
-    /// ([`crate::core::model::tracking::ClosedLoop::poles`]).
+    /// ([`Problem::closed_loop`]).
     pub fn max_real_part(&self, g: &PreparedGains, q: &[f64]) -> Result<f64> {
         let p = self.problem.qbox.point(q);
         let cl = self.problem.closed_loop(&p, &g.gains)?;
@@ -1005,7 +945,7 @@ pub fn certify(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::config::Config;
+    use crate::core::config::{Config, Realization};
 
     const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
 

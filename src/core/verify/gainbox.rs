@@ -30,6 +30,7 @@ use super::certify::{
     loop_poly, split,
 };
 use crate::core::error::{HipsoError, Result};
+use crate::core::model::tracking::tracking_controller;
 use crate::core::numerics::interval::{Affine, MAX_SYMBOLS};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -305,13 +306,8 @@ impl Certifier<'_> {
                 if lead.is_some_and(|h| !h.range().is_positive()) {
                     return None;
                 }
-                let ctrl = super::certify::ControllerSs::homogeneous(
-                    &problem.reference,
-                    problem.realization(),
-                    lead,
-                    &ft,
-                );
-                loop_poly(&model, &ctrl)
+                let ctrl = tracking_controller(&problem.reference, problem.realization(), &ft);
+                loop_poly(&model, &ctrl, lead)
             });
             match c {
                 Some(c) => judge(&c, dims),

@@ -17,10 +17,12 @@
 //! - All of it in the coordinates of [`super::Scaling`], gains unscaled at the end.
 
 use super::{
-    CompareSettings, Controller, ControllerKind, Law, StateSpace, augment_integrator, nominal_model,
+    CompareSettings, Controller, ControllerKind, Law, augment_integrator, integral_state_feedback,
+    nominal_model,
 };
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::Problem;
+use crate::core::model::state_space::StateSpace;
 use crate::core::numerics::riccati::care_general;
 use nalgebra::{Complex, DMatrix};
 
@@ -147,7 +149,7 @@ pub struct HinfController {
 impl HinfController {
     pub fn design(problem: &Problem, settings: &CompareSettings) -> Result<Self> {
         let model = nominal_model(problem);
-        let n = model.n;
+        let n = model.n_states;
         let (aa, ba) = augment_integrator(&model, settings.leak);
         let sc = settings.augmented_scaling(n)?;
         let (ab, bb) = sc.apply(&aa, &ba);
@@ -175,7 +177,7 @@ impl HinfController {
         let achieved = hp.closed_loop_peak(&kbar);
         let kb: Vec<f64> = kbar.iter().copied().collect();
         let gain = sc.unscale_gain(&kb);
-        let ss = StateSpace::with_integrator(&gain[..n], gain[n], 0.0, settings.leak);
+        let ss = integral_state_feedback(&gain[..n], gain[n], 0.0, settings.leak);
         Ok(HinfController {
             gamma_min,
             gamma,

@@ -27,11 +27,12 @@
 //! eigenvalues of every block ([`LmiController::min_block_eigenvalue`]).
 
 use super::{
-    CompareSettings, Controller, ControllerKind, Law, LmiVertices, StateSpace, augment_integrator,
+    CompareSettings, Controller, ControllerKind, Law, LmiVertices, augment_integrator,
+    integral_state_feedback,
 };
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::LinearModel;
 use crate::core::model::problem::Problem;
+use crate::core::model::state_space::StateSpace;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, PSDTriangleConeT, SolverStatus, SupportedConeT,
@@ -225,7 +226,7 @@ pub struct LmiController {
 }
 
 /// The vertex models: nominal, or the corners of Q.
-pub fn vertex_models(problem: &Problem, vertices: LmiVertices) -> Vec<LinearModel> {
+pub fn vertex_models(problem: &Problem, vertices: LmiVertices) -> Vec<StateSpace> {
     match vertices {
         LmiVertices::Nominal => vec![super::nominal_model(problem)],
         LmiVertices::Box => {
@@ -253,11 +254,11 @@ impl LmiController {
     }
 
     /// The design on given vertex models (the first one sets the scaling).
-    pub fn design_on(models: &[LinearModel], settings: &CompareSettings) -> Result<Self> {
+    pub fn design_on(models: &[StateSpace], settings: &CompareSettings) -> Result<Self> {
         let Some(first) = models.first() else {
             return Err(HipsoError::invalid("compare.lmi.vertices", "no vertex"));
         };
-        let n = first.n;
+        let n = first.n_states;
         let sc = settings.augmented_scaling(n)?;
         let vertices = models
             .iter()
@@ -275,7 +276,7 @@ impl LmiController {
         let solution = lp.solve()?;
         let kb: Vec<f64> = solution.k.iter().copied().collect();
         let gain = sc.unscale_gain(&kb);
-        let ss = StateSpace::with_integrator(&gain[..n], gain[n], 0.0, settings.leak);
+        let ss = integral_state_feedback(&gain[..n], gain[n], 0.0, settings.leak);
         Ok(LmiController {
             problem: lp,
             solution,

@@ -9,15 +9,18 @@
 //! are counted rather than hidden.
 //!
 //! - **One trait.** Each design is a type behind [`Controller`]. Its [`Law`] is either a
-//!   continuous LTI system (proposed, PI, H∞, LMI) with input w = [x; ε] (the full plant
-//!   state, as the paper's controllers measure it, and the tracking error ε = y − y_r):
-//!   x_k' = A_k x_k + B_k w, u = C_k x_k + D_k w; or a sampled law (MPC) called every T_s with the plant state and the reference
-//!   generator's state, its output held in between (zero-order hold).
+//!   continuous LTI system (proposed, PI, H∞, LMI), a [`StateSpace`] with input w = [x; ε]
+//!   (the full plant state, as the paper's controllers measure it, and the tracking error
+//!   ε = y − y_r): x_k' = A_k x_k + B_k w, u = C_k x_k + D_k w; or a sampled law (MPC) called
+//!   every T_s with the plant state and the reference generator's state, its output held in
+//!   between (zero-order hold).
 //! - **Design at nominal.** Every controller is designed on the linear model at the nominal
 //!   parameters (Section 6) and then tested unchanged at every draw.
 //! - **Exact simulation.** The plant is stiff (with the paper's gains a pressure pole sits near
-//!   −1.2e4 rad/s). A continuous loop [x, x_k, x_r] is propagated with e^{M dt}; a sampled one
-//!   with the exponential of the plant, reference and held input [x, x_r, u]. No ODE steps.
+//!   −1.2e4 rad/s). Every run goes through the one simulator,
+//!   [`crate::core::analysis::sim::simulate_linear`]: a continuous loop [x, x_k, x_r] is
+//!   propagated with e^{M dt}; a sampled one with the exponential of the plant, reference and
+//!   held input [x, x_r, u]. No ODE steps.
 //! - **Stability of a run.** A run counts as unstable when its linear loop at that draw is not
 //!   asymptotically stable (continuous: an eigenvalue with Re ≥ 0; MPC: the loop of its
 //!   unconstrained law has |z| ≥ 1), or when the simulation diverges
@@ -43,13 +46,19 @@ pub use crate::core::config::compare::{
     CompareSettings, HinfSettings, LmiSettings, LmiVertices, MpcSettings, PiSettings,
 };
 
+pub use crate::core::analysis::sim::{Law, SampledLaw, SampledRun};
+
 use crate::core::analysis::metrics::{StepMetrics, average};
 use crate::core::analysis::montecarlo::{MonteCarloSettings, draw_points};
-use crate::core::analysis::sim::{DIVERGENCE_BOUND, SimSettings, Trajectory};
+use crate::core::analysis::sim::{
+    SimSettings, Trajectory, check_parameters, initial_plant_state, simulate_linear,
+};
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::{LinearModel, SignalSource};
+use crate::core::model::plant::Limits;
 use crate::core::model::problem::Problem;
-use crate::core::numerics::linalg::{SmallMat, eigenvalues, expm_balanced};
+use crate::core::model::state_space::{Label, StateSpace};
+use crate::core::model::tracking::{closed_loop, controller_inputs};
+use crate::core::numerics::linalg::eigenvalues;
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -98,80 +107,19 @@ impl ControllerKind {
     }
 }
 
-/// A continuous LTI controller with input w = [x (n); ε]:
-/// x_k' = A_k x_k + B_k w, u = C_k x_k + D_k w. Dense row-major.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StateSpace {
-    /// Plant order n (w has n + 1 entries).
-    pub n: usize,
-    /// Controller order m.
-    pub m: usize,
-    /// m × m.
-    pub a: Vec<f64>,
-    /// m × (n + 1).
-    pub b: Vec<f64>,
-    /// m.
-    pub c: Vec<f64>,
-    /// n + 1.
-    pub d: Vec<f64>,
-}
-
-impl StateSpace {
-    /// A static or dynamic state feedback with an error integrator ξ' = −λ ξ + ε:
-    /// u = k_x·x + k_ξ ξ + k_e ε.
-    pub fn with_integrator(kx: &[f64], k_xi: f64, k_e: f64, leak: f64) -> Self {
-        let n = kx.len();
-        let mut b = vec![0.0; n + 1];
-        b[n] = 1.0;
-        let mut d = kx.to_vec();
-        d.push(k_e);
-        StateSpace {
-            n,
-            m: 1,
-            a: vec![-leak],
-            b,
-            c: vec![k_xi],
-            d,
-        }
-    }
-
-    fn check(&self) -> Result<()> {
-        let (n, m) = (self.n, self.m);
-        if self.a.len() != m * m
-            || self.b.len() != m * (n + 1)
-            || self.c.len() != m
-            || self.d.len() != n + 1
-        {
-            return Err(HipsoError::Numerical {
-                stage: "controller".into(),
-                reason: "inconsistent state-space dimensions".into(),
-            });
-        }
-        Ok(())
-    }
-}
-
-/// A controller sampled every [`SampledLaw::period`] with a zero-order hold.
-pub trait SampledLaw: Send + Sync {
-    /// Sample time T_s [s].
-    fn period(&self) -> f64;
-    /// A fresh run of the law (internal state at rest).
-    fn start(&self) -> Result<Box<dyn SampledRun + '_>>;
-    /// The law when no constraint is active, u = k_x·x + k_r·x_r, for the stability check.
-    fn unconstrained_gain(&self) -> (Vec<f64>, Vec<f64>);
-}
-
-/// One run of a sampled law.
-pub trait SampledRun {
-    /// The input to hold over the next period, from the plant state `x` and the reference
-    /// generator's state `x_r`.
-    fn control(&mut self, x: &[f64], x_r: &[f64]) -> Result<f64>;
-}
-
-/// How a controller acts.
-pub enum Law<'a> {
-    Continuous(&'a StateSpace),
-    Sampled(&'a dyn SampledLaw),
+/// A state feedback with an error integrator ξ' = −λ ξ + ε (λ = `leak`):
+/// u = k_x·x + k_ξ ξ + k_e ε, as a controller with input w = [x; ε].
+pub fn integral_state_feedback(kx: &[f64], k_xi: f64, k_e: f64, leak: f64) -> StateSpace {
+    let n = kx.len();
+    let mut b = vec![0.0; n + 1];
+    b[n] = 1.0;
+    let mut d = kx.to_vec();
+    d.push(k_e);
+    StateSpace::new(1, n + 1, 1, vec![-leak], b, vec![k_xi], d).with_labels(
+        vec![Label::new("xi", "")],
+        controller_inputs(n),
+        vec![Label::new("u", "")],
+    )
 }
 
 /// One design of the study.
@@ -223,21 +171,11 @@ impl Scaling {
     }
 }
 
-/// The plant's linear model as dense matrices (A n×n, B n×1, C 1×n).
-pub fn model_matrices(model: &LinearModel) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
-    let n = model.n;
-    (
-        DMatrix::from_row_slice(n, n, &model.a),
-        DMatrix::from_column_slice(n, 1, &model.b),
-        DMatrix::from_row_slice(1, n, &model.c),
-    )
-}
-
 /// The plant augmented with the error integrator ξ' = −λ ξ + c x (− y_r, exogenous):
 /// state [x; ξ], A_a = [[A, 0], [c, −λ]], B_a = [B; 0].
-pub fn augment_integrator(model: &LinearModel, leak: f64) -> (DMatrix<f64>, DMatrix<f64>) {
-    let n = model.n;
-    let (a, b, c) = model_matrices(model);
+pub fn augment_integrator(model: &StateSpace, leak: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let n = model.n_states;
+    let (a, b, c, _) = model.matrices();
     let mut aa = DMatrix::zeros(n + 1, n + 1);
     aa.view_mut((0, 0), (n, n)).copy_from(&a);
     aa.view_mut((n, 0), (1, n)).copy_from(&c);
@@ -248,7 +186,7 @@ pub fn augment_integrator(model: &LinearModel, leak: f64) -> (DMatrix<f64>, DMat
 }
 
 /// The nominal linear model of the problem (Section 6).
-pub fn nominal_model(problem: &Problem) -> LinearModel {
+pub fn nominal_model(problem: &Problem) -> StateSpace {
     problem.plant.linearize(&problem.qbox.nominal)
 }
 
@@ -313,142 +251,6 @@ pub struct ControllerRun {
     pub stable: bool,
 }
 
-/// The continuous closed loop [x (n), x_k (m), x_r (r)] and the rows giving u and ε.
-struct ContinuousLoop {
-    a: SmallMat,
-    u: Vec<f64>,
-    eps: Vec<f64>,
-    m: usize,
-}
-
-fn continuous_loop(
-    model: &LinearModel,
-    problem: &Problem,
-    ss: &StateSpace,
-) -> Result<ContinuousLoop> {
-    ss.check()?;
-    let (n, m, r) = (model.n, ss.m, problem.reference.order());
-    if ss.n != n {
-        return Err(HipsoError::invalid(
-            "controller",
-            format!("designed for order {}, the plant has {n}", ss.n),
-        ));
-    }
-    let dim = n + m + r;
-    if dim > crate::core::numerics::linalg::MAX_DIM {
-        return Err(HipsoError::invalid("controller", "loop order too high"));
-    }
-    // w = E s with E the (n+1) × dim map: x, then ε = c x − c_r x_r.
-    let mut eps = vec![0.0; dim];
-    eps[..n].copy_from_slice(&model.c);
-    eps[n + m] = -1.0;
-    let w_row = |k: usize, j: usize| -> f64 {
-        if k < n {
-            if j == k { 1.0 } else { 0.0 }
-        } else {
-            eps[j]
-        }
-    };
-    let mut u = vec![0.0; dim];
-    for j in 0..dim {
-        let mut v = 0.0;
-        for k in 0..=n {
-            v += ss.d[k] * w_row(k, j);
-        }
-        if j >= n && j < n + m {
-            v += ss.c[j - n];
-        }
-        u[j] = v;
-    }
-    let mut a = SmallMat::zeros(dim);
-    for i in 0..n {
-        for j in 0..n {
-            a.set(i, j, model.a(i, j));
-        }
-        for j in 0..dim {
-            a.add_to(i, j, model.b[i] * u[j]);
-        }
-    }
-    for i in 0..m {
-        for j in 0..m {
-            a.add_to(n + i, n + j, ss.a[i * m + j]);
-        }
-        for j in 0..dim {
-            let mut v = 0.0;
-            for k in 0..=n {
-                v += ss.b[i * (n + 1) + k] * w_row(k, j);
-            }
-            a.add_to(n + i, j, v);
-        }
-    }
-    let ar = problem.reference.matrix();
-    for i in 0..r {
-        for j in 0..r {
-            a.set(n + m + i, n + m + j, ar.get(i, j));
-        }
-    }
-    Ok(ContinuousLoop { a, u, eps, m })
-}
-
-fn expm_or_err(a: &SmallMat, t: f64) -> Result<SmallMat> {
-    expm_balanced(a, t).ok_or_else(|| HipsoError::Numerical {
-        stage: "comparison simulation".into(),
-        reason: "matrix exponential failed (non-finite matrix)".into(),
-    })
-}
-
-fn empty_trajectory(problem: &Problem, cap: usize) -> Trajectory {
-    let names: Vec<String> = problem
-        .plant
-        .signals()
-        .iter()
-        .map(|s| s.name.to_string())
-        .collect();
-    Trajectory {
-        t: Vec::with_capacity(cap),
-        signals: vec![Vec::with_capacity(cap); names.len()],
-        names,
-        y_ref: Vec::with_capacity(cap),
-        error: Vec::with_capacity(cap),
-        u: Vec::with_capacity(cap),
-        diverged: false,
-    }
-}
-
-/// Record one sample; `prev` is the plant state of the previous sample (for integrals).
-#[allow(clippy::too_many_arguments)]
-fn record(
-    traj: &mut Trajectory,
-    problem: &Problem,
-    t: f64,
-    h: f64,
-    x: &[f64],
-    prev: &[f64],
-    y_r: f64,
-    eps: f64,
-    u: f64,
-) {
-    traj.t.push(t);
-    for (s, spec) in traj.signals.iter_mut().zip(problem.plant.signals()) {
-        let v = match spec.source {
-            SignalSource::State(i) => x[i],
-            SignalSource::Integral(i) => match s.last() {
-                None => 0.0,
-                Some(&last) => last + 0.5 * h * (prev[i] + x[i]),
-            },
-            SignalSource::Output => eps + y_r,
-        };
-        s.push(v);
-    }
-    traj.y_ref.push(y_r);
-    traj.error.push(eps);
-    traj.u.push(u);
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
 /// Simulate controller `ctrl` on the linear plant at parameters `p` (a full parameter
 /// vector) from the initial angle of `sim`, the controller at rest and the reference at its
 /// x_r(0).
@@ -465,161 +267,39 @@ pub fn simulate(
             "the comparison study runs on the linear plant (Section 6)",
         ));
     }
-    if p.len() != problem.plant.parameters().len() {
-        return Err(HipsoError::invalid(
-            "p",
-            format!(
-                "has {} entries, the plant has {} parameters",
-                p.len(),
-                problem.plant.parameters().len()
-            ),
-        ));
-    }
+    check_parameters(problem, p)?;
     let model = problem.plant.linearize(p);
-    let x0 = crate::core::analysis::sim::initial_plant_state(problem, p, sim.initial_angle_rad);
-    match ctrl.law() {
-        Law::Continuous(ss) => simulate_continuous(problem, &model, ss, &x0, sim),
-        Law::Sampled(law) => simulate_sampled(problem, &model, law, &x0, sim),
-    }
-}
-
-fn simulate_continuous(
-    problem: &Problem,
-    model: &LinearModel,
-    ss: &StateSpace,
-    x0: &[f64],
-    sim: &SimSettings,
-) -> Result<ControllerRun> {
-    let cl = continuous_loop(model, problem, ss)?;
-    let n = model.n;
-    let pm = n + cl.m;
-    let dm = DMatrix::from_fn(pm, pm, |i, j| cl.a.get(i, j));
-    let max_growth = eigenvalues(&dm)
-        .iter()
-        .map(|z| z.0)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let dim = cl.a.n;
-    let times = crate::core::analysis::sim::sample_times(sim.horizon, sim.dt);
-    let phi = expm_or_err(&cl.a, sim.dt)?;
-    let mut traj = empty_trajectory(problem, times.len());
-    let mut s = vec![0.0; dim];
-    s[..n].copy_from_slice(x0);
-    s[pm..].copy_from_slice(&problem.reference.x0);
-    let mut next = vec![0.0; dim];
-    let mut prev = s[..n].to_vec();
-    for (k, &(t, h)) in times.iter().enumerate() {
-        if k > 0 {
-            prev.copy_from_slice(&s[..n]);
-            if h == sim.dt {
-                phi.mul_vec(&s, &mut next);
-            } else {
-                expm_or_err(&cl.a, h)?.mul_vec(&s, &mut next);
-            }
-            s.copy_from_slice(&next);
-        }
-        if s.iter().any(|v| !v.is_finite()) {
-            traj.diverged = true;
-            break;
-        }
-        let (yr, e, u) = (s[pm], dot(&cl.eps, &s), dot(&cl.u, &s));
-        record(&mut traj, problem, t, h, &s[..n], &prev, yr, e, u);
-        if s.iter().any(|v| v.abs() > DIVERGENCE_BOUND) {
-            traj.diverged = true;
-            break;
-        }
-    }
+    let x0 = initial_plant_state(&model, sim.initial_angle_rad);
+    let law = ctrl.law();
+    let max_growth = growth_rate(&model, law)?;
+    // Section 6 runs every controller on the linear model with no saturation or state bound.
+    let trajectory = simulate_linear(problem, &model, law, &x0, sim, Limits::default())?;
     Ok(ControllerRun {
-        stable: max_growth < 0.0 && !traj.diverged,
+        stable: max_growth < 0.0 && !trajectory.diverged,
         max_growth,
-        trajectory: traj,
+        trajectory,
     })
 }
 
-fn simulate_sampled(
-    problem: &Problem,
-    model: &LinearModel,
-    law: &dyn SampledLaw,
-    x0: &[f64],
-    sim: &SimSettings,
-) -> Result<ControllerRun> {
-    let n = model.n;
-    let r = problem.reference.order();
-    let ts = law.period();
-    let ratio = ts / sim.dt;
-    let per = ratio.round();
-    if !(per >= 1.0 && (ratio - per).abs() < 1e-9 * ratio) {
-        return Err(HipsoError::invalid(
-            "compare.mpc.sample_time",
-            format!(
-                "{ts} s must be a whole multiple of the output step {} s",
-                sim.dt
-            ),
-        ));
-    }
-    let per = per as usize;
-    // Growth rate of the unconstrained law's discrete loop at this plant.
-    let (kx, _) = law.unconstrained_gain();
-    let (ad, bd) = mpc::discretize(model, ts)?;
-    let acl = DMatrix::from_fn(n, n, |i, j| ad[(i, j)] + bd[(i, 0)] * kx[j]);
-    let rho = eigenvalues(&acl)
-        .iter()
-        .map(|z| z.0.hypot(z.1))
-        .fold(0.0, f64::max);
-    let max_growth = rho.ln() / ts;
-    // [x, x_r, u] with u held.
-    let dim = n + r + 1;
-    let mut m = SmallMat::zeros(dim);
-    for i in 0..n {
-        for j in 0..n {
-            m.set(i, j, model.a(i, j));
-        }
-        m.set(i, n + r, model.b[i]);
-    }
-    let ar = problem.reference.matrix();
-    for i in 0..r {
-        for j in 0..r {
-            m.set(n + i, n + j, ar.get(i, j));
+/// The largest growth rate of the linear loop of `law` on `model` [1/s]: max Re λ of a
+/// continuous loop; ln ρ / T_s for a sampled law, ρ the spectral radius of its unconstrained
+/// law's discrete loop.
+fn growth_rate(model: &StateSpace, law: Law<'_>) -> Result<f64> {
+    match law {
+        Law::Continuous(k) => Ok(closed_loop(model, k)?.max_real_part()),
+        Law::Sampled(law) => {
+            let n = model.n_states;
+            let ts = law.period();
+            let (kx, _) = law.unconstrained_gain();
+            let (ad, bd) = mpc::discretize(model, ts)?;
+            let acl = DMatrix::from_fn(n, n, |i, j| ad[(i, j)] + bd[(i, 0)] * kx[j]);
+            let rho = eigenvalues(&acl)
+                .iter()
+                .map(|z| z.0.hypot(z.1))
+                .fold(0.0, f64::max);
+            Ok(rho.ln() / ts)
         }
     }
-    let phi = expm_or_err(&m, sim.dt)?;
-    let times = crate::core::analysis::sim::sample_times(sim.horizon, sim.dt);
-    let mut traj = empty_trajectory(problem, times.len());
-    let mut z = vec![0.0; dim];
-    z[..n].copy_from_slice(x0);
-    z[n..n + r].copy_from_slice(&problem.reference.x0);
-    let mut next = vec![0.0; dim];
-    let mut prev = z[..n].to_vec();
-    let mut run = law.start()?;
-    for (k, &(t, h)) in times.iter().enumerate() {
-        if k > 0 {
-            prev.copy_from_slice(&z[..n]);
-            if h == sim.dt {
-                phi.mul_vec(&z, &mut next);
-            } else {
-                expm_or_err(&m, h)?.mul_vec(&z, &mut next);
-            }
-            z.copy_from_slice(&next);
-        }
-        if z.iter().any(|v| !v.is_finite()) {
-            traj.diverged = true;
-            break;
-        }
-        if k % per == 0 && k + 1 < times.len() {
-            z[n + r] = run.control(&z[..n], &z[n..n + r])?;
-        }
-        let yr = z[n];
-        let e = dot(&model.c, &z[..n]) - yr;
-        record(&mut traj, problem, t, h, &z[..n], &prev, yr, e, z[n + r]);
-        if z.iter().any(|v| v.abs() > DIVERGENCE_BOUND) {
-            traj.diverged = true;
-            break;
-        }
-    }
-    Ok(ControllerRun {
-        stable: max_growth < 0.0 && !traj.diverged,
-        max_growth,
-        trajectory: traj,
-    })
 }
 
 /// One row of Tables 2–4.

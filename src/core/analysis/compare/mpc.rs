@@ -22,8 +22,8 @@ use super::{
     CompareSettings, Controller, ControllerKind, Law, MpcSettings, SampledLaw, SampledRun, Scaling,
 };
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::LinearModel;
 use crate::core::model::problem::Problem;
+use crate::core::model::state_space::StateSpace;
 use crate::core::numerics::linalg::{SmallMat, expm, expm_balanced};
 use crate::core::numerics::riccati::dare;
 use clarabel::algebra::CscMatrix;
@@ -34,8 +34,8 @@ use clarabel::solver::{
 use nalgebra::DMatrix;
 
 /// The plant's ZOH discretisation (A_d, B_d) at step `ts`, from e^{[[A, B], [0, 0]] ts}.
-pub fn discretize(model: &LinearModel, ts: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
-    let n = model.n;
+pub fn discretize(model: &StateSpace, ts: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    let n = model.n_states;
     let mut m = SmallMat::zeros(n + 1);
     for i in 0..n {
         for j in 0..n {
@@ -98,12 +98,12 @@ impl Mpc {
 
     pub fn design_on(
         problem: &Problem,
-        model: &LinearModel,
+        model: &StateSpace,
         settings: &CompareSettings,
     ) -> Result<Self> {
         let ms = settings.mpc.clone();
         ms.validate()?;
-        let n = model.n;
+        let n = model.n_states;
         let r = problem.reference.order();
         let nz = n + r;
         let ts = ms.sample_time;

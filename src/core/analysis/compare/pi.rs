@@ -18,13 +18,13 @@
 //!   Nelder–Mead over (k_p, k_i) from k_p = k_i = 0.
 
 use super::{
-    CompareSettings, Controller, ControllerKind, Law, Scaling, StateSpace, continuous_loop,
-    model_matrices, nominal_model,
+    CompareSettings, Controller, ControllerKind, Law, Scaling, integral_state_feedback,
+    nominal_model,
 };
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::LinearModel;
 use crate::core::model::problem::Problem;
-use crate::core::numerics::linalg::eigenvalues;
+use crate::core::model::state_space::StateSpace;
+use crate::core::model::tracking::{closed_loop, initial_state};
 use crate::core::numerics::riccati::lqr;
 use nalgebra::DMatrix;
 
@@ -42,20 +42,19 @@ pub struct PiController {
 
 /// Exact ISE ∫₀^∞ ε² dt of a continuous controller on `model` for the configured reference,
 /// or +∞ when the loop is not asymptotically stable.
-pub fn exact_ise(problem: &Problem, model: &LinearModel, ss: &StateSpace) -> Result<f64> {
-    let cl = continuous_loop(model, problem, ss)?;
-    let dim = cl.a.n;
-    let m = cl.a.to_dmatrix();
-    let pm = model.n + cl.m;
-    let block = DMatrix::from_fn(pm, pm, |i, j| m[(i, j)]);
-    if eigenvalues(&block).iter().any(|z| z.0 >= 0.0) {
+pub fn exact_ise(problem: &Problem, model: &StateSpace, ss: &StateSpace) -> Result<f64> {
+    let feedback = closed_loop(model, ss)?;
+    if feedback.poles().iter().any(|z| z.0 >= 0.0) {
         return Ok(f64::INFINITY);
     }
-    let e = DMatrix::from_row_slice(1, dim, &cl.eps);
+    let system = feedback.driven_by(&problem.reference.model());
+    let dim = system.n_states;
+    let m = DMatrix::from_row_slice(dim, dim, &system.a);
+    // Output 1 of the driven loop is ε.
+    let e = DMatrix::from_row_slice(1, dim, system.c_row(1));
     let q = e.transpose() * &e;
     let p = crate::core::numerics::riccati::lyapunov(&m, &q)?;
-    let mut s0 = vec![0.0; dim];
-    s0[pm..].copy_from_slice(&problem.reference.x0);
+    let s0 = initial_state(&system, &vec![0.0; model.n_states], &problem.reference);
     let s0 = DMatrix::from_column_slice(dim, 1, &s0);
     let v = (s0.transpose() * p * s0)[(0, 0)];
     Ok(if v.is_finite() && v >= 0.0 {
@@ -66,15 +65,8 @@ pub fn exact_ise(problem: &Problem, model: &LinearModel, ss: &StateSpace) -> Res
 }
 
 /// (smallest damping ratio, smallest decay rate −Re λ) over the closed-loop poles.
-fn damping_and_decay(
-    problem: &Problem,
-    model: &LinearModel,
-    ss: &StateSpace,
-) -> Result<(f64, f64)> {
-    let cl = continuous_loop(model, problem, ss)?;
-    let pm = model.n + cl.m;
-    let block = DMatrix::from_fn(pm, pm, |i, j| cl.a.get(i, j));
-    let ev = eigenvalues(&block);
+fn damping_and_decay(model: &StateSpace, ss: &StateSpace) -> Result<(f64, f64)> {
+    let ev = closed_loop(model, ss)?.poles();
     let zeta = ev
         .iter()
         .map(|&(re, im)| -re / re.hypot(im).max(f64::MIN_POSITIVE))
@@ -155,8 +147,8 @@ pub(crate) fn nelder_mead(
 impl PiController {
     pub fn design(problem: &Problem, settings: &CompareSettings) -> Result<Self> {
         let model = nominal_model(problem);
-        let n = model.n;
-        let (a, b, _) = model_matrices(&model);
+        let n = model.n_states;
+        let (a, b, _, _) = model.matrices();
         settings.state_weight(n)?;
         let sc = Scaling::bryson(&settings.state_max, settings.input_max);
         let (ab, bb) = sc.apply(&a, &b);
@@ -166,11 +158,11 @@ impl PiController {
         let kbar: Vec<f64> = kbar.iter().copied().collect();
         let inner = sc.unscale_gain(&kbar);
         let leak = settings.leak;
-        let build = |kp: f64, ki: f64| StateSpace::with_integrator(&inner, ki, kp, leak);
+        let build = |kp: f64, ki: f64| integral_state_feedback(&inner, ki, kp, leak);
         let (zmin, smin) = (settings.pi.min_damping, settings.pi.min_decay);
         let cost = |g: &[f64]| -> Result<f64> {
             let ss = build(g[0], g[1]);
-            let (zeta, sigma) = damping_and_decay(problem, &model, &ss)?;
+            let (zeta, sigma) = damping_and_decay(&model, &ss)?;
             if zeta < zmin || sigma < smin {
                 return Ok(f64::INFINITY);
             }

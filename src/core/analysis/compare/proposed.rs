@@ -3,9 +3,10 @@
 //! gains in the problem's realization (the paper's printed gains by default, see NOTES.md).
 //! Nothing is redesigned here: the comparison tests the engine's design as it is.
 
-use super::{Controller, ControllerKind, Law, StateSpace};
-use crate::core::error::{HipsoError, Result};
+use super::{Controller, ControllerKind, Law};
+use crate::core::error::Result;
 use crate::core::model::problem::Problem;
+use crate::core::model::state_space::StateSpace;
 
 /// The paper's final gains in the printed realization (Section 5, signs as in NOTES.md).
 pub const PAPER_GAINS_PRINTED: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
@@ -20,38 +21,9 @@ pub struct Proposed {
 impl Proposed {
     /// From gains `f` (length n + r) in the problem's configured realization.
     pub fn new(problem: &Problem, f: &[f64]) -> Result<Self> {
-        let n = problem.plant.order();
-        let r = problem.reference.order();
-        if f.len() != n + r {
-            return Err(HipsoError::invalid(
-                "gains",
-                format!("has {} entries, expected {}", f.len(), n + r),
-            ));
-        }
-        let fa = problem.to_augmented(f)?;
-        let (fe, fx) = fa.split_at(r);
-        let ad = problem.reference.matrix();
-        let mut a = vec![0.0; r * r];
-        for i in 0..r {
-            for j in 0..r {
-                a[i * r + j] = ad.get(i, j);
-            }
-        }
-        // ε enters the last controller state (controllable companion form).
-        let mut b = vec![0.0; r * (n + 1)];
-        b[(r - 1) * (n + 1) + n] = 1.0;
-        let mut d = fx.to_vec();
-        d.push(0.0);
         Ok(Proposed {
             gains: f.to_vec(),
-            ss: StateSpace {
-                n,
-                m: r,
-                a,
-                b,
-                c: fe.to_vec(),
-                d,
-            },
+            ss: problem.tracking_controller(f)?,
         })
     }
 }

@@ -9,42 +9,43 @@
 //! the plant's input saturation where it has one, else twice the input scale.
 
 use crate::core::analysis::compare::CompareSettings;
+use crate::core::analysis::sim::propagate;
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::Problem;
-use crate::core::numerics::linalg::expm_balanced;
+use crate::core::model::tracking::initial_state;
 
-/// Largest |x_i| (plant states), |u|, |ε| and |∫ε| of the nominal linear loop with gains `f`.
+/// Largest |x_i| (plant states), |u|, |ε| and |∫ε| of the nominal linear loop with gains `f`,
+/// from the one propagator ([`propagate`]) at 3000 exact steps over the horizon.
 fn excursions(problem: &Problem, f: &[f64]) -> Result<(Vec<f64>, f64, f64, f64)> {
-    let cl = problem.closed_loop(&problem.qbox.nominal, f)?;
+    let system = problem.tracking_loop(&problem.qbox.nominal, f)?;
     let steps = 3000;
-    let dt = problem.config.montecarlo.horizon / steps as f64;
-    let phi = expm_balanced(&cl.a, dt).ok_or_else(|| HipsoError::Numerical {
-        stage: "compare scales".into(),
-        reason: "the nominal loop's exponential failed".into(),
-    })?;
-    let n = cl.n;
-    let mut x = cl.initial_state(&vec![0.0; n], &problem.reference);
-    let mut next = vec![0.0; x.len()];
-    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>();
+    let horizon = problem.config.montecarlo.horizon;
+    let dt = horizon / steps as f64;
+    let n = problem.plant.order();
+    let z0 = initial_state(&system, &vec![0.0; n], &problem.reference);
     let (mut xs, mut u, mut e, mut ie) = (vec![0.0f64; n], 0.0f64, 0.0f64, 0.0f64);
     let mut integral = 0.0;
-    let mut prev = dot(&cl.eps, &x);
-    for k in 0..=steps {
-        let eps = dot(&cl.eps, &x);
-        if k > 0 {
-            integral += 0.5 * dt * (prev + eps);
+    let mut prev: Option<f64> = None;
+    let diverged = propagate(&system, z0, None, horizon, dt, |_, h, z, [_, eps, uk]| {
+        if let Some(p) = prev {
+            integral += 0.5 * h * (p + eps);
         }
-        prev = eps;
+        prev = Some(eps);
         for i in 0..n {
-            xs[i] = xs[i].max(x[i].abs());
+            xs[i] = xs[i].max(z[i].abs());
         }
-        u = u.max(dot(&cl.u, &x).abs());
+        u = u.max(uk.abs());
         e = e.max(eps.abs());
         ie = ie.max(integral.abs());
-        phi.mul_vec(&x, &mut next);
-        std::mem::swap(&mut x, &mut next);
+        true
+    })?;
+    if diverged && prev.is_none() {
+        return Err(HipsoError::Numerical {
+            stage: "compare scales".into(),
+            reason: "the nominal loop's exponential failed".into(),
+        });
     }
-    if xs.iter().chain([&u, &e, &ie]).any(|v| !v.is_finite()) {
+    if diverged || xs.iter().chain([&u, &e, &ie]).any(|v| !v.is_finite()) {
         return Err(HipsoError::NotStabilisable(
             "the proposed controller's nominal loop diverges; its response cannot size the Bryson scales".into(),
         ));
