@@ -423,7 +423,7 @@ x0 = [1.0]
     for form in ["controllable", "observable"] {
         let p = typed(&text(form)).unwrap();
         let m = p.plant.linearize(&p.qbox.nominal);
-        assert_eq!(m.n, 3);
+        assert_eq!(m.n_states, 3);
         // c (sI − A)⁻¹ b at a few real s against num(s)/den(s).
         for s in [0.3, 1.7, -4.0] {
             let a = nalgebra::DMatrix::from_row_slice(3, 3, &m.a);

@@ -512,7 +512,7 @@ pub fn check_point(problem: &Problem, q: &[f64], f: &[f64], sim: &SimSettings) -
         ));
     }
     if sim.nonlinear && problem.plant.nonlinear().is_some() && problem.check_gains(f).is_ok() {
-        let rho = spectral_radius(&problem.closed_loop(&p, f)?);
+        let rho = spectral_radius(&problem.tracking_loop(&p, f)?);
         let steps = sim.horizon * (2.0 * rho).max(1.0 / sim.dt);
         if steps.is_nan() || steps > MAX_RK4_STEPS {
             return Err(HipsoError::invalid(
