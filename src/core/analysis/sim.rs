@@ -457,7 +457,7 @@ impl Row {
     fn new(row: &[f64]) -> Self {
         let mut nonzero = row.iter().enumerate().filter(|e| *e.1 != 0.0);
         match (nonzero.next(), nonzero.next()) {
-            (Some((j, &v)), None) if v == 1.0 => Row::State(j),
+            (Some((j, 1.0)), None) => Row::State(j),
             _ => Row::Dense(row.to_vec()),
         }
     }
