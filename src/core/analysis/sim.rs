@@ -118,7 +118,8 @@ impl<'a> Recorder<'a> {
     }
 
     /// A sample at time `t`, a step `h` after the previous one, with the signals read from the
-    /// plant's linear state `x`.
+    /// plant's linear state `x`. Inlined: it runs once per output step of every simulation.
+    #[inline(always)]
     pub fn linear(&mut self, t: f64, h: f64, x: &[f64], y_r: f64, eps: f64, u: f64) {
         for (s, spec) in self.traj.signals.iter_mut().zip(self.specs) {
             let v = match spec.source {
@@ -143,6 +144,7 @@ impl<'a> Recorder<'a> {
         self.push(t, y_r, eps, u);
     }
 
+    #[inline]
     fn push(&mut self, t: f64, y_r: f64, eps: f64, u: f64) {
         self.traj.t.push(t);
         self.traj.y_ref.push(y_r);
