@@ -132,7 +132,9 @@ impl<'a> Recorder<'a> {
             };
             s.push(v);
         }
-        self.prev.copy_from_slice(x);
+        if !self.specs.is_empty() {
+            self.prev.copy_from_slice(x);
+        }
         self.push(t, y_r, eps, u);
     }
 
@@ -334,11 +336,45 @@ pub fn simulate_linear(
     settings: &SimSettings,
     limits: Limits,
 ) -> Result<Trajectory> {
+    simulate_linear_recording(
+        problem,
+        plant,
+        law,
+        x0,
+        settings,
+        limits,
+        Recording::Signals,
+    )
+}
+
+/// What a simulation keeps of each sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Recording {
+    /// Every plant signal, y_r, ε and u (for plots and CSV).
+    Signals,
+    /// Only y_r, ε and u: enough for the step metrics, and a Monte Carlo study of many runs
+    /// then moves a third of the memory.
+    Metrics,
+}
+
+/// [`simulate_linear`], keeping what `recording` says.
+pub fn simulate_linear_recording(
+    problem: &Problem,
+    plant: &StateSpace,
+    law: Law<'_>,
+    x0: &[f64],
+    settings: &SimSettings,
+    limits: Limits,
+    recording: Recording,
+) -> Result<Trajectory> {
     check_initial_state(plant.n_states, x0)?;
     settings.validate()?;
     let (horizon, dt) = (settings.horizon, settings.dt);
     let reference = &problem.reference;
-    let specs = problem.plant.signals();
+    let specs = match recording {
+        Recording::Signals => problem.plant.signals(),
+        Recording::Metrics => &[],
+    };
     let n = plant.n_states;
     match law {
         Law::Continuous(controller) => {
@@ -480,11 +516,11 @@ impl Row {
 /// state (before that sample is seen), or `sample` asking to stop.
 pub fn propagate(
     system: &StateSpace,
-    mut z: Vec<f64>,
-    mut hold: Option<Hold<'_>>,
+    z: Vec<f64>,
+    hold: Option<Hold<'_>>,
     horizon: f64,
     dt: f64,
-    mut sample: impl FnMut(f64, f64, &[f64], [f64; 3]) -> bool,
+    sample: impl FnMut(f64, f64, &[f64], [f64; 3]) -> bool,
 ) -> Result<bool> {
     let dim = system.n_states;
     if dim > MAX_DIM {
@@ -498,19 +534,59 @@ pub fn propagate(
     let Some(phi) = expm_balanced(&a, dt).filter(|_| a.is_finite()) else {
         return Ok(true);
     };
-    let rows: [Row; 3] = std::array::from_fn(|k| Row::new(system.c_row(k)));
     let times = sample_times(horizon, dt);
-    let mut next = vec![0.0; dim];
+    // The loop is monomorphised for a state array of fixed size: see `run_fixed`.
+    match dim {
+        0..=4 => run_fixed::<4, _>(system, &phi, &z, hold, &times, dt, sample),
+        5..=8 => run_fixed::<8, _>(system, &phi, &z, hold, &times, dt, sample),
+        _ => run_fixed::<MAX_DIM, _>(system, &phi, &z, hold, &times, dt, sample),
+    }
+}
+
+/// [`propagate`]'s loop with the state in an array of `N ≥ dim` entries (zero-padded) and
+/// e^{A dt} held column by column, so that the product vectorises across rows and the state
+/// is copied without a call. Each row's sum is taken in the same order as
+/// [`SmallMat::mul_vec`], so the result is bit for bit the same; this product is most of the
+/// time of every linear simulation.
+fn run_fixed<const N: usize, F>(
+    system: &StateSpace,
+    phi: &SmallMat,
+    z0: &[f64],
+    mut hold: Option<Hold<'_>>,
+    times: &[(f64, f64)],
+    dt: f64,
+    mut sample: F,
+) -> Result<bool>
+where
+    F: FnMut(f64, f64, &[f64], [f64; 3]) -> bool,
+{
+    let dim = z0.len();
+    let rows: [Row; 3] = std::array::from_fn(|k| Row::new(system.c_row(k)));
+    let mut cols = [[0.0; N]; N];
+    for (j, col) in cols.iter_mut().enumerate().take(dim) {
+        for (i, v) in col.iter_mut().enumerate().take(dim) {
+            *v = phi.get(i, j);
+        }
+    }
+    let mut z = [0.0; N];
+    z[..dim].copy_from_slice(z0);
+    let mut next = [0.0; N];
     for (k, &(t, h)) in times.iter().enumerate() {
         if k > 0 {
             if h == dt {
-                phi.mul_vec(&z, &mut next);
+                let mut out = [0.0; N];
+                for (col, &v) in cols.iter().zip(&z[..dim]) {
+                    for i in 0..N {
+                        out[i] += col[i] * v;
+                    }
+                }
+                z = out;
             } else {
-                expm_or_err(&a, h)?.mul_vec(&z, &mut next);
+                expm_or_err(&system.a_small(), h)?.mul_vec(&z[..dim], &mut next[..dim]);
+                z[..dim].copy_from_slice(&next[..dim]);
             }
-            z.copy_from_slice(&next);
         }
-        if z.iter().any(|v| !v.is_finite()) {
+        if z[..dim].iter().any(|v| !v.is_finite()) {
             return Ok(true);
         }
         if let Some(hold) = &mut hold
@@ -522,8 +598,9 @@ pub fn propagate(
                 .control(&z[..hold.x_r.start], &z[hold.x_r.clone()])?;
             z[hold.u] = hold.limits.saturate(u);
         }
-        let out = [rows[0].read(&z), rows[1].read(&z), rows[2].read(&z)];
-        if !sample(t, h, &z, out) {
+        let zs = &z[..dim];
+        let out = [rows[0].read(zs), rows[1].read(zs), rows[2].read(zs)];
+        if !sample(t, h, zs, out) {
             return Ok(true);
         }
     }

@@ -51,7 +51,8 @@ pub use crate::core::analysis::sim::{Law, SampledLaw, SampledRun};
 use crate::core::analysis::metrics::{StepMetrics, average};
 use crate::core::analysis::montecarlo::{MonteCarloSettings, draw_points};
 use crate::core::analysis::sim::{
-    SimSettings, Trajectory, check_parameters, initial_plant_state, simulate_linear,
+    Recording, SimSettings, Trajectory, check_parameters, initial_plant_state,
+    simulate_linear_recording,
 };
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::Limits;
@@ -315,6 +316,17 @@ pub fn simulate(
     ctrl: &dyn Controller,
     sim: &SimSettings,
 ) -> Result<ControllerRun> {
+    simulate_recording(problem, p, ctrl, sim, Recording::Signals)
+}
+
+/// [`simulate`], keeping what `recording` says of each sample.
+pub fn simulate_recording(
+    problem: &Problem,
+    p: &[f64],
+    ctrl: &dyn Controller,
+    sim: &SimSettings,
+    recording: Recording,
+) -> Result<ControllerRun> {
     sim.validate()?;
     if sim.nonlinear {
         return Err(HipsoError::invalid(
@@ -328,7 +340,8 @@ pub fn simulate(
     let law = ctrl.law();
     let max_growth = growth_rate(&model, law)?;
     // Section 6 runs every controller on the linear model with no saturation or state bound.
-    let trajectory = simulate_linear(problem, &model, law, &x0, sim, Limits::default())?;
+    let trajectory =
+        simulate_linear_recording(problem, &model, law, &x0, sim, Limits::default(), recording)?;
     Ok(ControllerRun {
         stable: max_growth < 0.0 && !trajectory.diverged,
         max_growth,
@@ -401,7 +414,7 @@ fn run_one(
     mc: &MonteCarloSettings,
 ) -> Result<RunOutcome> {
     let p = problem.qbox.point(q);
-    let run = match simulate(problem, &p, ctrl, &mc.sim()) {
+    let run = match simulate_recording(problem, &p, ctrl, &mc.sim(), Recording::Metrics) {
         Ok(r) => r,
         // A solver failing inside the loop (e.g. an MPC QP) is a failed run, counted.
         Err(HipsoError::Numerical { stage, reason }) => {
