@@ -1267,13 +1267,8 @@ fn comparison_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                 app.problem.config.montecarlo.runs
             ),
         };
-        if ui
-            .add_enabled(!running && !c.table_wanted, egui::Button::new(label))
-            .on_hover_text("the five controllers on the same seeded draws, in the background")
-            .clicked()
-        {
-            out.push(Command::ComputeTable);
-        }
+        // Cancel comes first: the progress label beside it grows as runs finish, and a
+        // button after it would move away from the pointer.
         if (running || c.table_wanted)
             && ui
                 .button("cancel")
@@ -1281,6 +1276,13 @@ fn comparison_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                 .clicked()
         {
             out.push(Command::CancelTable);
+        }
+        if ui
+            .add_enabled(!running && !c.table_wanted, egui::Button::new(label))
+            .on_hover_text("the five controllers on the same seeded draws, in the background")
+            .clicked()
+        {
+            out.push(Command::ComputeTable);
         }
     });
     let avail = ui.available_size();
