@@ -345,6 +345,35 @@ mod window {
     }
 
     #[test]
+    fn a_typed_slider_value_is_taken_on_enter_not_per_keystroke() {
+        let app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+        let kq = app.q[0];
+        let mut h = harness(app, egui::vec2(1280.0, 800.0));
+        // The first slider's number (Kq) enters text editing when clicked.
+        h.query_all_by_role(egui::accesskit::Role::SpinButton)
+            .next()
+            .expect("the Kq slider's number")
+            .click();
+        h.run_steps(2);
+        h.key_press_modifiers(Modifiers::COMMAND, Key::A);
+        h.run_steps(1);
+        // Typing 1e-3 passes through 1, 1e and 1e-: none of them is set on the way.
+        for c in ["1", "e", "-", "3"] {
+            h.event(egui::Event::Text(c.into()));
+            h.run_steps(1);
+        }
+        assert_eq!(h.state().q[0], kq, "{:?}", h.state().messages);
+        assert!(
+            !h.state().messages.iter().any(|m| m.contains("Kq")),
+            "{:?}",
+            h.state().messages
+        );
+        h.key_press(Key::Enter);
+        h.run_steps(2);
+        assert_eq!(h.state().q[0], 1e-3, "{:?}", h.state().messages);
+    }
+
+    #[test]
     fn the_screenshot_button_asks_for_a_png_beside_the_file() {
         let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
         app.file_path = "runs/a.toml".into();

@@ -391,6 +391,9 @@ fn checked_slider(
                 egui::Slider::new(&mut v, range)
                     .logarithmic(log)
                     .clamping(egui::SliderClamping::Never)
+                    // Take the typed number on Enter, not each keystroke: typing 1e-5
+                    // would otherwise set 1, then 1e-5, each checked and reported.
+                    .update_while_editing(false)
                     .text(text)
                     .custom_formatter(|v, _| format::number_sig(v, 4))
                     .custom_parser(|s| s.trim().parse::<f64>().ok()),
