@@ -160,6 +160,18 @@ fn typed_values_are_taken_or_refused_never_clamped() {
         "{:?}",
         app.messages.last()
     );
+    // A small positive value widens a linear slider of a positive parameter downwards, and
+    // the slider stays positive.
+    app.apply(Command::SetQ {
+        index: 0,
+        value: 1e-3,
+    });
+    assert_eq!(app.q[0], 1e-3);
+    assert!(
+        app.sliders[0].lo > 0.0 && app.sliders[0].lo <= 1e-3,
+        "{:?}",
+        app.sliders[0]
+    );
     app.apply(Command::SetDraws(0.0));
     assert_eq!(app.robustness.draws, 100);
     assert!(

@@ -281,6 +281,9 @@ impl SliderRange {
         if v < self.lo {
             self.lo = if self.log {
                 v / 1.5
+            } else if v > 0.0 && self.lo > 0.0 {
+                // A positive range stays positive: its room below v is at most v / 2.
+                (v - 0.1 * (self.hi - v)).max(0.5 * v)
             } else {
                 v - 0.1 * (self.hi - v)
             };
