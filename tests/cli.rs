@@ -357,15 +357,17 @@ fn a_full_stdout_or_file_is_an_error_not_a_panic() {
         .write(true)
         .open("/dev/full")
         .unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_hipso"))
-        .args(["evaluate"])
-        .stdout(full)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert_no_panic(&err);
-    assert!(err.contains("stdout"), "{err}");
+    for sub in ["evaluate", "margins"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_hipso"))
+            .args([sub])
+            .stdout(full.try_clone().unwrap())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{sub}: {err}");
+        assert_no_panic(&err);
+        assert!(err.contains("stdout"), "{sub}: {err}");
+    }
     let (code, out, err) = hipso_timed(&["montecarlo", "--runs", "3", "--csv", "/dev/full"]);
     assert_eq!(code, 2, "{err}");
     assert!(!out.contains("written"), "{out}");

@@ -1,7 +1,7 @@
 //! `hipso margins`: gain, phase, delay and disk margins of the tracking loop, at the nominal q
 //! and as the worst case over Q.
 
-use super::output::{named, num, nums, print_json};
+use super::output::{emit, named, num, nums, outln, print_json};
 use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains};
 use crate::core::analysis::margins::{
     Attained, DiskMargin, GainMargin, LoopBreak, Margins, WorstMarginSettings, WorstMargins,
@@ -168,7 +168,9 @@ pub fn run(args: &MarginsArgs) -> CliResult<()> {
             "worst": worst_json(&names, &worst),
         }));
     }
-    println!(
+    let mut o = String::new();
+    outln!(
+        o,
         "hipso margins — loop broken at the plant {} ({}), gains ({}): {:?}",
         at.as_str(),
         match at {
@@ -178,73 +180,85 @@ pub fn run(args: &MarginsArgs) -> CliResult<()> {
         problem.realization().as_str(),
         f
     );
-    println!("  nominal q:");
+    outln!(o, "  nominal q:");
     if !nominal.stable {
-        println!(
+        outln!(
+            o,
             "    closed loop UNSTABLE (max Re = {:.6e}): no margins",
             nominal.closed_loop_max_real_part
         );
     } else {
-        println!(
+        outln!(
+            o,
             "    open-loop poles with Re ≥ 0: {}; closed-loop max Re = {:.6e}",
-            nominal.open_loop_unstable_poles, nominal.closed_loop_max_real_part
+            nominal.open_loop_unstable_poles,
+            nominal.closed_loop_max_real_part
         );
         for g in &nominal.gain_margins {
-            println!("    gain margin   {}", gm_text(g));
+            outln!(o, "    gain margin   {}", gm_text(g));
         }
         if nominal.gain_margins.is_empty() {
-            println!("    gain margin   none (no phase crossover)");
+            outln!(o, "    gain margin   none (no phase crossover)");
         }
         for p in &nominal.phase_margins {
-            println!(
+            outln!(
+                o,
                 "    phase margin  {:+.4}° at {}",
                 p.degrees,
                 freq(p.frequency)
             );
         }
         if nominal.phase_margins.is_empty() {
-            println!("    phase margin  none (|L| never crosses 1)");
+            outln!(o, "    phase margin  none (|L| never crosses 1)");
         }
         if let Some(d) = &nominal.delay_margin {
-            println!(
+            outln!(
+                o,
                 "    delay margin  {:.6e} s (crossover at {})",
                 d.seconds,
                 freq(d.frequency)
             );
         }
         if let Some(d) = &nominal.disk_margin {
-            println!("    disk margin   {}", disk_text(d));
+            outln!(o, "    disk margin   {}", disk_text(d));
         }
     }
-    println!(
+    outln!(
+        o,
         "  worst case over Q ({} sampled points, then a compass search per figure; {} analyses, {:.3} s):",
-        worst.sampled_points, worst.analyses, worst.elapsed_s
+        worst.sampled_points,
+        worst.analyses,
+        worst.elapsed_s
     );
     if !worst.stable {
-        println!(
+        outln!(
+            o,
             "    closed loop UNSTABLE at {} (max Re = {:.6e}): no margins",
             super::output::fmt_q(&names, worst.unstable_q.as_deref().unwrap_or(&[])),
             worst.unstable_max_real_part.unwrap_or(f64::NAN)
         );
-        return Ok(());
+        return emit(&o);
     }
     let at_q = |q: &[f64]| super::output::fmt_q(&names, q);
     if let Some(a) = &worst.gain_margin_lower {
-        println!(
+        outln!(
+            o,
             "    gain margin   {}  at {}",
             gm_text(&a.margin),
             at_q(&a.q)
         );
     }
     if let Some(a) = &worst.gain_margin_upper {
-        println!(
+        outln!(
+            o,
             "    gain margin   {}  at {}",
             gm_text(&a.margin),
             at_q(&a.q)
         );
     }
     if let Some(a) = &worst.phase_margin {
-        println!(
+        outln!(
+            o,
             "    phase margin  {:+.4}° at {}  at {}",
             a.margin.degrees,
             freq(a.margin.frequency),
@@ -252,7 +266,8 @@ pub fn run(args: &MarginsArgs) -> CliResult<()> {
         );
     }
     if let Some(a) = &worst.delay_margin {
-        println!(
+        outln!(
+            o,
             "    delay margin  {:.6e} s at {}  at {}",
             a.margin.seconds,
             freq(a.margin.frequency),
@@ -260,11 +275,12 @@ pub fn run(args: &MarginsArgs) -> CliResult<()> {
         );
     }
     if let Some(a) = &worst.disk_margin {
-        println!(
+        outln!(
+            o,
             "    disk margin   {}  at {}",
             disk_text(&a.margin),
             at_q(&a.q)
         );
     }
-    Ok(())
+    emit(&o)
 }
