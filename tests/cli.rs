@@ -317,6 +317,15 @@ fn work_beyond_the_limits_is_refused_before_it_starts() {
             &["certify", "--max-boxes", "18446744073709551615"][..],
             "--max-boxes",
         ),
+        (
+            &[
+                "regions",
+                "--certified",
+                "--max-boxes",
+                "18446744073709551615",
+            ][..],
+            "--max-boxes",
+        ),
     ] {
         assert_bad_input(hipso(args), flag);
     }

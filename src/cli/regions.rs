@@ -1,7 +1,7 @@
 //! `hipso regions`, and with `--certified` the largest box proven robustly stable.
 
 use super::output::{emit, fmt_q, num, nums, outln, print_json};
-use super::{CliResult, Common, Gains, load_config, parse_gains, warn_problem};
+use super::{CliResult, Common, Gains, load_config, parse_gains, parse_max_boxes, warn_problem};
 use crate::core::design::cost::CaseSet;
 use crate::core::design::regions::{
     CertifiedBox, Coordinates, PAPER_BOX, PAPER_MODIFIED_BOX, RegionContext, certified_box,
@@ -39,7 +39,7 @@ pub struct RegionsArgs {
     #[arg(long, requires = "certified", value_enum)]
     pub coordinates: Option<CoordinatesArg>,
     /// With --certified: the sub-box budget of each box tried.
-    #[arg(long, requires = "certified", value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, requires = "certified", value_parser = parse_max_boxes, allow_negative_numbers = true)]
     pub max_boxes: Option<u64>,
 }
 
