@@ -779,13 +779,13 @@ fn animation_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     // The rail in metres.
     for x in &r.rail_ticks {
         let p = world_to_screen(rect, view, *x as f32, r.rail_y - 0.08);
-        painter.text(
-            p,
-            egui::Align2::CENTER_TOP,
-            format!("{} m", format::number(*x)),
-            font.clone(),
-            col,
-        );
+        let galley = painter.layout_no_wrap(format!("{} m", format::number(*x)), font.clone(), col);
+        let half = 0.5 * galley.size().x;
+        // A label cut by the panel's edge reads wrong ("m" for "-2 m"): leave it out.
+        if p.x - half < rect.left() || p.x + half > rect.right() {
+            continue;
+        }
+        painter.galley(egui::pos2(p.x - half, p.y), galley, col);
     }
     let mono = egui::FontId::monospace(11.0);
     let lines = [
