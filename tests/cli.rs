@@ -105,6 +105,8 @@ fn bad_flags() {
     assert_bad_input(hipso(&["montecarlo", "--runs", "0"]), "--runs");
     assert_bad_input(hipso(&["montecarlo", "--variation", "-5"]), "--variation");
     assert_bad_input(hipso(&["design", "--mode", "fast"]), "--mode");
+    // A missing required flag is named on the one line.
+    assert_bad_input(hipso(&["design", "--max-boxes", "5"]), "--certify");
 }
 
 #[test]

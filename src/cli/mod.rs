@@ -153,7 +153,16 @@ pub fn main() -> ExitCode {
             }
             // One line: clap's first line names the flag and the problem.
             let text = e.render().to_string();
-            let first = text.lines().next().unwrap_or("error: bad arguments");
+            let mut lines = text.lines();
+            let mut first = lines.next().unwrap_or("error: bad arguments").to_string();
+            // "the following required arguments were not provided:" names them below.
+            if first.ends_with(':') {
+                let named: Vec<&str> = lines
+                    .take_while(|l| !l.trim().is_empty())
+                    .map(str::trim)
+                    .collect();
+                first = format!("{first} {}", named.join(", "));
+            }
             report_error(&shorten_quoted(first.trim_start_matches("error: ")));
             return ExitCode::from(2);
         }
