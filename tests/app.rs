@@ -172,6 +172,16 @@ fn typed_values_are_taken_or_refused_never_clamped() {
         "{:?}",
         app.sliders[0]
     );
+    // A spread past the draws' limit is refused here, not by a failing job.
+    app.apply(Command::SetVariation(1e30));
+    assert_eq!(app.robustness.variation, 20.0);
+    assert!(
+        app.messages
+            .last()
+            .is_some_and(|m| m.contains("± % = 1e30 refused")),
+        "{:?}",
+        app.messages.last()
+    );
     app.apply(Command::SetDraws(0.0));
     assert_eq!(app.robustness.draws, 100);
     assert!(

@@ -943,12 +943,18 @@ impl HipsoApp {
                 self.q_changed();
             }
             Command::SetVariation(v) => {
-                if v.is_finite() && v >= 0.0 {
+                let max = crate::core::config::limits::MAX_VARIATION;
+                if v.is_finite() && (0.0..=max).contains(&v) {
                     self.robustness.variation = v;
                     self.request_robustness();
                     self.request_animation();
                 } else {
-                    self.refuse("± %", v, "must be a finite percentage of at least 0");
+                    // Beyond the limit the draws would fail later, in the job.
+                    self.refuse(
+                        "± %",
+                        v,
+                        &format!("must be a percentage from 0 to {}", format::number(max)),
+                    );
                 }
             }
             Command::SetDraws(n) => {
