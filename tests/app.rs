@@ -213,6 +213,12 @@ fn design_and_config_files_round_trip() {
     other.load_file(&config).unwrap();
     assert_eq!(other.problem.config.pso.particles, 7);
     assert!(other.load_file("/nonexistent/x.toml").is_err());
+    assert!(other.load_file("").unwrap_err().contains("empty"));
+    // An endless file is refused at the configuration's size limit, not read to the end.
+    if std::path::Path::new("/dev/zero").exists() {
+        let e = other.load_file("/dev/zero").unwrap_err();
+        assert!(e.contains("limit"), "{e}");
+    }
     std::fs::write(dir.join("bad.toml"), "[pso]\nparticles = 0\n").unwrap();
     let err = other
         .load_file(&dir.join("bad.toml").to_string_lossy())

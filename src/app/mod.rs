@@ -1357,7 +1357,23 @@ impl HipsoApp {
 
     /// Load a design file (gains) or, failing that, a configuration.
     pub fn load_file(&mut self, path: &str) -> Result<String, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+        if path.trim().is_empty() {
+            return Err("cannot load: the file field is empty".into());
+        }
+        // Bounded like `--config`: /dev/zero or a huge file must not fill the memory.
+        use std::io::Read;
+        let limit = crate::core::config::limits::MAX_CONFIG_BYTES;
+        let mut bytes = Vec::new();
+        std::fs::File::open(path)
+            .and_then(|f| f.take(limit + 1).read_to_end(&mut bytes))
+            .map_err(|e| format!("cannot read {path}: {e}"))?;
+        if bytes.len() as u64 > limit {
+            return Err(format!(
+                "cannot read {path}: larger than the limit of {limit} bytes"
+            ));
+        }
+        let text =
+            String::from_utf8(bytes).map_err(|e| format!("cannot read {path}: not UTF-8 ({e})"))?;
         if let Ok(d) = toml::from_str::<DesignFile>(&text) {
             let f = convert_gains(
                 &d.gains,
