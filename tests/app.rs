@@ -160,6 +160,28 @@ fn typed_values_are_taken_or_refused_never_clamped() {
         "{:?}",
         app.messages.last()
     );
+    // A small positive value widens a linear slider of a positive parameter downwards, and
+    // the slider stays positive.
+    app.apply(Command::SetQ {
+        index: 0,
+        value: 1e-3,
+    });
+    assert_eq!(app.q[0], 1e-3);
+    assert!(
+        app.sliders[0].lo > 0.0 && app.sliders[0].lo <= 1e-3,
+        "{:?}",
+        app.sliders[0]
+    );
+    // A spread past the draws' limit is refused here, not by a failing job.
+    app.apply(Command::SetVariation(1e30));
+    assert_eq!(app.robustness.variation, 20.0);
+    assert!(
+        app.messages
+            .last()
+            .is_some_and(|m| m.contains("± % = 1e30 refused")),
+        "{:?}",
+        app.messages.last()
+    );
     app.apply(Command::SetDraws(0.0));
     assert_eq!(app.robustness.draws, 100);
     assert!(
@@ -191,6 +213,12 @@ fn design_and_config_files_round_trip() {
     other.load_file(&config).unwrap();
     assert_eq!(other.problem.config.pso.particles, 7);
     assert!(other.load_file("/nonexistent/x.toml").is_err());
+    assert!(other.load_file("").unwrap_err().contains("empty"));
+    // An endless file is refused at the configuration's size limit, not read to the end.
+    if std::path::Path::new("/dev/zero").exists() {
+        let e = other.load_file("/dev/zero").unwrap_err();
+        assert!(e.contains("limit"), "{e}");
+    }
     std::fs::write(dir.join("bad.toml"), "[pso]\nparticles = 0\n").unwrap();
     let err = other
         .load_file(&dir.join("bad.toml").to_string_lossy())
@@ -342,6 +370,35 @@ mod window {
                 "{label} at {r:?} is outside the 800×600 window"
             );
         }
+    }
+
+    #[test]
+    fn a_typed_slider_value_is_taken_on_enter_not_per_keystroke() {
+        let app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+        let kq = app.q[0];
+        let mut h = harness(app, egui::vec2(1280.0, 800.0));
+        // The first slider's number (Kq) enters text editing when clicked.
+        h.query_all_by_role(egui::accesskit::Role::SpinButton)
+            .next()
+            .expect("the Kq slider's number")
+            .click();
+        h.run_steps(2);
+        h.key_press_modifiers(Modifiers::COMMAND, Key::A);
+        h.run_steps(1);
+        // Typing 1e-3 passes through 1, 1e and 1e-: none of them is set on the way.
+        for c in ["1", "e", "-", "3"] {
+            h.event(egui::Event::Text(c.into()));
+            h.run_steps(1);
+        }
+        assert_eq!(h.state().q[0], kq, "{:?}", h.state().messages);
+        assert!(
+            !h.state().messages.iter().any(|m| m.contains("Kq")),
+            "{:?}",
+            h.state().messages
+        );
+        h.key_press(Key::Enter);
+        h.run_steps(2);
+        assert_eq!(h.state().q[0], 1e-3, "{:?}", h.state().messages);
     }
 
     #[test]

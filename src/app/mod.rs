@@ -320,6 +320,9 @@ impl SliderRange {
         if v < self.lo {
             self.lo = if self.log {
                 v / 1.5
+            } else if v > 0.0 && self.lo > 0.0 {
+                // A positive range stays positive: its room below v is at most v / 2.
+                (v - 0.1 * (self.hi - v)).max(0.5 * v)
             } else {
                 v - 0.1 * (self.hi - v)
             };
@@ -1117,12 +1120,18 @@ impl HipsoApp {
                 self.q_changed();
             }
             Command::SetVariation(v) => {
-                if v.is_finite() && v >= 0.0 {
+                let max = crate::core::config::limits::MAX_VARIATION;
+                if v.is_finite() && (0.0..=max).contains(&v) {
                     self.robustness.variation = v;
                     self.request_robustness();
                     self.request_animation();
                 } else {
-                    self.refuse("± %", v, "must be a finite percentage of at least 0");
+                    // Beyond the limit the draws would fail later, in the job.
+                    self.refuse(
+                        "± %",
+                        v,
+                        &format!("must be a percentage from 0 to {}", format::number(max)),
+                    );
                 }
             }
             Command::SetDraws(n) => {
@@ -1560,7 +1569,23 @@ impl HipsoApp {
 
     /// Load a design file (gains) or, failing that, a configuration.
     pub fn load_file(&mut self, path: &str) -> Result<String, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+        if path.trim().is_empty() {
+            return Err("cannot load: the file field is empty".into());
+        }
+        // Bounded like `--config`: /dev/zero or a huge file must not fill the memory.
+        use std::io::Read;
+        let limit = crate::core::config::limits::MAX_CONFIG_BYTES;
+        let mut bytes = Vec::new();
+        std::fs::File::open(path)
+            .and_then(|f| f.take(limit + 1).read_to_end(&mut bytes))
+            .map_err(|e| format!("cannot read {path}: {e}"))?;
+        if bytes.len() as u64 > limit {
+            return Err(format!(
+                "cannot read {path}: larger than the limit of {limit} bytes"
+            ));
+        }
+        let text =
+            String::from_utf8(bytes).map_err(|e| format!("cannot read {path}: not UTF-8 ({e})"))?;
         if let Ok(d) = toml::from_str::<DesignFile>(&text) {
             let f = convert_gains(
                 &d.gains,

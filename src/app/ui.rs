@@ -405,6 +405,9 @@ fn checked_slider(
                 egui::Slider::new(&mut v, range)
                     .logarithmic(log)
                     .clamping(egui::SliderClamping::Never)
+                    // Take the typed number on Enter, not each keystroke: typing 1e-5
+                    // would otherwise set 1, then 1e-5, each checked and reported.
+                    .update_while_editing(false)
                     .text(text)
                     .custom_formatter(|v, _| format::number_sig(v, 4))
                     .custom_parser(|s| s.trim().parse::<f64>().ok()),
@@ -855,13 +858,13 @@ fn animation_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     // The rail in metres.
     for x in &r.rail_ticks {
         let p = world_to_screen(rect, view, *x as f32, r.rail_y - 0.08);
-        painter.text(
-            p,
-            egui::Align2::CENTER_TOP,
-            format!("{} m", format::number(*x)),
-            font.clone(),
-            col,
-        );
+        let galley = painter.layout_no_wrap(format!("{} m", format::number(*x)), font.clone(), col);
+        let half = 0.5 * galley.size().x;
+        // A label cut by the panel's edge reads wrong ("m" for "-2 m"): leave it out.
+        if p.x - half < rect.left() || p.x + half > rect.right() {
+            continue;
+        }
+        painter.galley(egui::pos2(p.x - half, p.y), galley, col);
     }
     let mono = egui::FontId::monospace(11.0);
     let lines = [
@@ -1539,13 +1542,8 @@ fn comparison_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                 app.problem.config.montecarlo.runs
             ),
         };
-        if ui
-            .add_enabled(!running && !c.table_wanted, egui::Button::new(label))
-            .on_hover_text("the five controllers on the same seeded draws, in the background")
-            .clicked()
-        {
-            out.push(Command::ComputeTable);
-        }
+        // Cancel comes first: the progress label beside it grows as runs finish, and a
+        // button after it would move away from the pointer.
         if (running || c.table_wanted)
             && ui
                 .button("cancel")
@@ -1553,6 +1551,13 @@ fn comparison_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                 .clicked()
         {
             out.push(Command::CancelTable);
+        }
+        if ui
+            .add_enabled(!running && !c.table_wanted, egui::Button::new(label))
+            .on_hover_text("the five controllers on the same seeded draws, in the background")
+            .clicked()
+        {
+            out.push(Command::ComputeTable);
         }
     });
     let avail = ui.available_size();
