@@ -132,7 +132,18 @@ pub fn ticks(lo: f64, hi: f64, target: usize) -> Ticks {
             values: vec![v],
         };
     }
-    let step = nice_step((hi - lo) / target.max(2) as f64);
+    let mut step = nice_step((hi - lo) / target.max(2) as f64);
+    // A step rounded up to a nice value can leave one tick in the range: a value axis then
+    // shows no scale. Step down the 1-2-5 ladder until two ticks fit.
+    for _ in 0..4 {
+        let first = (lo / step - 1e-9).ceil();
+        let last = (hi / step + 1e-9).floor();
+        if last - first >= 1.0 {
+            break;
+        }
+        let m = step / 10f64.powf(step.log10().floor());
+        step *= if m < 3.0 { 0.5 } else { 0.4 };
+    }
     let first = (lo / step - 1e-9).ceil() as i64;
     let last = (hi / step + 1e-9).floor() as i64;
     let values = (first..=last)
@@ -301,6 +312,37 @@ mod tests {
         assert_eq!(exact(-2.3109e-6), "-2.3109e-6");
         assert_eq!(exact(192.023), "192.023");
         assert_eq!(exact(-0.0), "0");
+    }
+
+    #[test]
+    fn a_value_axis_gets_at_least_two_ticks() {
+        for (lo, hi) in [
+            (0.1, 0.9),
+            (0.158, 0.1593),
+            (1.2e-6, 1.9e-6),
+            (-0.3, 0.4),
+            (17.0, 31.0),
+        ] {
+            for target in [2, 3] {
+                let t = ticks(lo, hi, target);
+                assert!(
+                    t.values.len() >= 2,
+                    "{lo}..{hi} target {target}: {:?}",
+                    t.values
+                );
+                assert!(
+                    t.values
+                        .iter()
+                        .all(|v| *v >= lo - 1e-12 && *v <= hi + 1e-12)
+                );
+                let m = t.step / 10f64.powf(t.step.log10().floor());
+                assert!(
+                    [1.0, 2.0, 5.0].iter().any(|k| (m - k).abs() < 1e-9),
+                    "step {}",
+                    t.step
+                );
+            }
+        }
     }
 
     #[test]

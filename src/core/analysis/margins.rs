@@ -855,6 +855,12 @@ pub fn tracking_loop(
             }
         }
     }
+    if a.iter().chain(&b).chain(&c).any(|v| !v.is_finite()) {
+        return Err(HipsoError::invalid(
+            "gains",
+            "make the loop's matrices overflow (entries not finite); give gains of a size the loop can hold",
+        ));
+    }
     StateSpaceLoop::new(&a, &b, &c, 0.0)
 }
 
