@@ -266,13 +266,8 @@ fn settings_are_validated() {
     s.variation = -1.0;
     let e = montecarlo::run(&pb, &PAPER_GAINS, &s, None).unwrap_err();
     assert!(e.to_string().contains("`variation`"), "{e}");
-    let o = montecarlo::MonteCarloOverrides {
-        runs: Some(3),
-        variation: Some(20.0),
-        ..Default::default()
-    };
-    let s = s.with_overrides(&o);
-    assert_eq!((s.runs, s.variation), (3, 20.0));
+    s.runs = 3;
+    s.variation = 20.0;
     s.validate().unwrap();
 }
 

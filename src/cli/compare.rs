@@ -13,7 +13,7 @@ use crate::core::analysis::compare::{
     CompareSettings, Controller, ControllerSummary, DesignRecord, DesignValue, VariationTable,
     design_all, run_study,
 };
-use crate::core::analysis::montecarlo::{MonteCarloOverrides, MonteCarloSettings};
+use crate::core::analysis::montecarlo::MonteCarloSettings;
 use crate::core::config::limits;
 use crate::core::model::problem::Problem;
 use clap::Args;
@@ -204,16 +204,23 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
         settings.variations = v.clone();
     }
     settings.validate()?;
-    let mc =
-        MonteCarloSettings::from_config(&problem.config).with_overrides(&MonteCarloOverrides {
-            runs: args.runs.map(|r| r as usize),
-            sampling: args.sampling.map(Into::into),
-            horizon: args.horizon,
-            settling_band: args.band,
-            seed: args.seed,
-            nonlinear: Some(false),
-            ..Default::default()
-        });
+    let mut mc = MonteCarloSettings::from_config(&problem.config);
+    mc.nonlinear = false;
+    if let Some(r) = args.runs {
+        mc.runs = r as usize;
+    }
+    if let Some(s) = args.sampling {
+        mc.sampling = s.into();
+    }
+    if let Some(h) = args.horizon {
+        mc.horizon = h;
+    }
+    if let Some(b) = args.band {
+        mc.settling_band = b;
+    }
+    if let Some(seed) = args.seed {
+        mc.seed = seed;
+    }
     mc.validate()?;
     limits::check_count(
         "--runs",

@@ -7,9 +7,7 @@ use super::{
     parse_angle, parse_band, parse_gains, parse_horizon, parse_non_negative, parse_runs,
     parse_seed, progress_bar, warn_problem,
 };
-use crate::core::analysis::montecarlo::{
-    MonteCarloOverrides, MonteCarloSettings, run as run_mc, write_csv,
-};
+use crate::core::analysis::montecarlo::{MonteCarloSettings, run as run_mc, write_csv};
 use crate::core::error::HipsoError;
 use crate::core::model::problem::Problem;
 use clap::Args;
@@ -58,18 +56,29 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
     warn_problem(&problem);
     let f = gains_or_paper(&problem, &args.gains)?;
     check_horizon(args.horizon, problem.config.montecarlo.dt)?;
-    let settings =
-        MonteCarloSettings::from_config(&problem.config).with_overrides(&MonteCarloOverrides {
-            runs: args.runs.map(|r| r as usize),
-            sampling: args.sampling.map(Into::into),
-            variation: args.variation,
-            horizon: args.horizon,
-            settling_band: args.band,
-            initial_angle_deg: args.initial_angle,
-            nonlinear: if args.nonlinear { Some(true) } else { None },
-            seed: args.seed,
-            ..Default::default()
-        });
+    let mut settings = MonteCarloSettings::from_config(&problem.config);
+    if let Some(r) = args.runs {
+        settings.runs = r as usize;
+    }
+    if let Some(s) = args.sampling {
+        settings.sampling = s.into();
+    }
+    if let Some(v) = args.variation {
+        settings.variation = v;
+    }
+    if let Some(h) = args.horizon {
+        settings.horizon = h;
+    }
+    if let Some(b) = args.band {
+        settings.settling_band = b;
+    }
+    if let Some(a) = args.initial_angle {
+        settings.initial_angle_deg = a;
+    }
+    settings.nonlinear |= args.nonlinear;
+    if let Some(seed) = args.seed {
+        settings.seed = seed;
+    }
     settings.validate()?;
     let pb = progress_bar(settings.runs as u64, "Monte Carlo");
     let progress = |done: usize| pb.set_position(done as u64);

@@ -15,7 +15,7 @@
 
 use crate::core::analysis::metrics::{StepMetrics, average};
 use crate::core::analysis::sim::{SimSettings, Trajectory, simulate};
-use crate::core::config::{Config, Sampling, limits};
+use crate::core::config::{Sampling, limits};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::Domain;
 use crate::core::model::problem::{self, Problem, stream};
@@ -26,79 +26,9 @@ use serde::Serialize;
 use std::io::Write;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct MonteCarloSettings {
-    pub runs: usize,
-    pub sampling: Sampling,
-    /// Percent.
-    pub variation: f64,
-    /// Simulated time [s].
-    pub horizon: f64,
-    /// Output sample step [s].
-    pub dt: f64,
-    /// Settling band, fraction of the peak.
-    pub settling_band: f64,
-    /// Initial pendulum offset from upright [deg].
-    pub initial_angle_deg: f64,
-    pub nonlinear: bool,
-    pub seed: u64,
-    /// Keep every run's trajectory in the report (memory: runs × horizon/dt × signals).
-    pub keep_trajectories: bool,
-}
-
-/// Optional replacements for the configured settings (e.g. from command-line flags).
-#[derive(Debug, Clone, Default)]
-pub struct MonteCarloOverrides {
-    pub runs: Option<usize>,
-    pub sampling: Option<Sampling>,
-    pub variation: Option<f64>,
-    pub horizon: Option<f64>,
-    pub dt: Option<f64>,
-    pub settling_band: Option<f64>,
-    pub initial_angle_deg: Option<f64>,
-    pub nonlinear: Option<bool>,
-    pub seed: Option<u64>,
-    pub keep_trajectories: Option<bool>,
-}
+pub use crate::core::config::MonteCarloSettings;
 
 impl MonteCarloSettings {
-    /// `[montecarlo]` of the configuration, with the seed of `[pso]` (the one configured seed;
-    /// Monte Carlo draws from its own stream of it).
-    pub fn from_config(config: &Config) -> Self {
-        let mc = &config.montecarlo;
-        MonteCarloSettings {
-            runs: mc.runs,
-            sampling: mc.sampling,
-            variation: mc.variation,
-            horizon: mc.horizon,
-            dt: mc.dt,
-            settling_band: mc.settling_band,
-            initial_angle_deg: mc.initial_angle_deg,
-            nonlinear: mc.nonlinear,
-            seed: config.seed,
-            keep_trajectories: false,
-        }
-    }
-
-    pub fn with_overrides(mut self, o: &MonteCarloOverrides) -> Self {
-        macro_rules! set {
-            ($($f:ident),*) => { $( if let Some(v) = o.$f { self.$f = v; } )* };
-        }
-        set!(
-            runs,
-            sampling,
-            variation,
-            horizon,
-            dt,
-            settling_band,
-            initial_angle_deg,
-            nonlinear,
-            seed,
-            keep_trajectories
-        );
-        self
-    }
-
     pub fn validate(&self) -> Result<()> {
         if self.runs == 0 {
             return Err(HipsoError::invalid("runs", "must be at least 1"));

@@ -28,7 +28,7 @@ pub struct Config {
     pub controller: ControllerSection,
     pub pso: PsoSection,
     pub design: DesignSection,
-    pub montecarlo: MonteCarloSection,
+    pub montecarlo: MonteCarloSettings,
     /// The comparison study of Section 6 (`hipso compare`).
     pub compare: CompareSettings,
     /// Display settings of the app; no computation depends on them.
@@ -263,17 +263,43 @@ pub enum Sampling {
     Uniform,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
+/// `[montecarlo]`: the draws of a Monte Carlo validation and the simulation of each run, as
+/// read from the file and as every Monte Carlo function takes them. The seed is the
+/// configuration's one `seed` ([`MonteCarloSettings::from_config`] copies it in), and whether
+/// to keep every run's trajectory is the caller's choice: neither is a key of the section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct MonteCarloSection {
+pub struct MonteCarloSettings {
     pub runs: usize,
     pub sampling: Sampling,
+    /// Percent.
     pub variation: f64,
+    /// Simulated time [s].
     pub horizon: f64,
+    /// Output sample step [s].
     pub dt: f64,
+    /// Settling band, fraction of the peak.
     pub settling_band: f64,
+    /// Initial pendulum offset from upright [deg].
     pub initial_angle_deg: f64,
     pub nonlinear: bool,
+    #[serde(skip)]
+    pub seed: u64,
+    /// Keep every run's trajectory in the report (memory: runs × horizon/dt × signals).
+    #[serde(skip)]
+    pub keep_trajectories: bool,
+}
+
+impl MonteCarloSettings {
+    /// `[montecarlo]` of the configuration, with its seed (Monte Carlo draws from its own
+    /// stream of it).
+    pub fn from_config(config: &Config) -> Self {
+        MonteCarloSettings {
+            seed: config.seed,
+            keep_trajectories: false,
+            ..config.montecarlo.clone()
+        }
+    }
 }
 
 impl Config {
