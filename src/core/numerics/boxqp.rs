@@ -122,7 +122,7 @@ impl BoxQp {
         if lo
             .iter()
             .zip(hi)
-            .any(|(l, u)| !(l <= u) || !l.is_finite() || !u.is_finite())
+            .any(|(l, u)| !l.is_finite() || !u.is_finite() || l > u)
         {
             return Err(err("the bounds must be finite with lo ≤ hi"));
         }
