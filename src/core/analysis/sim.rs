@@ -8,9 +8,16 @@
 //!   trapezoid rule.
 //! - **Nonlinear plant:** the plant's full state ([`NonlinearPlant`]) is simulated with the same
 //!   controller: x_c' = A_D x_c + e_r ε, x_r' = A_r x_r, u = f_x·x_lin + f_e·x_c, with
-//!   x_lin = `to_linear(s)` and ε = c·x_lin − y_r. Classical RK4 at an internal step
-//!   h = min(dt, 0.5/ρ), ρ the spectral radius of the linear closed-loop matrix at the same `p`
-//!   (the pressure pole is fast, about 1e4 rad/s, so h is about 4e-5 s). Outputs every dt.
+//!   x_lin = `to_linear(s)` and ε = c·x_lin − y_r. The pressure pole is fast (about 1e4
+//!   rad/s) but nearly linear, so the loop is integrated by the exponential integrator ETDRK4
+//!   ([`crate::core::numerics::etd`]; Cox and Matthews 2002, Hochbruck and Ostermann 2010) on
+//!   the split z' = J (z − z*) + N, J the loop's Jacobian at the equilibrium z* by central
+//!   differences, at a fixed step h = dt/m ≤ 16/ρ (ρ the spectral radius of the linear
+//!   closed-loop matrix at the same `p`; m = 1 for the paper's loop at dt = 1 ms). The paper's
+//!   draws are then within 1e-8 of RK4 at 0.125/ρ (tests/nonlinear_etd.rs). Classical RK4 at
+//!   h = min(dt, 0.5/ρ) remains the fallback: for an output interval in which the input
+//!   saturation clamps (N is not smooth there), the shortened last interval, and a loop whose
+//!   Jacobian is not finite or whose input saturates at z*. Outputs every dt.
 //!
 //! Both stop and mark the trajectory `diverged` when a value becomes non-finite or exceeds
 //! [`DIVERGENCE_BOUND`], or when the linear state leaves the plant's state bound
@@ -24,7 +31,8 @@ use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::{Limits, NonlinearPlant, SignalSource};
 use crate::core::model::problem::Problem;
 use crate::core::model::tracking::ClosedLoop;
-use crate::core::numerics::linalg::{SmallMat, eigenvalues, expm_balanced};
+use crate::core::numerics::etd::{EtdWork, Etdrk4, jacobian};
+use crate::core::numerics::linalg::{MAX_DIM, SmallMat, eigenvalues, expm_balanced};
 use serde::Serialize;
 
 /// |value| above which a simulation counts as diverged (any state component).
@@ -326,6 +334,35 @@ pub fn simulate_nonlinear(
     horizon: f64,
     dt: f64,
 ) -> Result<Trajectory> {
+    nonlinear_run(problem, p, f, x0_plant, horizon, dt, None)
+}
+
+/// [`simulate_nonlinear`] by classical RK4 alone, at an internal step of at most `h` (and at
+/// most today's 0.5/ρ): the reference the exponential integrator is checked against.
+pub fn simulate_nonlinear_rk4(
+    problem: &Problem,
+    p: &[f64],
+    f: &[f64],
+    x0_plant: &[f64],
+    horizon: f64,
+    dt: f64,
+    h: f64,
+) -> Result<Trajectory> {
+    if !(h > 0.0 && h.is_finite()) {
+        return Err(HipsoError::invalid("h", "must be positive and finite"));
+    }
+    nonlinear_run(problem, p, f, x0_plant, horizon, dt, Some(h))
+}
+
+fn nonlinear_run(
+    problem: &Problem,
+    p: &[f64],
+    f: &[f64],
+    x0_plant: &[f64],
+    horizon: f64,
+    dt: f64,
+    rk4_only: Option<f64>,
+) -> Result<Trajectory> {
     check_inputs(problem, p, f, x0_plant, horizon, dt)?;
     let Some(nl) = problem.plant.nonlinear() else {
         return Err(HipsoError::invalid(
@@ -344,6 +381,7 @@ pub fn simulate_nonlinear(
     } else {
         dt
     };
+    let h_max = rk4_only.map_or(h_max, |h| h_max.min(h));
     limits::check_count(
         "montecarlo.nonlinear",
         "RK4 steps (horizon × 2ρ, ρ the loop's spectral radius)",
@@ -376,12 +414,34 @@ pub fn simulate_nonlinear(
     let mut traj = Trajectory::with_capacity(names, times.len());
     let mut ws = Rk4Work::new(dim, sys.n);
     let mut sig = vec![0.0; specs.len()];
+    let etd = match rk4_only {
+        None => sys.exponential(&z, dt, h_max),
+        Some(_) => None,
+    };
+    let mut etd_ws = EtdWork::new(dim);
+    let mut z_prev = z.clone();
     for (k, &(t, interval)) in times.iter().enumerate() {
         if k > 0 {
-            let steps = (interval / h_max).ceil().max(1.0) as usize;
-            let h = interval / steps as f64;
-            for _ in 0..steps {
-                sys.rk4_step(&mut z, h, &mut ws);
+            let exp_done = match &etd {
+                Some((e, steps)) if interval == dt => {
+                    z_prev.copy_from_slice(&z);
+                    let mut smooth = true;
+                    for _ in 0..*steps {
+                        smooth &= e.step(&mut z, &mut |z, dz| sys.smooth_rhs(z, dz), &mut etd_ws);
+                    }
+                    if !smooth {
+                        z.copy_from_slice(&z_prev);
+                    }
+                    smooth
+                }
+                _ => false,
+            };
+            if !exp_done {
+                let steps = (interval / h_max).ceil().max(1.0) as usize;
+                let h = interval / steps as f64;
+                for _ in 0..steps {
+                    sys.rk4_step(&mut z, h, &mut ws);
+                }
             }
         }
         if z.iter().any(|v| !v.is_finite()) {
@@ -403,6 +463,13 @@ pub fn simulate_nonlinear(
         }
     }
     Ok(traj)
+}
+
+/// Steps of the exponential integrator per output interval dt: h = dt/m ≤ 16/ρ, 32 times the
+/// RK4 step `h_rk4` = min(dt, 0.5/ρ) (a fixed, conservative rule: at h = 1e-3 s the paper's
+/// draws are within 3e-9 of RK4 at 0.125/ρ, and the error falls as h⁴).
+fn etd_steps(dt: f64, h_rk4: f64) -> usize {
+    (dt / (32.0 * h_rk4) * (1.0 - 1e-12)).ceil().max(1.0) as usize
 }
 
 /// The nonlinear closed loop's right-hand side, state z = [s (ds), x_c (r), x_r (r)].
@@ -467,6 +534,44 @@ impl NlLoop<'_> {
             dz[ds + r + i] = vr;
         }
         dz[ds + r - 1] += eps;
+    }
+
+    /// F(z) into `dz`; false where the input saturation clamps (F is not smooth there).
+    fn smooth_rhs(&self, z: &[f64], dz: &mut [f64]) -> bool {
+        let mut xlin = [0.0; MAX_DIM];
+        let xlin = &mut xlin[..self.n];
+        self.rhs(z, dz, xlin);
+        if self.limits.input.is_none() {
+            return true;
+        }
+        let v = dot(self.fx, xlin) + dot(self.fe, &z[self.ds..self.ds + self.r]);
+        self.limits.saturate(v) == v
+    }
+
+    /// The exponential integrator ([`Etdrk4`]) about the equilibrium z* = (lift_linear(0), 0,
+    /// 0) with the steps per output interval `dt`, or None where the Jacobian is not finite
+    /// or the input saturates at z* (the caller then integrates by RK4).
+    fn exponential(&self, z0: &[f64], dt: f64, h_rk4: f64) -> Option<(Etdrk4, usize)> {
+        let mut z_eq = vec![0.0; z0.len()];
+        self.nl
+            .lift_linear(&vec![0.0; self.n], &mut z_eq[..self.ds]);
+        let mut f_eq = vec![0.0; z0.len()];
+        if !self.smooth_rhs(&z_eq, &mut f_eq) {
+            return None;
+        }
+        let j = jacobian(
+            |z, dz| {
+                self.smooth_rhs(z, dz);
+            },
+            &z_eq,
+        )
+        .ok()?;
+        let steps = etd_steps(dt, h_rk4);
+        // The controller and reference rows are linear in (x_lin, x_c, x_r), and x_lin is an
+        // affine function of the plant state: only the plant rows can be nonlinear.
+        let rows: Vec<usize> = (0..self.ds).collect();
+        let e = Etdrk4::new(&j, &z_eq, &f_eq, dt / steps as f64, Some(&rows)).ok()?;
+        Some((e, steps))
     }
 
     fn rk4_step(&self, z: &mut [f64], h: f64, w: &mut Rk4Work) {

@@ -3,6 +3,7 @@
 //! Hurwitz, Åström's integral), interval/affine arithmetic, expressions over any of those number types, Riccati and Lyapunov equations.
 
 pub mod boxqp;
+pub mod etd;
 pub mod expr;
 pub mod fixed;
 pub mod interval;
