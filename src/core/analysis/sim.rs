@@ -16,7 +16,9 @@
 //!   closed-loop matrix at the same `p`; m = 1 for the paper's loop at dt = 1 ms). The paper's
 //!   draws are then within 1e-8 of RK4 at 0.125/ρ (tests/nonlinear_etd.rs). Classical RK4 at
 //!   h = min(dt, 0.5/ρ) remains the fallback: for an output interval in which the input
-//!   saturation clamps (N is not smooth there), the shortened last interval, and a loop whose
+//!   saturation clamps (N is not smooth there) or the exponential step leaves the divergence
+//!   bound (far from z* the split can go unstable), the shortened last interval, a loop
+//!   whose linear closed loop is not Hurwitz (its runs leave z*), and a loop whose
 //!   Jacobian is not finite or whose input saturates at z*. Outputs every dt.
 //!
 //! Both stop and mark the trajectory `diverged` when a value becomes non-finite or exceeds
@@ -32,7 +34,9 @@ use crate::core::model::plant::{Limits, NonlinearPlant, SignalSource};
 use crate::core::model::problem::Problem;
 use crate::core::model::tracking::ClosedLoop;
 use crate::core::numerics::etd::{EtdWork, Etdrk4, jacobian};
-use crate::core::numerics::linalg::{MAX_DIM, SmallMat, eigenvalues, expm_balanced};
+use crate::core::numerics::linalg::{
+    MAX_DIM, SmallMat, eigenvalues, expm_balanced, spectral_abscissa,
+};
 use serde::Serialize;
 
 /// |value| above which a simulation counts as diverged (any state component).
@@ -414,9 +418,12 @@ fn nonlinear_run(
     let mut traj = Trajectory::with_capacity(names, times.len());
     let mut ws = Rk4Work::new(dim, sys.n);
     let mut sig = vec![0.0; specs.len()];
+    // The split about z* is trusted only where the linear loop attracts to z*: a run of an
+    // unstable loop leaves its neighbourhood (the pendulum falls over), and RK4 follows it.
+    let attracting = spectral_abscissa(&eigenvalues(&cl.a.to_dmatrix())) < 0.0;
     let etd = match rk4_only {
-        None => sys.exponential(&z, dt, h_max),
-        Some(_) => None,
+        None if attracting => sys.exponential(&z, dt, h_max),
+        _ => None,
     };
     let mut etd_ws = EtdWork::new(dim);
     let mut z_prev = z.clone();
@@ -429,10 +436,13 @@ fn nonlinear_run(
                     for _ in 0..*steps {
                         smooth &= e.step(&mut z, &mut |z, dz| sys.smooth_rhs(z, dz), &mut etd_ws);
                     }
-                    if !smooth {
+                    // Far from z* (a pendulum falling over) the split can go unstable: RK4
+                    // decides whether the loop itself diverges.
+                    let ok = smooth && z.iter().all(|v| v.abs() <= DIVERGENCE_BOUND);
+                    if !ok {
                         z.copy_from_slice(&z_prev);
                     }
-                    smooth
+                    ok
                 }
                 _ => false,
             };
