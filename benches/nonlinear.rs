@@ -15,7 +15,7 @@ const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.31
 fn benches(c: &mut Criterion) {
     let pb = Problem::new(Config::paper()).expect("paper config");
     let p = pb.qbox.point(&pb.qbox.nominal_q());
-    let x0 = initial_plant_state(&pb, &p, 0.0);
+    let x0 = initial_plant_state(&pb.plant.linearize(&p), 0.0);
     let rho = spectral_radius(&pb.closed_loop(&p, &PAPER_GAINS).expect("loop"));
     let mc = &pb.config.montecarlo;
     let (horizon, dt) = (mc.horizon, mc.dt);

@@ -536,7 +536,8 @@ mod tests {
             d[2] = 1e4 * (z[0] - z[2]);
             true
         };
-        let run = |h: f64, mut f: Box<dyn FnMut(&[f64], &mut [f64]) -> bool>| {
+        type Rhs = Box<dyn FnMut(&[f64], &mut [f64]) -> bool>;
+        let run = |h: f64, mut f: Rhs| {
             let e = Etdrk4::new(&j, &[0.0; 3], &[0.0; 3], h, None).unwrap();
             let mut ws = EtdWork::new(3);
             let mut z = vec![1.0, 0.0, 0.0];
