@@ -1,6 +1,8 @@
 //! The comparison study (Section 6, Tables 2–4): the Riccati, LMI and QP designs, their
 //! equations and inequalities, infeasibility, nominal stability, and the study's draws.
 
+mod support;
+
 use hipso::core::analysis::compare::LmiVertices;
 use hipso::core::analysis::compare::hinf::HinfController;
 use hipso::core::analysis::compare::lmi::{LmiController, vertex_models};
@@ -451,27 +453,18 @@ fn embedded_compare_section_is_validated() {
 
 #[test]
 fn cli_compare_json_has_one_row_per_controller_and_variation() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_hipso"))
-        .args([
-            "compare",
-            "--runs",
-            "2",
-            "--variation",
-            "5,100",
-            "--horizon",
-            "4",
-            "--seed",
-            "3",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = support::hipso_json(&[
+        "compare",
+        "--runs",
+        "2",
+        "--variation",
+        "5,100",
+        "--horizon",
+        "4",
+        "--seed",
+        "3",
+        "--json",
+    ]);
     let rows = v["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 10);
     for id in ["proposed", "pi", "mpc", "hinf", "lmi"] {
@@ -643,16 +636,7 @@ fn mpc_qp_is_exact_against_kkt_and_clarabel() {
 /// are the ones the study runs.
 #[test]
 fn cli_compare_designs_lists_every_design() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_hipso"))
-        .args(["compare", "--designs", "--json"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = support::hipso_json(&["compare", "--designs", "--json"]);
     let keys = [
         ("proposed", &["gains_f"][..]),
         ("pi", &["inner_lqr_gain", "kp", "ki", "leak"][..]),

@@ -2,6 +2,8 @@
 //! q in Q (checked by dense sampling and eigenvalues), an oversized box is refused with a
 //! counterexample, and `design.bounds = "certified"` designs inside the proven box.
 
+mod support;
+
 use hipso::core::config::{BoundsSpec, Config, NamedBounds};
 use hipso::core::design::modes::{Hooks, Mode, design};
 use hipso::core::design::regions::{
@@ -188,16 +190,7 @@ fn design_inside_the_certified_box() {
 
 #[test]
 fn cli_regions_certified_json_keys() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_hipso"))
-        .args(["regions", "--certified", "--json", "--max-boxes", "3000"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = support::hipso_json(&["regions", "--certified", "--json", "--max-boxes", "3000"]);
     assert_eq!(v["coordinates"], "eps");
     assert_eq!(v["box"].as_array().unwrap().len(), 5);
     let verdict = v["verdict"].as_str().unwrap();

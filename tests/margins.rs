@@ -1,6 +1,8 @@
 //! Stability margins: textbook loops with margins known in closed form, a lightly damped
 //! resonance, the paper's loop against an independent dense sweep, and the CLI's JSON.
 
+mod support;
+
 use hipso::core::analysis::margins::{
     LoopBreak, LoopTransfer, MarginSettings, Margins, RationalLoop, WorstMarginSettings, margins,
     margins_at, tracking_loop, worst_margins,
@@ -430,16 +432,7 @@ fn worst_case_reports_an_unstable_q() {
 
 #[test]
 fn cli_json_keys() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_hipso"))
-        .args(["margins", "--json", "--polish", "3"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = support::hipso_json(&["margins", "--json", "--polish", "3"]);
     assert_eq!(v["at"], "input");
     for part in ["nominal", "worst"] {
         let o = &v[part];

@@ -260,42 +260,37 @@ fn top_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         if r.lost_focus() || (r.has_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter))) {
             r.surrender_focus();
         }
-        if ui
-            .button("load")
-            .on_hover_text("read the file: a design (gains) or a configuration")
-            .clicked()
-        {
-            out.push(Command::Load);
-        }
-        if ui
-            .button("save config")
-            .on_hover_text("write the configuration to the file")
-            .clicked()
-        {
-            out.push(Command::SaveConfig);
-        }
-        if ui
-            .button("save design")
-            .on_hover_text("write the gains in use to <stem>-design.toml")
-            .clicked()
-        {
-            out.push(Command::SaveDesign);
-        }
-        if ui
-            .button("export CSV")
-            .on_hover_text("write every draw's trajectory to <stem>-traces.csv")
-            .clicked()
-        {
-            out.push(Command::ExportTraces);
-        }
-        if ui
-            .button("screenshot")
-            .on_hover_text(
+        let file_buttons = [
+            (
+                "load",
+                "read the file: a design (gains) or a configuration",
+                Command::Load,
+            ),
+            (
+                "save config",
+                "write the configuration to the file",
+                Command::SaveConfig,
+            ),
+            (
+                "save design",
+                "write the gains in use to <stem>-design.toml",
+                Command::SaveDesign,
+            ),
+            (
+                "export CSV",
+                "write every draw's trajectory to <stem>-traces.csv",
+                Command::ExportTraces,
+            ),
+            (
+                "screenshot",
                 "save the window as <stem>-screenshot.png beside the file field's path (F12)",
-            )
-            .clicked()
-        {
-            out.push(Command::Screenshot);
+                Command::Screenshot,
+            ),
+        ];
+        for (label, tip, command) in file_buttons {
+            if ui.button(label).on_hover_text(tip).clicked() {
+                out.push(command);
+            }
         }
         ui.separator();
         if ui

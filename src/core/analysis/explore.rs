@@ -8,7 +8,7 @@
 //! returning [`HipsoError::Cancelled`]: the app cancels a request that a newer one supersedes.
 
 use crate::core::analysis::compare::{
-    self, Controller, ControllerKind, ControllerRun, ControllerSummary, Law, VariationTable,
+    self, Controller, ControllerKind, ControllerRun, Law, VariationTable,
 };
 use crate::core::analysis::margins::{
     DelayMargin, DiskMargin, FrequencyResponse, GainMargin, LoopBreak, LoopTransfer,
@@ -470,25 +470,12 @@ pub fn comparison_table(
         done += chunk.len() * controllers.len();
         progress(done, total);
     }
-    let rows = controllers
-        .iter()
-        .zip(&outcomes)
-        .map(|(c, runs)| {
-            let (avg, unstable) = average(runs.iter().map(|r| r.metrics.as_ref()));
-            ControllerSummary {
-                controller: c.kind(),
-                variation: mc.variation,
-                runs: runs.len(),
-                unstable_runs: unstable,
-                average: avg,
-            }
-        })
-        .collect();
-    Ok(VariationTable {
-        variation: mc.variation,
-        runs: qs.len(),
-        rows,
-    })
+    Ok(compare::summarise(
+        &controllers,
+        &outcomes,
+        mc.variation,
+        qs.len(),
+    ))
 }
 
 /// Output steps of RK4 a nonlinear simulation may take before a typed value is refused: the

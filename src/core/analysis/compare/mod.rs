@@ -486,25 +486,36 @@ pub fn run_variation(
     mc.validate()?;
     let qs = draw_points(problem, mc);
     let outcomes = run_points(problem, controllers, &qs, mc, progress)?;
+    Ok(summarise(controllers, &outcomes, mc.variation, qs.len()))
+}
+
+/// The table of one variation from each controller's outcomes (in `controllers`' order):
+/// the averages over its stable runs and the count of unstable ones.
+pub fn summarise(
+    controllers: &[Box<dyn Controller>],
+    outcomes: &[Vec<RunOutcome>],
+    variation: f64,
+    runs: usize,
+) -> VariationTable {
     let rows = controllers
         .iter()
-        .zip(&outcomes)
+        .zip(outcomes)
         .map(|(c, runs)| {
             let (avg, unstable) = average(runs.iter().map(|r| r.metrics.as_ref()));
             ControllerSummary {
                 controller: c.kind(),
-                variation: mc.variation,
+                variation,
                 runs: runs.len(),
                 unstable_runs: unstable,
                 average: avg,
             }
         })
         .collect();
-    Ok(VariationTable {
-        variation: mc.variation,
-        runs: qs.len(),
+    VariationTable {
+        variation,
+        runs,
         rows,
-    })
+    }
 }
 
 /// The whole study: one table per variation of `variations`, `mc` giving the rest.
