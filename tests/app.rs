@@ -402,6 +402,37 @@ mod window {
     }
 
     #[test]
+    fn a_typed_nan_is_refused_by_its_name() {
+        let app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+        let kq = app.q[0];
+        let mut h = harness(app, egui::vec2(1280.0, 800.0));
+        h.query_all_by_role(egui::accesskit::Role::SpinButton)
+            .next()
+            .expect("the Kq slider's number")
+            .click();
+        h.run_steps(2);
+        h.key_press_modifiers(Modifiers::COMMAND, Key::A);
+        h.run_steps(1);
+        for c in ["n", "a", "n"] {
+            h.event(egui::Event::Text(c.into()));
+            h.run_steps(1);
+        }
+        assert!(
+            !h.state().messages.iter().any(|m| m.contains("Kq")),
+            "nothing is set before Enter: {:?}",
+            h.state().messages
+        );
+        h.key_press(Key::Enter);
+        h.run_steps(2);
+        assert_eq!(h.state().q[0], kq);
+        let last = h.state().messages.last().cloned().unwrap_or_default();
+        assert!(
+            last.contains("NaN") && !last.contains("inf"),
+            "the refusal names what was typed: {last}"
+        );
+    }
+
+    #[test]
     fn the_screenshot_button_asks_for_a_png_beside_the_file() {
         let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
         app.file_path = "runs/a.toml".into();

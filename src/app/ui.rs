@@ -386,6 +386,9 @@ fn checked_slider(
     tip: &str,
 ) -> Option<f64> {
     let mut v = value;
+    // egui turns a NaN typed in into an infinity before the value comes back: the parser
+    // notes that it saw one, so the refusal names what was typed.
+    let typed_nan = std::cell::Cell::new(false);
     // One block of known width, so a wrapping row moves the whole slider to the next line.
     let font = egui::TextStyle::Body.resolve(ui.style());
     let text_w = ui
@@ -405,11 +408,20 @@ fn checked_slider(
                     .update_while_editing(false)
                     .text(text)
                     .custom_formatter(|v, _| format::number_sig(v, 4))
-                    .custom_parser(|s| s.trim().parse::<f64>().ok()),
+                    .custom_parser(|s| {
+                        let parsed = s.trim().parse::<f64>().ok();
+                        if parsed.is_some_and(f64::is_nan) {
+                            typed_nan.set(true);
+                        }
+                        parsed
+                    }),
             )
         })
         .inner
         .on_hover_text(tip);
+    if typed_nan.get() {
+        return Some(f64::NAN);
+    }
     // A NaN typed in compares unequal to itself: report it too.
     (r.changed() && (v != value || v.is_nan())).then_some(v)
 }
@@ -550,31 +562,32 @@ fn controls(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         {
             out.push(Command::UsePaperGains);
         }
-        if ui
-            .add_enabled(
+        let designs = [
+            (
+                Mode::Paper,
                 app.design.paper.is_some(),
-                egui::Button::new("paper-mode PSO design"),
-            )
-            .on_hover_text(
+                "paper-mode PSO design",
                 "hipso's run of the paper's method: one PSO per grid case, then the best average",
-            )
-            .on_disabled_hover_text("the paper-mode design is computing or failed")
-            .clicked()
-        {
-            out.push(Command::UseDesign(Mode::Paper));
-        }
-        if ui
-            .add_enabled(
+            ),
+            (
+                Mode::Robust,
                 app.design.robust.is_some(),
-                egui::Button::new("robust-mode design"),
-            )
-            .on_hover_text(
+                "robust-mode design",
                 "one PSO on the mean cost over the grid, unstable anywhere costs infinity",
-            )
-            .on_disabled_hover_text("the robust-mode design is computing or failed")
-            .clicked()
-        {
-            out.push(Command::UseDesign(Mode::Robust));
+            ),
+        ];
+        for (mode, ready, label, tip) in designs {
+            if ui
+                .add_enabled(ready, egui::Button::new(label))
+                .on_hover_text(tip)
+                .on_disabled_hover_text(format!(
+                    "the {}-mode design is computing or failed",
+                    mode.as_str()
+                ))
+                .clicked()
+            {
+                out.push(Command::UseDesign(mode));
+            }
         }
     });
     ui.horizontal_wrapped(|ui| {

@@ -412,7 +412,7 @@ fn design_job(problem: &Problem, cancel: &AtomicBool, reply: &(dyn Fn(Body) + Sy
         reply(Body::Progress {
             done,
             total,
-            what: "paper-mode grid case",
+            what: "paper-mode step",
         })
     };
     let hooks = Hooks {

@@ -320,6 +320,10 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                 .map(|r| gains_of(&r.best).map_or(f64::INFINITY, |f| grid.mean_ise(&f)))
                 .collect();
             evaluations += grid_len * grid_len;
+            // A cancel that came during the cross-evaluation is honoured before a result.
+            if cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed)) {
+                return Err(HipsoError::Cancelled);
+            }
             if let Some(p) = progress {
                 p(grid_len + 1, grid_len + 1);
             }
