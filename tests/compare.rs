@@ -694,3 +694,51 @@ fn cli_compare_designs_lists_every_design() {
         "{text}"
     );
 }
+
+/// On a plant the standard designs were not tuned for, the study runs with the designs that
+/// exist and names each one left out (the ACC benchmark: the PI's damping constraint has no
+/// solution there).
+#[test]
+fn cli_compare_on_a_typed_plant_names_the_designs_left_out() {
+    let config = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/plants/acc-benchmark.toml"
+    );
+    let design = support::hipso_json(&["design", "--config", config, "--json"]);
+    let gains: Vec<String> = design["gains"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| format!("{:e}", g.as_f64().unwrap()))
+        .collect();
+    let gains = format!("--gains={}", gains.join(","));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_hipso"))
+        .args([
+            "compare",
+            "--config",
+            config,
+            "--runs",
+            "2",
+            "--horizon",
+            "10",
+            "--json",
+        ])
+        .arg(&gains)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("no PI") && stderr.contains("runs without it"),
+        "{stderr}"
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["designs"]["pi"]["error"].is_string(), "{}", v["designs"]);
+    let ids: Vec<&str> = v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["controller"].as_str().unwrap())
+        .collect();
+    assert!(ids.contains(&"proposed") && !ids.contains(&"pi"), "{ids:?}");
+}

@@ -1071,6 +1071,12 @@ impl HipsoApp {
                 self.animation.time = self.animation.time.min(end);
             }
             Body::Controllers(c) => {
+                for (kind, why) in &c.missing {
+                    self.say(format!(
+                        "comparison: no {} design for this plant ({why}); it is left out",
+                        kind.title()
+                    ));
+                }
                 self.comparison.controllers.offer(version, *c);
             }
             Body::Compare(runs) => {

@@ -1,5 +1,6 @@
 //! `hipso compare`: the comparison study of Section 6 (Tables 2–4). Designs the five
-//! controllers at nominal ([`crate::core::analysis::compare::design_all`]), draws the Monte Carlo points
+//! controllers at nominal ([`crate::core::analysis::compare::design_available`]; one that has
+//! no solution on this plant is named and left out), draws the Monte Carlo points
 //! once per variation and runs every controller on them.
 
 use super::output::{emit, outln};
@@ -10,11 +11,12 @@ use super::{
     warn_problem,
 };
 use crate::core::analysis::compare::{
-    CompareSettings, Controller, ControllerSummary, DesignRecord, DesignValue, VariationTable,
-    design_all, run_study,
+    CompareSettings, Controller, ControllerKind, ControllerSummary, DesignRecord, DesignValue,
+    VariationTable, design_available, run_study,
 };
 use crate::core::analysis::montecarlo::MonteCarloSettings;
 use crate::core::config::limits;
+use crate::core::error::HipsoError;
 use crate::core::model::problem::Problem;
 use clap::Args;
 use serde_json::{Value, json};
@@ -69,10 +71,17 @@ fn design_json(d: &DesignRecord) -> Value {
 }
 
 /// The `designs` object: one entry per controller, plus the Bryson scales they share.
-fn designs_json(controllers: &[Box<dyn Controller>], scales: &CompareSettings) -> Value {
+fn designs_json(
+    controllers: &[Box<dyn Controller>],
+    failed: &[(ControllerKind, HipsoError)],
+    scales: &CompareSettings,
+) -> Value {
     let mut m = serde_json::Map::new();
     for c in controllers {
         m.insert(c.kind().id().into(), design_json(&c.design()));
+    }
+    for (kind, e) in failed {
+        m.insert(kind.id().into(), json!({ "error": e.to_string() }));
     }
     m.insert(
         "bryson_scales".into(),
@@ -101,7 +110,12 @@ fn list(v: &[f64]) -> String {
 }
 
 /// The designs as text, a block per controller.
-fn designs_text(controllers: &[Box<dyn Controller>], scales: &CompareSettings, o: &mut String) {
+fn designs_text(
+    controllers: &[Box<dyn Controller>],
+    failed: &[(ControllerKind, HipsoError)],
+    scales: &CompareSettings,
+    o: &mut String,
+) {
     outln!(
         o,
         "Bryson scales (weights 1/scale^2): state_max = [{}], input_max = {}, error_max = {}, integral_max = {}",
@@ -127,6 +141,10 @@ fn designs_text(controllers: &[Box<dyn Controller>], scales: &CompareSettings, o
                 DesignValue::Text(t) => outln!(o, "  {name} = {t}"),
             }
         }
+    }
+    for (kind, e) in failed {
+        outln!(o);
+        outln!(o, "{}: no design for this plant: {e}", kind.title());
     }
 }
 
@@ -231,14 +249,20 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
             * limits::sim_samples(mc.horizon, mc.dt),
         limits::MAX_TOTAL_SAMPLES,
     )?;
-    let controllers = design_all(&problem, &settings, &f)?;
+    let (controllers, failed) = design_available(&problem, &settings, &f)?;
+    for (kind, e) in &failed {
+        eprintln!(
+            "hipso: warning: no {} design for this plant ({e}); the study runs without it",
+            kind.title()
+        );
+    }
     let scales = settings.sized_to(&problem, &f)?;
     if args.designs {
         if args.common.json {
-            return print_json(&json!({ "designs": designs_json(&controllers, &scales) }));
+            return print_json(&json!({ "designs": designs_json(&controllers, &failed, &scales) }));
         }
         let mut o = String::new();
-        designs_text(&controllers, &scales, &mut o);
+        designs_text(&controllers, &failed, &scales, &mut o);
         return emit(&o);
     }
     let total = (settings.variations.len() * controllers.len() * mc.runs) as u64;
@@ -270,7 +294,7 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
             .collect();
         return print_json(&json!({
             "rows": rows,
-            "designs": designs_json(&controllers, &scales),
+            "designs": designs_json(&controllers, &failed, &scales),
         }));
     }
     let mut o = String::new();

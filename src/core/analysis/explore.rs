@@ -384,6 +384,8 @@ pub fn ghosts_about(
 /// configuration at the nominal parameters; the proposed controller joins them per gains.
 pub struct StandardControllers {
     pub controllers: Vec<Arc<dyn Controller>>,
+    /// The designs with no solution on this plant, and why (the study runs without them).
+    pub missing: Vec<(ControllerKind, String)>,
 }
 
 /// A controller shared between jobs.
@@ -408,15 +410,19 @@ impl StandardControllers {
     /// Design them (the configuration's `[compare]`). `gains` are any valid gains of the
     /// loop; they only complete the call (the proposed controller is made per request).
     pub fn design(problem: &Problem, gains: &[f64]) -> Result<Self> {
-        let mut all = compare::design_all(problem, &problem.config.compare, gains)?;
+        let (mut all, failed) = compare::design_available(problem, &problem.config.compare, gains)?;
         all.retain(|c| c.kind() != ControllerKind::Proposed);
         Ok(StandardControllers {
             controllers: all.into_iter().map(Arc::from).collect(),
+            missing: failed
+                .into_iter()
+                .map(|(k, e)| (k, e.to_string()))
+                .collect(),
         })
     }
 
-    /// The five controllers in [`ControllerKind::ALL`] order: the proposed one with `gains`,
-    /// then the shared designs.
+    /// The proposed controller with `gains`, then the shared designs, in
+    /// [`ControllerKind::ALL`] order (a design with no solution on this plant is left out).
     pub fn with_proposed(
         &self,
         problem: &Problem,

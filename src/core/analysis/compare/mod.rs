@@ -285,16 +285,56 @@ pub fn design_all(
     settings: &CompareSettings,
     proposed_gains: &[f64],
 ) -> Result<Vec<Box<dyn Controller>>> {
+    let (designed, failed) = design_available(problem, settings, proposed_gains)?;
+    match failed.into_iter().next() {
+        Some((_, e)) => Err(e),
+        None => Ok(designed),
+    }
+}
+
+/// The designs that succeed, in table order, and each one that fails with its error: a
+/// standard design tuned for one plant (the PI's damping constraint, a Lyapunov solve on an
+/// unstable mode) may have no solution on another, and the study then runs without it. The
+/// proposed controller and the plant's scales must exist.
+#[allow(clippy::type_complexity)]
+pub fn design_available(
+    problem: &Problem,
+    settings: &CompareSettings,
+    proposed_gains: &[f64],
+) -> Result<(Vec<Box<dyn Controller>>, Vec<(ControllerKind, HipsoError)>)> {
     settings.validate()?;
     let sized = settings.sized_to(problem, proposed_gains)?;
     let settings = &sized;
-    Ok(vec![
-        Box::new(proposed::Proposed::new(problem, proposed_gains)?),
-        Box::new(pi::PiController::design(problem, settings)?),
-        Box::new(mpc::Mpc::design(problem, settings)?),
-        Box::new(hinf::HinfController::design(problem, settings)?),
-        Box::new(lmi::LmiController::design(problem, settings)?),
-    ])
+    let mut designed: Vec<Box<dyn Controller>> =
+        vec![Box::new(proposed::Proposed::new(problem, proposed_gains)?)];
+    let mut failed = Vec::new();
+    let attempts: [(ControllerKind, Result<Box<dyn Controller>>); 4] = [
+        (
+            ControllerKind::Pi,
+            pi::PiController::design(problem, settings).map(|c| Box::new(c) as _),
+        ),
+        (
+            ControllerKind::Mpc,
+            mpc::Mpc::design(problem, settings).map(|c| Box::new(c) as _),
+        ),
+        (
+            ControllerKind::Hinf,
+            hinf::HinfController::design(problem, settings).map(|c| Box::new(c) as _),
+        ),
+        (
+            ControllerKind::Lmi,
+            lmi::LmiController::design(problem, settings).map(|c| Box::new(c) as _),
+        ),
+    ];
+    for (kind, attempt) in attempts {
+        match attempt {
+            Ok(c) => designed.push(c),
+            // Bad input is the user's to fix, not a design that does not exist.
+            Err(e) if e.is_bad_input() => return Err(e),
+            Err(e) => failed.push((kind, e)),
+        }
+    }
+    Ok((designed, failed))
 }
 
 /// One simulated run of a controller.
