@@ -377,6 +377,26 @@ fn status_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
 
 /// A slider for a value the app checks: typed values are not clamped (the app takes or
 /// refuses them and says so). Returns the new value when the user changed it.
+/// A combo box of the plant's signals ("name [unit]"); the index picked when it changes.
+fn signal_picker(
+    ui: &mut Ui,
+    id: &str,
+    signals: &[crate::core::model::plant::Signal],
+    current: usize,
+) -> Option<usize> {
+    let mut sig = current;
+    egui::ComboBox::new(id, "signal")
+        .selected_text(signals.get(sig).map_or("?", |s| &s.name))
+        .show_ui(ui, |ui| {
+            for (i, s) in signals.iter().enumerate() {
+                ui.selectable_value(&mut sig, i, format!("{} [{}]", s.name, s.unit));
+            }
+        })
+        .response
+        .on_hover_text("the signal plotted");
+    (sig != current).then_some(sig)
+}
+
 fn checked_slider(
     ui: &mut Ui,
     value: f64,
@@ -828,20 +848,8 @@ fn animation_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         if ui.checkbox(&mut ghosts, what).on_hover_text(tip).changed() {
             out.push(Command::SetGhosts(ghosts));
         }
-        if !drawn {
-            let mut sig = a.signal;
-            egui::ComboBox::new("animation-signal", "signal")
-                .selected_text(signals.get(sig).map_or("?", |s| &s.name))
-                .show_ui(ui, |ui| {
-                    for (i, s) in signals.iter().enumerate() {
-                        ui.selectable_value(&mut sig, i, format!("{} [{}]", s.name, s.unit));
-                    }
-                })
-                .response
-                .on_hover_text("the signal plotted");
-            if sig != a.signal {
-                out.push(Command::SetAnimationSignal(sig));
-            }
+        if !drawn && let Some(sig) = signal_picker(ui, "animation-signal", signals, a.signal) {
+            out.push(Command::SetAnimationSignal(sig));
         }
     });
     let size = panel_size(ui, 4.0);
@@ -1106,17 +1114,7 @@ fn robustness_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     );
     let signals = app.problem.plant.signals();
     ui.horizontal_wrapped(|ui| {
-        let mut sig = rb.signal;
-        egui::ComboBox::new("signal", "signal")
-            .selected_text(signals.get(sig).map_or("?", |s| &s.name))
-            .show_ui(ui, |ui| {
-                for (i, s) in signals.iter().enumerate() {
-                    ui.selectable_value(&mut sig, i, format!("{} [{}]", s.name, s.unit));
-                }
-            })
-            .response
-            .on_hover_text("the signal plotted");
-        if sig != rb.signal {
+        if let Some(sig) = signal_picker(ui, "signal", signals, rb.signal) {
             out.push(Command::SetSignal(sig));
         }
         let dev = rb.display == TraceDisplay::Deviation;

@@ -7,7 +7,7 @@ use super::output::{emit, outln};
 use super::output::{num, print_json};
 use super::{
     CliResult, Common, Gains, SamplingArg, check_horizon, gains_or_paper, load_config, parse_band,
-    parse_gains, parse_horizon, parse_non_negative, parse_runs, parse_seed, progress_bar,
+    parse_gains, parse_horizon, parse_non_negative, parse_runs, parse_seed, progress_bar, set,
     warn_problem,
 };
 use crate::core::analysis::compare::{
@@ -224,21 +224,11 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
     settings.validate()?;
     let mut mc = MonteCarloSettings::from_config(&problem.config);
     mc.nonlinear = false;
-    if let Some(r) = args.runs {
-        mc.runs = r as usize;
-    }
-    if let Some(s) = args.sampling {
-        mc.sampling = s.into();
-    }
-    if let Some(h) = args.horizon {
-        mc.horizon = h;
-    }
-    if let Some(b) = args.band {
-        mc.settling_band = b;
-    }
-    if let Some(seed) = args.seed {
-        mc.seed = seed;
-    }
+    set(&mut mc.runs, args.runs.map(|r| r as usize));
+    set(&mut mc.sampling, args.sampling.map(Into::into));
+    set(&mut mc.horizon, args.horizon);
+    set(&mut mc.settling_band, args.band);
+    set(&mut mc.seed, args.seed);
     mc.validate()?;
     limits::check_count(
         "--runs",
@@ -249,14 +239,16 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
             * limits::sim_samples(mc.horizon, mc.dt),
         limits::MAX_TOTAL_SAMPLES,
     )?;
-    let (controllers, failed) = design_available(&problem, &settings, &f)?;
+    // The Bryson scales the configuration leaves out are sized once, here: the designs
+    // then find nothing left to size.
+    let scales = settings.sized_to(&problem, &f)?;
+    let (controllers, failed) = design_available(&problem, &scales, &f)?;
     for (kind, e) in &failed {
         eprintln!(
             "hipso: warning: no {} design for this plant ({e}); the study runs without it",
             kind.title()
         );
     }
-    let scales = settings.sized_to(&problem, &f)?;
     if args.designs {
         if args.common.json {
             return print_json(&json!({ "designs": designs_json(&controllers, &failed, &scales) }));

@@ -141,6 +141,13 @@ impl CliError {
 pub type CliResult<T> = std::result::Result<T, CliError>;
 
 /// Parse and run; the binary's whole `main`.
+/// A configured value replaced by its flag, when the flag was given.
+pub(crate) fn set<T>(slot: &mut T, flag: Option<T>) {
+    if let Some(v) = flag {
+        *slot = v;
+    }
+}
+
 pub fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,

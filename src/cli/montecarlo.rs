@@ -5,7 +5,7 @@ use super::output::{named, num, print_json};
 use super::{
     CliError, CliResult, Common, Gains, SamplingArg, check_horizon, gains_or_paper, load_config,
     parse_angle, parse_band, parse_gains, parse_horizon, parse_non_negative, parse_runs,
-    parse_seed, progress_bar, warn_problem,
+    parse_seed, progress_bar, set, warn_problem,
 };
 use crate::core::analysis::montecarlo::{MonteCarloSettings, run as run_mc, write_csv};
 use crate::core::error::HipsoError;
@@ -57,28 +57,14 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
     let f = gains_or_paper(&problem, &args.gains)?;
     check_horizon(args.horizon, problem.config.montecarlo.dt)?;
     let mut settings = MonteCarloSettings::from_config(&problem.config);
-    if let Some(r) = args.runs {
-        settings.runs = r as usize;
-    }
-    if let Some(s) = args.sampling {
-        settings.sampling = s.into();
-    }
-    if let Some(v) = args.variation {
-        settings.variation = v;
-    }
-    if let Some(h) = args.horizon {
-        settings.horizon = h;
-    }
-    if let Some(b) = args.band {
-        settings.settling_band = b;
-    }
-    if let Some(a) = args.initial_angle {
-        settings.initial_angle_deg = a;
-    }
+    set(&mut settings.runs, args.runs.map(|r| r as usize));
+    set(&mut settings.sampling, args.sampling.map(Into::into));
+    set(&mut settings.variation, args.variation);
+    set(&mut settings.horizon, args.horizon);
+    set(&mut settings.settling_band, args.band);
+    set(&mut settings.initial_angle_deg, args.initial_angle);
     settings.nonlinear |= args.nonlinear;
-    if let Some(seed) = args.seed {
-        settings.seed = seed;
-    }
+    set(&mut settings.seed, args.seed);
     settings.validate()?;
     let pb = progress_bar(settings.runs as u64, "Monte Carlo");
     let progress = |done: usize| pb.set_position(done as u64);

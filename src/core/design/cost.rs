@@ -132,14 +132,7 @@ fn slow_modes(a: &[f64], sigma: f64) -> Option<usize> {
         if (v[1] > 0.0) != (v[0] > 0.0) {
             changes += 1;
         }
-        let alpha = v[0] / v[1];
-        for i in 0..len - 1 {
-            v[i] = if i % 2 == 1 && i + 2 < len {
-                v[i + 1] - alpha * v[i + 2]
-            } else {
-                v[i + 1]
-            };
-        }
+        poly::routh_step(&mut v, len);
         len -= 1;
     }
     Some(changes)

@@ -81,17 +81,23 @@ fn routh_in_place(a: &mut [f64]) -> bool {
         if !(a0 > 0.0 && a1 > 0.0) {
             return false;
         }
-        let alpha = a0 / a1;
-        for i in 0..len - 1 {
-            a[i] = if i % 2 == 0 {
-                a[i + 1]
-            } else {
-                a[i + 1] - if i + 2 < len { alpha * a[i + 2] } else { 0.0 }
-            };
-        }
+        routh_step(a, len);
         len -= 1;
     }
     a[0] * sign > 0.0
+}
+
+/// One step of Routh's table on the first `len` coefficients (a[1] ≠ 0): the leading power
+/// goes, a_i ← a_{i+1} (i even), a_{i+1} − α a_{i+2} (i odd), α = a_0/a_1; `len − 1` remain.
+pub fn routh_step(a: &mut [f64], len: usize) {
+    let alpha = a[0] / a[1];
+    for i in 0..len - 1 {
+        a[i] = if i % 2 == 1 && i + 2 < len {
+            a[i + 1] - alpha * a[i + 2]
+        } else {
+            a[i + 1]
+        };
+    }
 }
 
 /// ∫₀^∞ e(t)² dt for the signal with Laplace transform `B(s)/A(s)`, by Åström's table
