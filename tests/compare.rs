@@ -512,9 +512,12 @@ fn cli_compare_rejects_bad_input_with_exit_code_2() {
 
 /// The MPC's QP, solved by the active-set method, against clarabel's interior point on random
 /// states (many with active input limits). Ours satisfies the KKT conditions to 1e-12 and its
-/// cost is never above clarabel's; the two agree to 2e-8 of the input limit (9.2e-9 at most here). Clarabel at its
-/// tightest reliable tolerance (1e-12; tighter, it stops with InsufficientProgress) halts a few
-/// 1e-9 inside an active bound, which bounds how closely an interior point can agree.
+/// cost is never above clarabel's; the two agree to 1e-9 of the input limit, active bounds
+/// included (9.4e-11 at most here, a margin of about 10). An interior point stops short of an
+/// active bound by about its duality gap over the bound's multiplier, so clarabel runs with its
+/// duality-gap tolerances at 1e-14 (at 1e-12 it halts up to 9.2e-9 inside a bound) and its
+/// feasibility tolerance at 1e-12 (at 1e-13 some states end InsufficientProgress or
+/// AlmostSolved), and only a `Solved` status is accepted.
 #[test]
 fn mpc_qp_is_exact_against_kkt_and_clarabel() {
     use clarabel::algebra::CscMatrix;
@@ -587,8 +590,8 @@ fn mpc_qp_is_exact_against_kkt_and_clarabel() {
             .collect();
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
-            .tol_gap_abs(1e-12)
-            .tol_gap_rel(1e-12)
+            .tol_gap_abs(1e-14)
+            .tol_gap_rel(1e-14)
             .tol_feas(1e-12)
             .max_iter(200)
             .build()
@@ -597,10 +600,7 @@ fn mpc_qp_is_exact_against_kkt_and_clarabel() {
             DefaultSolver::new(&p, &q, &a, &b, &[NonnegativeConeT(2 * n)], settings).unwrap();
         solver.solve();
         assert!(
-            matches!(
-                solver.solution.status,
-                SolverStatus::Solved | SolverStatus::AlmostSolved
-            ),
+            solver.solution.status == SolverStatus::Solved,
             "clarabel at case {case}: {:?}",
             solver.solution.status
         );
@@ -609,7 +609,7 @@ fn mpc_qp_is_exact_against_kkt_and_clarabel() {
             let d = (ours - theirs).abs() / ulim;
             worst_gap = worst_gap.max(d);
             assert!(
-                d <= 2e-8,
+                d <= 1e-9,
                 "case {case}, U_{k}: {ours} against clarabel's {theirs}"
             );
         }
