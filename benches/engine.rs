@@ -1,6 +1,10 @@
 //! Speed targets of the design engine, on 2 cores: one exact ISE evaluation under 2 µs, the
 //! full `paper` pipeline (10 particles × 50 iterations: 81 × 510 + 6561 ≈ 48k evaluations)
-//! under 100 ms, and under 10 ms with `design.tail_tolerance = 1e-6`.
+//! under 100 ms, and under 10 ms with `design.tail_tolerance = 1e-6`. Measured on 2 shared
+//! cores (one thread / two): exact 55 / 46 ms, τ = 1e-6 54 / 48 ms (the 10 ms aim is not
+//! met: most tails stay exact, README "The tail tolerance"), τ = 1e-4 23 / 17 ms, and the
+//! floor with no tail (t0 = ∞) 9.1 / 9.8 ms: Åström's table, the gains' polynomials and the
+//! PSO's moves.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hipso::core::config::Config;
@@ -67,6 +71,20 @@ fn benches(c: &mut Criterion) {
     let p_tol = Problem::new(cfg).expect("paper config with tail tolerance");
     g.bench_function("paper_10x50_81_cases_tail_tolerance_1e-6", |b| {
         b.iter(|| design(&p_tol, Mode::Paper, Hooks::default()).expect("design"))
+    });
+    let mut cfg = Config::paper();
+    cfg.design.tail_tolerance = 1e-4;
+    let p_tol4 = Problem::new(cfg).expect("paper config with tail tolerance");
+    g.bench_function("paper_10x50_81_cases_tail_tolerance_1e-4", |b| {
+        b.iter(|| design(&p_tol4, Mode::Paper, Hooks::default()).expect("design"))
+    });
+    // The floor: no tail at all (t0 = ∞), so what is left is the [0, ∞) integral and the
+    // pipeline's own work.
+    let mut cfg = Config::paper();
+    cfg.design.t0 = f64::INFINITY;
+    let p_inf = Problem::new(cfg).expect("paper config with t0 = inf");
+    g.bench_function("paper_10x50_81_cases_t0_inf", |b| {
+        b.iter(|| design(&p_inf, Mode::Paper, Hooks::default()).expect("design"))
     });
     g.bench_function("robust_10x50", |b| {
         b.iter(|| design(&p, Mode::Robust, Hooks::default()).expect("design"))

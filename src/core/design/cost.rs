@@ -51,49 +51,83 @@ pub fn ise_of(b: &[f64], a: &[f64], t0: f64) -> f64 {
 /// `tail_tolerance` times the [0, ∞) integral (see the module doc). `tail_tolerance = 0` is
 /// [`ise_of`] exactly.
 pub fn ise_with_tolerance(b: &[f64], a: &[f64], t0: f64, tail_tolerance: f64) -> f64 {
-    let Some(total) = poly::ise(b, a) else {
-        return f64::INFINITY;
-    };
-    if t0.is_infinite() {
-        return total;
-    }
-    // Rigorous skip: shift by σ = 20/t0 (e^{−2σ t0} = e^{−40} ≈ 4e-18).
-    let sigma_fast = 20.0 / t0;
-    if tail_tolerance <= TAIL_NEGLIGIBLE {
-        if tail_bound(b, a, t0, sigma_fast).is_some_and(|t| t <= TAIL_NEGLIGIBLE * total) {
-            return total;
+    TailRule::new(t0, tail_tolerance).ise(b, a)
+}
+
+/// The constants of the tail rule for one (t0, τ): an [`IseCost`] computes them once, not at
+/// every evaluation (they cost a logarithm and an exponential).
+#[derive(Debug, Clone, Copy)]
+struct TailRule {
+    t0: f64,
+    tolerance: f64,
+    /// σ = 20/t0 of the rigorous skip, and its e^{−2σ t0} (= e^{−40} ≈ 4e-18).
+    sigma_fast: f64,
+    fast_decay: f64,
+    /// With τ > 0: the modes slower than this are counted; no shifted bound can pass below
+    /// ln(1/τ)/(2 t0), and this is a little above.
+    sigma_min: f64,
+}
+
+impl TailRule {
+    fn new(t0: f64, tolerance: f64) -> Self {
+        let sigma_fast = 20.0 / t0;
+        TailRule {
+            t0,
+            tolerance,
+            sigma_fast,
+            fast_decay: (-2.0 * sigma_fast * t0).exp(),
+            sigma_min: (1.0 / tolerance).ln() / (2.0 * t0) * SHIFT_LADDER_RATIO,
         }
-    } else {
-        let limit = tail_tolerance * total;
-        // No bound can pass with a shift below ln(1/τ)/(2 t0); count the modes slower than
-        // (a little above) that.
-        let sigma_min = (1.0 / tail_tolerance).ln() / (2.0 * t0) * SHIFT_LADDER_RATIO;
-        let passes = match slow_modes(a, sigma_min) {
-            Some(0) => ladder_bound(b, a, t0, limit, total).is_some(),
-            // One slow mode is a real root: split it off.
-            Some(1) => split_tail_bound(b, a, t0, limit, total, sigma_min).is_some(),
-            // Two or more (possibly a complex pair): the exact tail.
-            _ => false,
+    }
+
+    fn ise(&self, b: &[f64], a: &[f64]) -> f64 {
+        let Some(total) = poly::ise(b, a) else {
+            return f64::INFINITY;
         };
-        if passes {
+        let t0 = self.t0;
+        if t0.is_infinite() {
             return total;
         }
-    }
-    match tail(b, a, t0) {
-        Some(t) => (total - t).max(0.0),
-        None => f64::INFINITY,
+        if self.tolerance <= TAIL_NEGLIGIBLE {
+            let bound = tail_bound_decayed(b, a, self.sigma_fast, self.fast_decay);
+            if bound.is_some_and(|t| t <= TAIL_NEGLIGIBLE * total) {
+                return total;
+            }
+        } else {
+            let limit = self.tolerance * total;
+            let sigma_min = self.sigma_min;
+            let passes = match slow_modes(a, sigma_min) {
+                Some(0) => ladder_bound(b, a, t0, limit, total).is_some(),
+                // One slow mode is a real root: split it off.
+                Some(1) => split_tail_bound(b, a, t0, limit, total, sigma_min).is_some(),
+                // Two or more (possibly a complex pair): the exact tail.
+                _ => false,
+            };
+            if passes {
+                return total;
+            }
+        }
+        match tail(b, a, t0) {
+            Some(t) => (total - t).max(0.0),
+            None => f64::INFINITY,
+        }
     }
 }
 
 /// e^{−2σ t0} ∫₀^∞ (e^{σt} ε)² dt ≥ ∫_{t0}^∞ ε² dt, or `None` when A(s − σ) is not Hurwitz.
 fn tail_bound(b: &[f64], a: &[f64], t0: f64, sigma: f64) -> Option<f64> {
+    tail_bound_decayed(b, a, sigma, (-2.0 * sigma * t0).exp())
+}
+
+/// [`tail_bound`] with its factor `decay` = e^{−2σ t0} given.
+fn tail_bound_decayed(b: &[f64], a: &[f64], sigma: f64, decay: f64) -> Option<f64> {
     let n = a.len() - 1;
     let mut ash = [0.0f64; MAX_DIM + 1];
     let mut bsh = [0.0f64; MAX_DIM];
     poly::shift_into(a, sigma, &mut ash[..=n]);
     let bl = b.len();
     poly::shift_into(b, sigma, &mut bsh[..bl]);
-    poly::ise(&bsh[..bl], &ash[..=n]).map(|shifted| (-2.0 * sigma * t0).exp() * shifted)
+    poly::ise(&bsh[..bl], &ash[..=n]).map(|shifted| decay * shifted)
 }
 
 /// The shifted bound at the first shift of the ladder σ_k = σ_min·r^k, k ≥ 1, up to 20/t0, at
@@ -311,9 +345,9 @@ fn newton_root(p: &[f64], mut x: f64) -> Option<f64> {
 #[derive(Debug, Clone)]
 pub struct IseCost {
     pub polys: LoopPolys,
-    pub t0: f64,
-    /// Relative tolerance on the [t0, ∞) tail (`design.tail_tolerance`; 0: exact).
-    pub tail_tolerance: f64,
+    /// The horizon t0 and the relative tolerance on the [t0, ∞) tail
+    /// (`design.tail_tolerance`; 0: exact), with their constants: set by the constructors.
+    tail: TailRule,
     /// The decay margin σ of [`IseCost::is_stable`] (`design.min_decay`).
     pub decay: f64,
 }
@@ -323,15 +357,24 @@ impl IseCost {
     pub fn new(polys: LoopPolys, t0: f64) -> Self {
         IseCost {
             polys,
-            t0,
-            tail_tolerance: 0.0,
+            tail: TailRule::new(t0, 0.0),
             decay: 0.0,
         }
     }
 
+    /// The horizon t0 of the integral.
+    pub fn t0(&self) -> f64 {
+        self.tail.t0
+    }
+
+    /// The relative tolerance on the [t0, ∞) tail (0: exact).
+    pub fn tail_tolerance(&self) -> f64 {
+        self.tail.tolerance
+    }
+
     /// The same cost with the tail dropped where its bound is below `tol` of the total.
     pub fn with_tail_tolerance(mut self, tol: f64) -> Self {
-        self.tail_tolerance = tol;
+        self.tail = TailRule::new(self.tail.t0, tol);
         self
     }
 
@@ -352,7 +395,7 @@ impl IseCost {
             return f64::INFINITY;
         }
         self.polys.err_numerator_into(f, &mut b[..n]);
-        ise_with_tolerance(&b[..n], &a[..=n], self.t0, self.tail_tolerance)
+        self.tail.ise(&b[..n], &a[..=n])
     }
 
     /// Routh–Hurwitz test of the closed loop for gains `f` (of A(s − σ) with a decay margin).

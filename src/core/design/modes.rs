@@ -30,6 +30,7 @@ use crate::core::design::seeded::{GainBox, seeded_box, uses_algorithm1};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::{Problem, rng, stream};
 use crate::core::model::tracking::Realization;
+use crate::core::numerics::linalg::MAX_DIM;
 use crate::core::verify::certify::{Certificate, Certifier, CertifySettings, Verdict};
 use crate::core::verify::point::combine;
 use rayon::prelude::*;
@@ -257,6 +258,21 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
         Some(ctx) => ctx.aug.gains(&ctx.transform, x),
         None => Some(x.to_vec()),
     };
+    // `gains_of` into a stack buffer, for the cost functions (one call per evaluation):
+    // `cost(f)` on the gains, +∞ where the point maps to none.
+    let gains_dim = problem.gains_dim();
+    let with_gains = |x: &[f64], cost: &dyn Fn(&[f64]) -> f64| {
+        let mut buf = [0.0f64; MAX_DIM];
+        let f = &mut buf[..gains_dim];
+        let ok = match &ctx {
+            Some(ctx) => ctx.aug.gains_into(&ctx.transform, x, f),
+            None => {
+                f.copy_from_slice(x);
+                true
+            }
+        };
+        if ok { cost(f) } else { f64::INFINITY }
+    };
     // Under an input saturation, a candidate whose nominal linear response to the reference
     // asks for more than the actuator gives is not admitted (the loop would rely on the
     // saturation, which no check here covers).
@@ -285,9 +301,14 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
             // Case 0 runs first, on this thread, so it alone may stream to the observer.
             let run_case = |i: usize, obs: Option<&mut dyn Observer>| {
                 let c = &grid.costs[i];
-                let cost = |eps: &[f64]| match gains_of(eps) {
-                    Some(f) if within_limit(&f) => c.ise(&f),
-                    _ => f64::INFINITY,
+                let cost = |eps: &[f64]| {
+                    with_gains(eps, &|f| {
+                        if within_limit(f) {
+                            c.ise(f)
+                        } else {
+                            f64::INFINITY
+                        }
+                    })
                 };
                 let r = minimize(
                     &cost,
@@ -335,10 +356,16 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                     .total_cmp(&candidate_mean_costs[b])
                     .then(a.cmp(&b))
             });
-            // (grid case, mean ISE, point of the search space), in order of cost.
+            // (grid case, mean ISE, point of the search space), in order of cost. Without a
+            // certificate only the first passing one can be reported, so the stability checks
+            // stop there (each is a Routh test at every grid and sample point).
+            let passes =
+                |&i: &usize| gains_of(&inner[i].best).is_some_and(|f| checks.all_stable(&f));
+            let wanted = if certify.is_some() { usize::MAX } else { 1 };
             let mut passing: Vec<(Option<usize>, f64, Vec<f64>)> = order
                 .into_iter()
-                .filter(|&i| gains_of(&inner[i].best).is_some_and(|f| checks.all_stable(&f)))
+                .filter(passes)
+                .take(wanted)
                 .map(|i| (Some(i), candidate_mean_costs[i], inner[i].best.clone()))
                 .collect();
             if let Some((cost, x)) = &seed_candidate {
@@ -382,9 +409,14 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
                 qs: checks.qs[grid_len..].to_vec(),
                 costs: checks.costs[grid_len..].to_vec(),
             };
-            let cost = |eps: &[f64]| match gains_of(eps) {
-                Some(f) if samples.all_stable(&f) && within_limit(&f) => grid.mean_ise(&f),
-                _ => f64::INFINITY,
+            let cost = |eps: &[f64]| {
+                with_gains(eps, &|f| {
+                    if samples.all_stable(f) && within_limit(f) {
+                        grid.mean_ise(f)
+                    } else {
+                        f64::INFINITY
+                    }
+                })
             };
             let mut keep = KeepLast {
                 inner: observer,

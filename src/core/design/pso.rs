@@ -41,17 +41,19 @@ pub struct IterationRecord {
 impl IterationRecord {
     /// Mean of the finite costs of this iteration (NaN if none is finite).
     pub fn mean_cost(&self) -> f64 {
-        let finite: Vec<f64> = self
-            .costs
-            .iter()
-            .copied()
-            .filter(|c| c.is_finite())
-            .collect();
-        if finite.is_empty() {
-            f64::NAN
-        } else {
-            finite.iter().sum::<f64>() / finite.len() as f64
-        }
+        mean_finite(&self.costs)
+    }
+}
+
+/// Mean of the finite entries (NaN if none is), in order, without a copy: it runs once per
+/// iteration of every inner PSO.
+fn mean_finite(costs: &[f64]) -> f64 {
+    let finite = || costs.iter().copied().filter(|c| c.is_finite());
+    let count = finite().count();
+    if count == 0 {
+        f64::NAN
+    } else {
+        finite().sum::<f64>() / count as f64
     }
 }
 
@@ -167,11 +169,17 @@ impl Swarm {
     where
         F: Fn(&[f64]) -> f64 + Sync,
     {
-        self.costs = if self.parallel {
-            self.positions.par_iter().map(|x| clean(cost(x))).collect()
+        // Into the existing buffer: no allocation per iteration.
+        if self.parallel {
+            self.positions
+                .par_iter()
+                .map(|x| clean(cost(x)))
+                .collect_into_vec(&mut self.costs);
         } else {
-            self.positions.iter().map(|x| clean(cost(x))).collect()
-        };
+            for (c, x) in self.costs.iter_mut().zip(&self.positions) {
+                *c = clean(cost(x));
+            }
+        }
         self.evaluations += self.positions.len();
         for i in 0..self.positions.len() {
             if self.costs[i] < self.best_costs[i] {
@@ -194,16 +202,21 @@ impl Swarm {
         F: Fn(&[f64]) -> f64 + Sync,
     {
         let s = &self.settings;
-        for i in 0..self.positions.len() {
+        // Row by row: one bounds check per particle rather than per coordinate.
+        let rows = self
+            .positions
+            .iter_mut()
+            .zip(&mut self.velocities)
+            .zip(&self.best_positions);
+        for ((xs, vs), ps) in rows {
             for k in 0..self.bounds.len() {
                 let [lo, hi] = self.bounds[k];
                 let r1: f64 = self.rng.random();
                 let r2: f64 = self.rng.random();
-                let x = self.positions[i][k];
+                let x = xs[k];
                 let vmax = s.velocity_clamp * (hi - lo);
-                let mut v = s.w * self.velocities[i][k]
-                    + s.c1 * r1 * (self.best_positions[i][k] - x)
-                    + s.c2 * r2 * (self.global_best[k] - x);
+                let mut v =
+                    s.w * vs[k] + s.c1 * r1 * (ps[k] - x) + s.c2 * r2 * (self.global_best[k] - x);
                 v = v.clamp(-vmax, vmax);
                 let mut nx = x + v;
                 match s.bound_handling {
@@ -224,8 +237,8 @@ impl Swarm {
                         nx = nx.clamp(lo, hi);
                     }
                 }
-                self.positions[i][k] = nx;
-                self.velocities[i][k] = v;
+                xs[k] = nx;
+                vs[k] = v;
             }
         }
         self.iteration += 1;
@@ -274,13 +287,15 @@ where
 {
     let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
     let mut swarm = Swarm::new(cost, bounds, settings, rng, parallel)?;
-    let mut best_history = vec![swarm.global_best_cost];
+    let mut best_history = Vec::with_capacity(settings.iterations + 1);
+    best_history.push(swarm.global_best_cost);
     let mut mean_history = Vec::with_capacity(settings.iterations + 1);
+    // The owned record (a copy of the whole swarm) only for an observer: the 81 inner runs
+    // of paper mode have none.
     let report = |swarm: &Swarm, obs: &mut Option<&mut dyn Observer>, mean: &mut Vec<f64>| {
-        let rec = swarm.record();
-        mean.push(rec.mean_cost());
+        mean.push(mean_finite(&swarm.costs));
         if let Some(o) = obs.as_deref_mut() {
-            o.observe(&rec);
+            o.observe(&swarm.record());
         }
     };
     report(&swarm, &mut observer, &mut mean_history);
