@@ -106,3 +106,39 @@ fn typed_hydraulic_pendulum_matches_fine_rk4() {
     eprintln!("typed: output {:.2e}, metrics {:.2e}", e.output, e.metrics);
     assert!(e.output <= TOL && e.metrics <= TOL);
 }
+
+/// The corners of the paper's Q with the largest and the smallest spectral radius: the step
+/// rule takes one step per millisecond at both, so the stiffest loop is checked too.
+#[test]
+fn stiffest_and_least_stiff_corners_match_fine_rk4() {
+    let pb = Problem::new(Config::paper()).unwrap();
+    let mc = MonteCarloSettings::from_config(&pb.config);
+    let sim = mc.sim();
+    let k = pb.qbox.dim();
+    let corners: Vec<Vec<f64>> = (0..1usize << k)
+        .map(|bits| {
+            pb.qbox
+                .params
+                .iter()
+                .enumerate()
+                .map(|(i, u)| if bits >> i & 1 == 1 { u.hi } else { u.lo })
+                .collect()
+        })
+        .collect();
+    let rho =
+        |q: &[f64]| spectral_radius(&pb.closed_loop(&pb.qbox.point(q), &PAPER_GAINS).unwrap());
+    let by_rho = |a: &&Vec<f64>, b: &&Vec<f64>| rho(a).total_cmp(&rho(b));
+    let stiffest = corners.iter().max_by(by_rho).unwrap();
+    let softest = corners.iter().min_by(by_rho).unwrap();
+    for q in [stiffest, softest] {
+        let e = errors_at(&pb, q, &PAPER_GAINS, &sim, mc.settling_band);
+        eprintln!(
+            "corner ρ = {:.0}: output {:.2e}, metrics {:.2e}",
+            rho(q),
+            e.output,
+            e.metrics
+        );
+        assert!(e.output <= TOL, "output error {:e} at {q:?}", e.output);
+        assert!(e.metrics <= TOL, "metric error {:e} at {q:?}", e.metrics);
+    }
+}

@@ -14,7 +14,7 @@
 //! - `Uniform`: q_i uniform in [lo, hi] (v ignored).
 
 use crate::core::analysis::metrics::{StepMetrics, average};
-use crate::core::analysis::sim::{SimSettings, Trajectory, simulate};
+use crate::core::analysis::sim::{Recording, SimSettings, Trajectory, simulate_recording};
 use crate::core::config::{Sampling, limits};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::Domain;
@@ -233,7 +233,13 @@ fn run_one(
             trajectory: None,
         });
     }
-    let traj = simulate(problem, &p, f, sim)?;
+    // Without kept trajectories only the metrics are wanted: record y_r, ε and u alone.
+    let recording = if settings.keep_trajectories {
+        Recording::Signals
+    } else {
+        Recording::Metrics
+    };
+    let traj = simulate_recording(problem, &p, f, sim, recording)?;
     let stable = linear_stable && !traj.diverged;
     let metrics = if stable {
         StepMetrics::from_trajectory(&traj, settings.settling_band)

@@ -19,15 +19,17 @@
 //!   pole is fast (about 1e4 rad/s) but nearly linear, so the loop is integrated by the
 //!   exponential integrator ETDRK4 ([`crate::core::numerics::etd`]; Cox and Matthews 2002,
 //!   Hochbruck and Ostermann 2010) on the split z' = J (z − z*) + N, J the loop's Jacobian at
-//!   the equilibrium z* by central differences, at a fixed step h = dt/m ≤ 16/ρ (ρ the
-//!   spectral radius of the linear closed-loop matrix at the same `p`; m = 1 for the paper's
-//!   loop at dt = 1 ms). The paper's draws are then within 1e-8 of RK4 at 0.125/ρ
-//!   (tests/nonlinear_etd.rs). Classical RK4 at h = min(dt, 0.5/ρ) remains the fallback: for
-//!   an output interval in which the input saturation clamps (N is not smooth there) or the
-//!   exponential step leaves the divergence bound (far from z* the split can go unstable), the
-//!   shortened last interval, a loop whose linear closed loop is not Hurwitz (its runs leave
-//!   z*), and a loop whose Jacobian is not finite or whose input saturates at z*. Outputs
-//!   every dt.
+//!   the equilibrium z* by central differences, at a fixed step set by J's modes (`etd_plan`:
+//!   h = 2 dt for the paper's loop at dt = 1 ms, the sample between from the scheme's
+//!   continuous extension; dt/m where slow modes need it). Only the rows the plant names as
+//!   nonlinear ([`NonlinearPlant::nonlinear_rows`]) carry N. The paper's draws are then
+//!   within 1e-8 of RK4 at 0.125/ρ (tests/nonlinear_etd.rs). Classical RK4 at
+//!   h = min(dt, 0.5/ρ) (ρ the spectral radius of the linear closed loop) remains the
+//!   fallback: for an output interval in which the input saturation clamps (N is not smooth
+//!   there) or the exponential step leaves the divergence bound (far from z* the split can go
+//!   unstable), an interval left over at the end, a loop whose linear closed loop is not
+//!   Hurwitz (its runs leave z*), and a loop whose Jacobian is not finite or whose input
+//!   saturates at z*. Outputs every dt.
 //!
 //! Every path fills the [`Trajectory`] through one [`Recorder`], and stops and marks it
 //! `diverged` when a value becomes non-finite or exceeds [`DIVERGENCE_BOUND`], or when the
@@ -42,7 +44,7 @@ use crate::core::model::plant::{Limits, NonlinearPlant, Signal, SignalSource};
 use crate::core::model::problem::Problem;
 use crate::core::model::state_space::{Label, StateSpace};
 use crate::core::model::tracking::{ReferenceGenerator, closed_loop, initial_state};
-use crate::core::numerics::etd::{EtdWork, Etdrk4, jacobian};
+use crate::core::numerics::etd::{Etdrk4, jacobian};
 use crate::core::numerics::linalg::{
     MAX_DIM, SmallMat, eigenvalues, expm_balanced, spectral_abscissa,
 };
@@ -253,21 +255,34 @@ pub fn simulate(
     f: &[f64],
     settings: &SimSettings,
 ) -> Result<Trajectory> {
+    simulate_recording(problem, p, f, settings, Recording::Signals)
+}
+
+/// [`simulate`], keeping what `recording` says.
+pub fn simulate_recording(
+    problem: &Problem,
+    p: &[f64],
+    f: &[f64],
+    settings: &SimSettings,
+    recording: Recording,
+) -> Result<Trajectory> {
     settings.validate()?;
     check_parameters(problem, p)?;
     let plant = problem.plant.linearize(p);
     let x0 = initial_plant_state(&plant, settings.initial_angle_rad);
     if settings.nonlinear {
-        simulate_nonlinear(problem, p, f, &x0, settings.horizon, settings.dt)
+        let (horizon, dt) = (settings.horizon, settings.dt);
+        nonlinear_run(problem, p, f, &x0, horizon, dt, None, recording)
     } else {
         let controller = problem.tracking_controller(f)?;
-        simulate_linear(
+        simulate_linear_recording(
             problem,
             &plant,
             Law::Continuous(&controller),
             &x0,
             settings,
             problem.plant.limits(),
+            recording,
         )
     }
 }
@@ -638,7 +653,16 @@ pub fn simulate_nonlinear(
     horizon: f64,
     dt: f64,
 ) -> Result<Trajectory> {
-    nonlinear_run(problem, p, f, x0_plant, horizon, dt, None)
+    nonlinear_run(
+        problem,
+        p,
+        f,
+        x0_plant,
+        horizon,
+        dt,
+        None,
+        Recording::Signals,
+    )
 }
 
 /// [`simulate_nonlinear`] by classical RK4 alone, at an internal step of at most `h` (and at
@@ -655,9 +679,20 @@ pub fn simulate_nonlinear_rk4(
     if !(h > 0.0 && h.is_finite()) {
         return Err(HipsoError::invalid("h", "must be positive and finite"));
     }
-    nonlinear_run(problem, p, f, x0_plant, horizon, dt, Some(h))
+    nonlinear_run(
+        problem,
+        p,
+        f,
+        x0_plant,
+        horizon,
+        dt,
+        Some(h),
+        Recording::Signals,
+    )
 }
 
+// The public entry points fix the last two arguments; a struct for them would be noise.
+#[allow(clippy::too_many_arguments)]
 fn nonlinear_run(
     problem: &Problem,
     p: &[f64],
@@ -666,6 +701,7 @@ fn nonlinear_run(
     horizon: f64,
     dt: f64,
     rk4_only: Option<f64>,
+    recording: Recording,
 ) -> Result<Trajectory> {
     check_parameters(problem, p)?;
     let linear = problem.tracking_loop(p, f)?;
@@ -715,7 +751,10 @@ fn nonlinear_run(
     z[sys.ds + r..].copy_from_slice(&problem.reference.x0);
 
     let times = sample_times(horizon, dt);
-    let specs = problem.plant.signals();
+    let specs = match recording {
+        Recording::Signals => problem.plant.signals(),
+        Recording::Metrics => &[],
+    };
     let mut rec = Recorder::new(specs, sys.n, times.len());
     let mut ws = Rk4Work::new(dim, sys.n);
     let mut sig = vec![0.0; specs.len()];
@@ -725,19 +764,41 @@ fn nonlinear_run(
         &problem.closed_loop(p, f)?.a_small().to_dmatrix(),
     )) < 0.0;
     let etd = match rk4_only {
-        None if attracting => sys.exponential(&z, dt, h_max),
+        None if attracting => sys.exponential(&z, dt),
         _ => None,
     };
-    let mut etd_ws = EtdWork::new(dim);
     let mut z_prev = z.clone();
+    // A step over two intervals leaves the state at the later sample `ahead` in `z_next`.
+    let mut ahead: Option<usize> = None;
+    let (mut z_mid, mut z_next) = (z.clone(), z.clone());
     for (k, &(t, interval)) in times.iter().enumerate() {
         if k > 0 {
-            let exp_done = match &etd {
-                Some((e, steps)) if interval == dt => {
+            let mut rhs = |z: &[f64], dz: &mut [f64]| sys.plant_rhs(z, dz);
+            let exp_done = match (&etd, ahead.take()) {
+                (_, Some(at)) if at == k => {
+                    z.copy_from_slice(&z_next);
+                    true
+                }
+                (Some((e, EtdPlan::TwoIntervals)), _)
+                    if interval == dt && times.get(k + 1).is_some_and(|s| s.1 == dt) =>
+                {
+                    z_prev.copy_from_slice(&z);
+                    let smooth = e.step_with_midpoint(&mut z, &mut rhs, &mut z_mid);
+                    let ok = smooth && z.iter().chain(&z_mid).all(|v| v.abs() <= DIVERGENCE_BOUND);
+                    if ok {
+                        ahead = Some(k + 1);
+                        z_next.copy_from_slice(&z);
+                        z.copy_from_slice(&z_mid);
+                    } else {
+                        z.copy_from_slice(&z_prev);
+                    }
+                    ok
+                }
+                (Some((e, EtdPlan::PerInterval(steps))), _) if interval == dt => {
                     z_prev.copy_from_slice(&z);
                     let mut smooth = true;
                     for _ in 0..*steps {
-                        smooth &= e.step(&mut z, &mut |z, dz| sys.smooth_rhs(z, dz), &mut etd_ws);
+                        smooth &= e.step(&mut z, &mut rhs);
                     }
                     // Far from z* (a pendulum falling over) the split can go unstable: RK4
                     // decides whether the loop itself diverges.
@@ -761,8 +822,10 @@ fn nonlinear_run(
             return Ok(rec.finish(true));
         }
         let (y, yr, u) = sys.outputs(&z, &mut ws.xlin);
-        nl.signal_values(&z[..sys.ds], &mut sig);
-        rec.values(t, &sig, yr, y - yr, u);
+        if !specs.is_empty() {
+            nl.signal_values(&z[..sys.ds], &mut sig);
+        }
+        rec.values(t, &sig[..specs.len()], yr, y - yr, u);
         if sys.limits.out_of_bounds(&ws.xlin) || z.iter().any(|v| v.abs() > DIVERGENCE_BOUND) {
             return Ok(rec.finish(true));
         }
@@ -770,11 +833,53 @@ fn nonlinear_run(
     Ok(rec.finish(false))
 }
 
-/// Steps of the exponential integrator per output interval dt: h = dt/m ≤ 16/ρ, 32 times the
-/// RK4 step `h_rk4` = min(dt, 0.5/ρ) (a fixed, conservative rule: at h = 1e-3 s the paper's
-/// draws are within 3e-9 of RK4 at 0.125/ρ, and the error falls as h⁴).
-fn etd_steps(dt: f64, h_rk4: f64) -> usize {
-    (dt / (32.0 * h_rk4) * (1.0 - 1e-12)).ceil().max(1.0) as usize
+/// How the exponential integrator steps through the output intervals of length dt.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum EtdPlan {
+    /// One step h = 2 dt per two intervals, the sample between from the scheme's continuous
+    /// extension.
+    TwoIntervals,
+    /// `m` steps h = dt/m per interval.
+    PerInterval(usize),
+}
+
+impl EtdPlan {
+    fn step(self, dt: f64) -> f64 {
+        match self {
+            EtdPlan::TwoIntervals => 2.0 * dt,
+            EtdPlan::PerInterval(m) => dt / m as f64,
+        }
+    }
+}
+
+/// The plan for the output interval dt, from the eigenvalues λ of the Jacobian J of the
+/// split. The linear part is exact at any step, so a step h has to resolve only the modes
+/// that are not stiff at it: every λ with |λ|·h < 1 must have |λ|·h ≤ 0.2. The stiff ones (on
+/// the paper's loop the pressure pole near −1.2e4 rad/s and a real pole near −2e3 rad/s)
+/// reach N only through products with slow states, and the scheme integrates their decay
+/// exactly. The plan is the longest such h among 2 dt, dt, dt/2, dt/3, … On the paper's Q
+/// it is h = 2 ms for dt = 1 ms, and the draws are within 1e-6 of RK4 at 0.125/ρ
+/// (`tests/nonlinear_etd.rs`, the stiffest corner of Q included).
+fn etd_plan(dt: f64, eigenvalues: &[(f64, f64)]) -> EtdPlan {
+    let resolves = |h: f64| {
+        eigenvalues
+            .iter()
+            .map(|(re, im)| re.hypot(*im) * h)
+            .all(|x| x.is_finite() && (x >= 1.0 || x <= 0.2))
+    };
+    if resolves(2.0 * dt) {
+        return EtdPlan::TwoIntervals;
+    }
+    // Past the largest slow mode's 0.2/|λ| every mode is resolved.
+    let slowest_rate = eigenvalues
+        .iter()
+        .map(|(re, im)| re.hypot(*im))
+        .filter(|m| m.is_finite() && m * dt < 1.0)
+        .fold(0.0, f64::max);
+    let cap = ((slowest_rate * dt / 0.2) * (1.0 - 1e-12)).ceil().max(1.0) as usize;
+    (1..cap)
+        .find(|&m| resolves(dt / m as f64))
+        .map_or(EtdPlan::PerInterval(cap), EtdPlan::PerInterval)
 }
 
 /// The nonlinear closed loop's right-hand side, state z = [s (ds), x_c (r), x_r (r)], with the
@@ -856,10 +961,23 @@ impl NlLoop<'_> {
         self.limits.saturate(v) == v
     }
 
+    /// The plant rows of [`NlLoop::smooth_rhs`], the only ones that can be nonlinear (what
+    /// [`Etdrk4::step`] needs); the rest of `dz` is left as it is.
+    #[inline]
+    fn plant_rhs(&self, z: &[f64], dz: &mut [f64]) -> bool {
+        let mut xlin = [0.0; MAX_DIM];
+        let xlin = &mut xlin[..self.n];
+        self.nl.to_linear(&z[..self.ds], xlin);
+        let v = dot(self.fx, xlin) + dot(self.fe, &z[self.ds..self.ds + self.r]);
+        let u = self.limits.saturate(v);
+        self.nl.rhs(self.p, &z[..self.ds], u, &mut dz[..self.ds]);
+        self.limits.input.is_none() || u == v
+    }
+
     /// The exponential integrator ([`Etdrk4`]) about the equilibrium z* = (lift_linear(0), 0,
-    /// 0) with the steps per output interval `dt`, or None where the Jacobian is not finite
+    /// 0) with its plan for the output interval `dt`, or None where the Jacobian is not finite
     /// or the input saturates at z* (the caller then integrates by RK4).
-    fn exponential(&self, z0: &[f64], dt: f64, h_rk4: f64) -> Option<(Etdrk4, usize)> {
+    fn exponential(&self, z0: &[f64], dt: f64) -> Option<(Etdrk4, EtdPlan)> {
         let mut z_eq = vec![0.0; z0.len()];
         self.nl
             .lift_linear(&vec![0.0; self.n], &mut z_eq[..self.ds]);
@@ -874,12 +992,16 @@ impl NlLoop<'_> {
             &z_eq,
         )
         .ok()?;
-        let steps = etd_steps(dt, h_rk4);
+        let plan = etd_plan(dt, &eigenvalues(&j.to_dmatrix()));
         // The controller and reference rows are linear in (x_lin, x_c, x_r), and x_lin is an
-        // affine function of the plant state: only the plant rows can be nonlinear.
-        let rows: Vec<usize> = (0..self.ds).collect();
-        let e = Etdrk4::new(&j, &z_eq, &f_eq, dt / steps as f64, Some(&rows)).ok()?;
-        Some((e, steps))
+        // affine function of the plant state: only the plant rows can be nonlinear, and the
+        // plant may say which.
+        let rows: Vec<usize> = match self.nl.nonlinear_rows() {
+            Some(r) => r.to_vec(),
+            None => (0..self.ds).collect(),
+        };
+        let e = Etdrk4::new(&j, &z_eq, &f_eq, plan.step(dt), Some(&rows)).ok()?;
+        Some((e, plan))
     }
 
     fn rk4_step(&self, z: &mut [f64], h: f64, w: &mut Rk4Work) {

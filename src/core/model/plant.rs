@@ -166,6 +166,12 @@ pub trait NonlinearPlant: Send + Sync {
     fn lift_linear(&self, x: &[f64], s: &mut [f64]);
     /// Values of [`Plant::signals`] from the full state.
     fn signal_values(&self, s: &[f64], out: &mut [f64]);
+    /// The components of `rhs` that may be nonlinear in (s, u); the others must be affine.
+    /// None (the default): any of them. The exponential integrator
+    /// ([`crate::core::numerics::etd::Etdrk4`]) needs its remainder only in these rows.
+    fn nonlinear_rows(&self) -> Option<&'static [usize]> {
+        None
+    }
 }
 
 /// The hydraulic actuator driving a cart with an inverted pendulum (Section 4, eqs. 17–23).
@@ -456,7 +462,7 @@ impl NonlinearPlant for HydraulicPendulum {
         let (m1, m2, i2, l, g, b) = (p[M1], p[M2], p[I2], p[L], p[G], p[B]);
         let (ap, vt, kq, cleak, kc, beta) = (p[AP], p[VT], p[KQ], p[CLEAK], p[KC], p[BETA]);
         let (v, th, om, pl) = (s[1], s[2], s[3], s[4]);
-        let (st, ct) = th.sin_cos();
+        let (st, ct) = crate::core::numerics::trig::sin_cos(th);
         // [m1+m2, m2 L cosθ; m2 L cosθ, I2 + m2 L²] [x1''; θ''] = [Ap P_L − b x1' + m2 L θ'² sinθ; −m2 L g sinθ]
         let m11 = m1 + m2;
         let m12 = m2 * l * ct;
@@ -482,6 +488,11 @@ impl NonlinearPlant for HydraulicPendulum {
         s[2] = std::f64::consts::PI + x[1];
         s[3] = x[2];
         s[4] = x[3];
+    }
+    /// Only the accelerations (eq. 17's mass matrix and the θ terms) are nonlinear: x' = v,
+    /// θ' = ω and the pressure equation are affine in the state and the spool input.
+    fn nonlinear_rows(&self) -> Option<&'static [usize]> {
+        Some(&[1, 3])
     }
     fn signal_values(&self, s: &[f64], out: &mut [f64]) {
         out[0] = s[2] - std::f64::consts::PI;

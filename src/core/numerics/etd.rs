@@ -167,97 +167,62 @@ pub fn jacobian(mut f: impl FnMut(&[f64], &mut [f64]), z0: &[f64]) -> Result<Sma
     }
 }
 
-/// A dense n×n matrix stored by columns, each padded to a multiple of four entries, so that a
-/// product is a sum of columns that the compiler vectorizes.
+/// A dense n×n matrix stored by columns, each padded to `W` ∈ {4, 8, 12, 16} entries, so that a
+/// product is a sum of fixed-size columns that the compiler vectorizes.
 #[derive(Clone)]
 struct Dense {
     n: usize,
-    /// Padded column length: 4, 8, 12 or 16.
-    w: usize,
     a: Vec<f64>,
 }
 
 impl Dense {
-    fn from_small(m: &SmallMat, c: f64) -> Self {
+    fn from_small(m: &SmallMat, c: f64, w: usize) -> Self {
         let n = m.n;
-        let w = n.div_ceil(4) * 4;
         let mut a = vec![0.0; w * n];
         for j in 0..n {
             for i in 0..n {
                 a[j * w + i] = c * m.get(i, j);
             }
         }
-        Dense { n, w, a }
+        Dense { n, a }
     }
 
     #[inline(always)]
-    fn acc<const W: usize>(&self, v: &[f64], cols: Option<&[usize]>, out: &mut [f64], add: bool) {
-        #[inline(always)]
-        fn axpy<const W: usize>(s: &mut [f64; W], c: &[f64], vj: f64) {
-            let c: &[f64; W] = match c.try_into() {
-                Ok(c) => c,
-                Err(_) => return,
-            };
-            for i in 0..W {
-                s[i] += c[i] * vj;
-            }
-        }
-        let mut s = [0.0f64; W];
-        match cols {
-            Some(cs) => {
-                for &j in cs {
-                    axpy(&mut s, &self.a[j * W..(j + 1) * W], v[j]);
-                }
-            }
-            None => {
-                for (c, &vj) in self.a.chunks_exact(W).zip(&v[..self.n]) {
-                    axpy(&mut s, c, vj);
-                }
-            }
-        }
-        let n = self.n;
-        if add {
-            for (o, x) in out[..n].iter_mut().zip(&s) {
-                *o += x;
-            }
-        } else {
-            out[..n].copy_from_slice(&s[..n]);
-        }
+    fn column<const W: usize>(&self, j: usize) -> &[f64; W] {
+        self.a[j * W..]
+            .first_chunk::<W>()
+            .expect("columns are padded to W")
     }
 
+    /// M v.
     #[inline(always)]
-    fn product(&self, v: &[f64], cols: Option<&[usize]>, out: &mut [f64], add: bool) {
-        match self.w {
-            4 => self.acc::<4>(v, cols, out, add),
-            8 => self.acc::<8>(v, cols, out, add),
-            12 => self.acc::<12>(v, cols, out, add),
-            _ => self.acc::<16>(v, cols, out, add),
+    fn mul<const W: usize>(&self, v: &[f64; W]) -> [f64; W] {
+        let mut s = [0.0; W];
+        for j in 0..self.n {
+            axpy(&mut s, self.column::<W>(j), v[j]);
+        }
+        s
+    }
+
+    /// s += M v, with v zero outside the components `cols`.
+    #[inline(always)]
+    fn mul_cols_add<const W: usize>(&self, v: &[f64; W], cols: &[usize], s: &mut [f64; W]) {
+        for &j in cols {
+            axpy(s, self.column::<W>(j), v[j]);
         }
     }
+}
 
-    /// out = M v, with v zero outside the components `cols`.
-    #[inline]
-    fn mul_cols(&self, v: &[f64], cols: &[usize], out: &mut [f64]) {
-        self.product(v, Some(cols), out, false);
+#[inline(always)]
+fn axpy<const W: usize>(s: &mut [f64; W], c: &[f64; W], x: f64) {
+    for i in 0..W {
+        s[i] += c[i] * x;
     }
+}
 
-    /// out += M v, with v zero outside the components `cols`.
-    #[inline]
-    fn mul_cols_add(&self, v: &[f64], cols: &[usize], out: &mut [f64]) {
-        self.product(v, Some(cols), out, true);
-    }
-
-    /// out = M v.
-    #[inline]
-    fn mul(&self, v: &[f64], out: &mut [f64]) {
-        self.product(v, None, out, false);
-    }
-
-    /// out += M v.
-    #[inline]
-    fn mul_add(&self, v: &[f64], out: &mut [f64]) {
-        self.product(v, None, out, true);
-    }
+#[inline(always)]
+fn head<const W: usize>(v: &[f64; MAX_DIM]) -> &[f64; W] {
+    v.first_chunk::<W>().expect("W ≤ MAX_DIM")
 }
 
 /// The ETDRK4 scheme of Cox and Matthews for z' = F(z) = J (z − z*) + N(z − z*), at a fixed
@@ -265,58 +230,31 @@ impl Dense {
 #[derive(Clone)]
 pub struct Etdrk4 {
     h: f64,
-    z_eq: Vec<f64>,
-    /// J, for N(w) = F(z* + w) − J w.
-    j: Dense,
+    n: usize,
+    /// Padded width of the vectors and columns: 4, 8, 12 or 16.
+    width: usize,
+    z_eq: [f64; MAX_DIM],
     /// Components where N may be non-zero; elsewhere F is J (z − z*) + F(z*) exactly.
     rows: Vec<usize>,
+    /// The rows of J listed in `rows`, each padded to `width`: N(w) = F(z* + w) − J w is
+    /// needed only there.
+    j_rows: Vec<f64>,
     /// N(0) = F(z*) in the other rows.
-    n0: Vec<f64>,
-    /// Components where N may be non-zero at all: `rows` and those where F(z*) ≠ 0.
+    n0: [f64; MAX_DIM],
+    /// Components where N may be non-zero at all: `rows` and those where F(z*) ≠ 0. The
+    /// products with N run over these columns only.
     cols: Vec<usize>,
     e: Dense,
     e2: Dense,
     q: Dense,
+    /// e^{hJ/2} (h/2) φ1(hJ/2).
+    e2q: Dense,
     f1: Dense,
     f2: Dense,
     f3: Dense,
-}
-
-/// Scratch vectors of [`Etdrk4::step`].
-#[derive(Debug, Clone)]
-pub struct EtdWork {
-    w: Vec<f64>,
-    a: Vec<f64>,
-    b: Vec<f64>,
-    c: Vec<f64>,
-    e2w: Vec<f64>,
-    nw: Vec<f64>,
-    na: Vec<f64>,
-    nb: Vec<f64>,
-    nc: Vec<f64>,
-    tmp: Vec<f64>,
-    z: Vec<f64>,
-    fz: Vec<f64>,
-}
-
-impl EtdWork {
-    pub fn new(n: usize) -> Self {
-        let v = || vec![0.0; n];
-        EtdWork {
-            w: v(),
-            a: v(),
-            b: v(),
-            c: v(),
-            e2w: v(),
-            nw: v(),
-            na: v(),
-            nb: v(),
-            nc: v(),
-            tmp: v(),
-            z: v(),
-            fz: v(),
-        }
-    }
+    /// (h/4) φ2(hJ/2) and (h/2) φ3(hJ/2), for the midpoint of [`Etdrk4::step_with_midpoint`].
+    m2: Dense,
+    m3: Dense,
 }
 
 impl Etdrk4 {
@@ -343,27 +281,43 @@ impl Etdrk4 {
             Some(_) => return Err(EtdError::Dimension(n)),
             None => (0..n).collect(),
         };
-        let mut n0 = f_eq.to_vec();
+        let width = n.div_ceil(4) * 4;
+        let mut n0 = [0.0; MAX_DIM];
+        n0[..n].copy_from_slice(f_eq);
         for &i in &rows {
             n0[i] = 0.0;
         }
         let cols = (0..n)
             .filter(|i| rows.contains(i) || n0[*i] != 0.0)
             .collect();
+        let mut j_rows = vec![0.0; rows.len() * width];
+        for (k, &r) in rows.iter().enumerate() {
+            for c in 0..n {
+                j_rows[k * width + c] = j.get(r, c);
+            }
+        }
+        let mut zs = [0.0; MAX_DIM];
+        zs[..n].copy_from_slice(z_eq);
         let [p0, p1, p2, p3] = &full;
+        let dense = |m: &SmallMat, c: f64| Dense::from_small(m, c, width);
         Ok(Etdrk4 {
             h,
-            z_eq: z_eq.to_vec(),
-            j: Dense::from_small(j, 1.0),
+            n,
+            width,
+            z_eq: zs,
             rows,
+            j_rows,
             n0,
             cols,
-            e: Dense::from_small(p0, 1.0),
-            e2: Dense::from_small(&half[0], 1.0),
-            q: Dense::from_small(&half[1], 0.5 * h),
-            f1: Dense::from_small(&lin_comb(&[(1.0, p1), (-3.0, p2), (4.0, p3)]), h),
-            f2: Dense::from_small(&lin_comb(&[(2.0, p2), (-4.0, p3)]), h),
-            f3: Dense::from_small(&lin_comb(&[(-1.0, p2), (4.0, p3)]), h),
+            e: dense(p0, 1.0),
+            e2: dense(&half[0], 1.0),
+            q: dense(&half[1], 0.5 * h),
+            e2q: dense(&half[0].mul(&half[1]), 0.5 * h),
+            f1: dense(&lin_comb(&[(1.0, p1), (-3.0, p2), (4.0, p3)]), h),
+            f2: dense(&lin_comb(&[(2.0, p2), (-4.0, p3)]), h),
+            f3: dense(&lin_comb(&[(-1.0, p2), (4.0, p3)]), h),
+            m2: dense(&half[2], 0.25 * h),
+            m3: dense(&half[3], 0.5 * h),
         })
     }
 
@@ -372,87 +326,143 @@ impl Etdrk4 {
         self.h
     }
 
-    /// N(w) into `out`, in the rows where it may be non-zero; false where `f` reports that F
-    /// is not smooth at z* + w.
-    #[inline]
-    fn remainder(
+    /// N(w), and whether `f` reports F smooth at z* + w.
+    #[inline(always)]
+    fn remainder<const W: usize>(
         &self,
-        w: &[f64],
-        out: &mut [f64],
-        z: &mut [f64],
-        fz: &mut [f64],
+        w: &[f64; W],
         f: &mut impl FnMut(&[f64], &mut [f64]) -> bool,
-    ) -> bool {
-        for ((zi, wi), ei) in z.iter_mut().zip(w).zip(&self.z_eq) {
-            *zi = ei + wi;
+    ) -> ([f64; W], bool) {
+        let n = self.n;
+        let zeq = head::<W>(&self.z_eq);
+        let mut z = [0.0; W];
+        for i in 0..W {
+            z[i] = zeq[i] + w[i];
         }
-        let smooth = f(z, fz);
-        self.j.mul(w, z);
-        out.copy_from_slice(&self.n0);
-        for &i in &self.rows {
-            out[i] = fz[i] - z[i];
+        let mut fz = [0.0; W];
+        let smooth = f(&z[..n], &mut fz[..n]);
+        let mut out = *head::<W>(&self.n0);
+        for (k, &r) in self.rows.iter().enumerate() {
+            let jr = self.j_rows[k * W..]
+                .first_chunk::<W>()
+                .expect("rows of J are padded to W");
+            // Four partial sums, so that the dot product is not one chain of dependent adds.
+            let mut acc = [0.0; 4];
+            for (jc, wc) in jr.chunks_exact(4).zip(w.chunks_exact(4)) {
+                for i in 0..4 {
+                    acc[i] += jc[i] * wc[i];
+                }
+            }
+            out[r] = fz[r] - ((acc[0] + acc[1]) + (acc[2] + acc[3]));
         }
-        smooth
+        (out, smooth)
     }
 
-    /// Advance `z` by one step h of z' = F(z), with `f(z, out)` writing F(z) and returning
-    /// false where F is not smooth at z. Returns false when any stage was not smooth (the
+    /// Advance `z` by one step h of z' = F(z), with `f(z, out)` writing F(z) (at least in the
+    /// rows that may be nonlinear, the only ones read) and returning false where F is not
+    /// smooth at z. Returns false when any stage was not smooth (the
     /// step is then of low order and the caller should integrate it otherwise).
-    pub fn step(
+    pub fn step(&self, z: &mut [f64], f: &mut impl FnMut(&[f64], &mut [f64]) -> bool) -> bool {
+        self.step_any(z, f, None)
+    }
+
+    /// [`Etdrk4::step`], also writing into `mid` the state at h/2 by the scheme's continuous
+    /// extension (the linear part exact, N interpolated by the quadratic the weights
+    /// integrate), at the cost of three products over the columns where N is non-zero.
+    pub fn step_with_midpoint(
         &self,
         z: &mut [f64],
         f: &mut impl FnMut(&[f64], &mut [f64]) -> bool,
-        ws: &mut EtdWork,
+        mid: &mut [f64],
     ) -> bool {
-        let EtdWork {
-            w,
-            a,
-            b,
-            c,
-            e2w,
-            nw,
-            na,
-            nb,
-            nc,
-            tmp,
-            z: zs,
-            fz,
-        } = ws;
+        self.step_any(z, f, Some(mid))
+    }
+
+    #[inline(always)]
+    fn step_any(
+        &self,
+        z: &mut [f64],
+        f: &mut impl FnMut(&[f64], &mut [f64]) -> bool,
+        mid: Option<&mut [f64]>,
+    ) -> bool {
+        match self.width {
+            4 => self.step_fixed::<4>(z, f, mid),
+            8 => self.step_fixed::<8>(z, f, mid),
+            12 => self.step_fixed::<12>(z, f, mid),
+            _ => self.step_fixed::<16>(z, f, mid),
+        }
+    }
+
+    /// [`Etdrk4::step`] on vectors of `W` entries on the stack, zero-padded beyond n.
+    #[inline(always)]
+    fn step_fixed<const W: usize>(
+        &self,
+        z: &mut [f64],
+        f: &mut impl FnMut(&[f64], &mut [f64]) -> bool,
+        mid: Option<&mut [f64]>,
+    ) -> bool {
+        let n = self.n;
         let cols: &[usize] = &self.cols;
-        for ((wi, zi), ei) in w.iter_mut().zip(z.iter()).zip(&self.z_eq) {
-            *wi = zi - ei;
+        let zeq = head::<W>(&self.z_eq);
+        let mut w = [0.0; W];
+        for i in 0..n {
+            w[i] = z[i] - zeq[i];
         }
-        let mut smooth = self.remainder(w, nw, zs, fz, f);
-        self.e2.mul(w, e2w);
+        let (nw, mut smooth) = self.remainder(&w, f);
+        let e2w = self.e2.mul(&w);
         // a = e^{hJ/2} w + (h/2) φ1(hJ/2) N(w)
-        self.q.mul_cols(nw, cols, tmp);
-        for i in 0..a.len() {
-            a[i] = e2w[i] + tmp[i];
-        }
-        smooth &= self.remainder(a, na, zs, fz, f);
+        let mut a = e2w;
+        self.q.mul_cols_add(&nw, cols, &mut a);
+        let (na, ok) = self.remainder(&a, f);
+        smooth &= ok;
         // b = e^{hJ/2} w + (h/2) φ1(hJ/2) N(a)
-        self.q.mul_cols(na, cols, tmp);
-        for i in 0..b.len() {
-            b[i] = e2w[i] + tmp[i];
+        let mut b = e2w;
+        self.q.mul_cols_add(&na, cols, &mut b);
+        let (nb, ok) = self.remainder(&b, f);
+        smooth &= ok;
+        // c = e^{hJ/2} a + (h/2) φ1(hJ/2) (2 N(b) − N(w)), with e^{hJ/2} a = e^{hJ} w +
+        // e^{hJ/2} (h/2) φ1(hJ/2) N(w): N is non-zero in a few components only, so this costs
+        // a product over those columns instead of a full one.
+        let ew = self.e.mul(&w);
+        let mut c = ew;
+        self.e2q.mul_cols_add(&nw, cols, &mut c);
+        let mut d = [0.0; W];
+        for i in 0..W {
+            d[i] = 2.0 * nb[i] - nw[i];
         }
-        smooth &= self.remainder(b, nb, zs, fz, f);
-        // c = e^{hJ/2} a + (h/2) φ1(hJ/2) (2 N(b) − N(w))
-        for i in 0..tmp.len() {
-            tmp[i] = 2.0 * nb[i] - nw[i];
-        }
-        self.q.mul_cols(tmp, cols, c);
-        self.e2.mul_add(a, c);
-        smooth &= self.remainder(c, nc, zs, fz, f);
+        self.q.mul_cols_add(&d, cols, &mut c);
+        let (nc, ok) = self.remainder(&c, f);
+        smooth &= ok;
         // w+ = e^{hJ} w + h[f1 N(w) + 2 f2 (N(a) + N(b)) + f3 N(c)]
-        self.e.mul(w, tmp);
-        self.f1.mul_cols_add(nw, cols, tmp);
-        for i in 0..na.len() {
-            na[i] += nb[i];
+        let mut next = ew;
+        self.f1.mul_cols_add(&nw, cols, &mut next);
+        let mut nab = [0.0; W];
+        for i in 0..W {
+            nab[i] = na[i] + nb[i];
         }
-        self.f2.mul_cols_add(na, cols, tmp);
-        self.f3.mul_cols_add(nc, cols, tmp);
-        for ((zi, ti), ei) in z.iter_mut().zip(tmp.iter()).zip(&self.z_eq) {
-            *zi = ei + ti;
+        self.f2.mul_cols_add(&nab, cols, &mut next);
+        self.f3.mul_cols_add(&nc, cols, &mut next);
+        for i in 0..n {
+            z[i] = zeq[i] + next[i];
+        }
+        if let Some(mid) = mid {
+            // The scheme's continuous extension at θ = 1/2: N along the step is the quadratic
+            // its weights integrate (N(w) + τ N' + τ² N''/2 with hN' = −3N(w) + 2N(a) + 2N(b)
+            // − N(c) and h²N'' = 4(N(w) − N(a) − N(b) + N(c)); at θ = 1 these give f1, f2,
+            // f3), and ∫₀^{θh} e^{(θh−τ)J} τ^k/k! dτ = (θh)^{k+1} φ_{k+1}(θhJ):
+            // w(h/2) = e^{hJ/2} w + (h/2) φ1 N(w) + (h/4) φ2 hN' + (h/8) φ3 h²N'', φ_k at hJ/2.
+            let mut m = e2w;
+            self.q.mul_cols_add(&nw, cols, &mut m);
+            let (mut d1, mut d2) = ([0.0; W], [0.0; W]);
+            for i in 0..W {
+                d1[i] = 2.0 * nab[i] - 3.0 * nw[i] - nc[i];
+                d2[i] = nw[i] - nab[i] + nc[i];
+            }
+            self.m2.mul_cols_add(&d1, cols, &mut m);
+            self.m3.mul_cols_add(&d2, cols, &mut m);
+            for i in 0..n {
+                mid[i] = zeq[i] + m[i];
+            }
         }
         smooth
     }
@@ -539,11 +549,10 @@ mod tests {
         type Rhs = Box<dyn FnMut(&[f64], &mut [f64]) -> bool>;
         let run = |h: f64, mut f: Rhs| {
             let e = Etdrk4::new(&j, &[0.0; 3], &[0.0; 3], h, None).unwrap();
-            let mut ws = EtdWork::new(3);
             let mut z = vec![1.0, 0.0, 0.0];
             let steps = (1.0 / h).round() as usize;
             for _ in 0..steps {
-                assert!(e.step(&mut z, &mut f, &mut ws));
+                assert!(e.step(&mut z, &mut f));
             }
             z
         };
@@ -560,6 +569,48 @@ mod tests {
         let e2 = (run(0.01, Box::new(f_nl))[0] - reference[0]).abs();
         let order = (e1 / e2).log2();
         assert!(order > 3.6 && order < 4.6, "order {order} ({e1}, {e2})");
+    }
+
+    #[test]
+    fn the_midpoint_is_exact_on_a_linear_system_and_of_high_order_on_a_nonlinear_one() {
+        // The system of the test above; the midpoints of steps h against RK4 at 1e-4.
+        let mut j = SmallMat::zeros(3);
+        j.set(0, 1, 1.0);
+        j.set(1, 0, -4.0);
+        j.set(2, 2, -1e4);
+        j.set(2, 0, 1e4);
+        let f_nl = |cubic: f64| {
+            move |z: &[f64], d: &mut [f64]| {
+                d[0] = z[1];
+                d[1] = -4.0 * z[0] - cubic * z[0] * z[0] * z[0];
+                d[2] = 1e4 * (z[0] - z[2]);
+                true
+            }
+        };
+        // The largest midpoint error in z0 over [0, 1], steps h.
+        let mid_error = |h: f64, cubic: f64| {
+            let e = Etdrk4::new(&j, &[0.0; 3], &[0.0; 3], h, None).unwrap();
+            let fine = Etdrk4::new(&j, &[0.0; 3], &[0.0; 3], 1e-4, None).unwrap();
+            let mut f = f_nl(cubic);
+            let (mut z, mut zf, mut mid) = (vec![1.0, 0.0, 0.0], vec![1.0, 0.0, 0.0], [0.0; 3]);
+            let per_half = (0.5 * h / 1e-4).round() as usize;
+            let mut worst: f64 = 0.0;
+            for _ in 0..(1.0 / h).round() as usize {
+                assert!(e.step_with_midpoint(&mut z, &mut f, &mut mid));
+                for _ in 0..per_half {
+                    fine.step(&mut zf, &mut f);
+                }
+                worst = worst.max((mid[0] - zf[0]).abs());
+                for _ in 0..per_half {
+                    fine.step(&mut zf, &mut f);
+                }
+            }
+            worst
+        };
+        assert!(mid_error(0.02, 0.0) < 1e-12);
+        let (e1, e2) = (mid_error(0.04, 1.0), mid_error(0.02, 1.0));
+        let order = (e1 / e2).log2();
+        assert!(order > 2.6, "order {order} ({e1}, {e2})");
     }
 
     #[test]
