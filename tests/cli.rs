@@ -442,3 +442,19 @@ fn without_a_display_the_window_says_so_in_one_line() {
         "{err}"
     );
 }
+
+#[test]
+fn a_monte_carlo_with_no_stable_run_says_so_instead_of_printing_nan() {
+    let (code, out, err) = hipso(&[
+        "montecarlo",
+        "--runs",
+        "4",
+        "--initial-angle",
+        "80",
+        "--nonlinear",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("unstable or diverging runs: 4 of 4"), "{out}");
+    assert!(out.contains("no stable run: no averages"), "{out}");
+    assert!(!out.contains("NaN"), "{out}");
+}

@@ -144,22 +144,27 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
         report.unstable_runs,
         settings.runs
     );
-    outln!(
-        o,
-        "  averages over the stable runs (horizon {} s, settling band {} %):",
-        settings.horizon,
-        settings.settling_band * 100.0
-    );
-    outln!(
-        o,
-        "    steady-state error  {:.3e} {}",
-        a.steady_state_error,
-        problem.output_unit()
-    );
-    outln!(o, "    time to peak        {:.4} s", a.time_to_peak);
-    outln!(o, "    settling time       {:.4} s", a.settling_time);
-    outln!(o, "    rise time (10-90%)  {:.4} s", a.rise_time);
-    outln!(o, "    ISE (sampled)       {:.6e}", a.ise);
+    if report.unstable_runs == settings.runs {
+        // Averages over no run would print as NaN.
+        outln!(o, "  no stable run: no averages");
+    } else {
+        outln!(
+            o,
+            "  averages over the stable runs (horizon {} s, settling band {} %):",
+            settings.horizon,
+            settings.settling_band * 100.0
+        );
+        outln!(
+            o,
+            "    steady-state error  {:.3e} {}",
+            a.steady_state_error,
+            problem.output_unit()
+        );
+        outln!(o, "    time to peak        {:.4} s", a.time_to_peak);
+        outln!(o, "    settling time       {:.4} s", a.settling_time);
+        outln!(o, "    rise time (10-90%)  {:.4} s", a.rise_time);
+        outln!(o, "    ISE (sampled)       {:.6e}", a.ise);
+    }
     if let Some(p) = &args.csv {
         outln!(o, "  per-run results written to {p}");
     }
