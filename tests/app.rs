@@ -349,6 +349,13 @@ mod window {
         h.key_press(Key::Escape);
         h.run_steps(2);
         assert!(!h.state().overlays.help);
+        // Esc also closes the message log.
+        h.state_mut().apply(Command::ShowMessages(true));
+        h.run_steps(2);
+        assert!(h.state().overlays.messages);
+        h.key_press(Key::Escape);
+        h.run_steps(2);
+        assert!(!h.state().overlays.messages);
     }
 
     #[test]

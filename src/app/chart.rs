@@ -143,9 +143,16 @@ pub fn legend_ui(ui: &mut Ui, legend: &[LegendEntry]) {
         ui.spacing_mut().item_spacing.x = 12.0;
         for e in legend {
             let c = color32(e.color);
+            // The label in the entry's colour, unless that is too dark to read on the panel.
+            let [cr, cg, cb, _] = e.color;
+            let text = if 0.2126 * cr + 0.7152 * cg + 0.0722 * cb < 0.3 {
+                Color32::from_gray(200)
+            } else {
+                c
+            };
             let g = ui
                 .painter()
-                .layout_no_wrap(e.label.clone(), FontId::proportional(11.5), c);
+                .layout_no_wrap(e.label.clone(), FontId::proportional(11.5), text);
             let size = Vec2::new(20.0 + g.size().x, g.size().y.max(12.0));
             let (r, resp) = ui.allocate_exact_size(size, egui::Sense::hover());
             resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Label, true, &e.label));
@@ -189,7 +196,7 @@ pub fn legend_ui(ui: &mut Ui, legend: &[LegendEntry]) {
             p.galley(
                 Pos2::new(r.left() + 20.0, r.center().y - 0.5 * g.size().y),
                 g,
-                c,
+                text,
             );
         }
     });

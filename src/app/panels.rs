@@ -86,6 +86,7 @@ pub fn heatmap_from_costs(plane: &Plane, costs: &[f64], version: u64) -> Heatmap
         width: plane.resolution.0 as u32,
         height: plane.resolution.1 as u32,
         values,
+        cost_range: (!finite.is_empty()).then(|| [10f64.powf(lo), 10f64.powf(lo + span)]),
         extent: [
             plane.ranges[0][0] as f32,
             plane.ranges[0][1] as f32,
@@ -94,6 +95,20 @@ pub fn heatmap_from_costs(plane: &Plane, costs: &[f64], version: u64) -> Heatmap
         ],
         version,
     }
+}
+
+/// The heat map's colour at scale value t ∈ [0, 1]: the cubic fit of `shaders/heatmap.wgsl`'s
+/// `ramp`, for the legend's key (the shader colours the texels).
+pub fn heat_ramp(t: f32) -> [f32; 4] {
+    let x = t.clamp(0.0, 1.0);
+    let c = [
+        [0.267, 0.005, 0.329],
+        [0.127, 1.384, 0.718],
+        [0.630, -0.430, -0.595],
+        [-0.040, -0.050, -0.350],
+    ];
+    let ch = |k: usize| (c[0][k] + x * (c[1][k] + x * (c[2][k] + x * c[3][k]))).clamp(0.0, 1.0);
+    [ch(0), ch(1), ch(2), 1.0]
 }
 
 /// The sample of `v` at `time` (the last sample at or before it).
@@ -160,9 +175,11 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
                 .map_or(0.0, |v| sample(&t.t, v, time));
             let phi = t.signal("phi").map_or(0.0, |v| sample(&t.t, v, time));
             let pl = t.signal("P_L").map_or(0.0, |v| sample(&t.t, v, time));
-            let pmax = t
-                .signal("P_L")
-                .map_or(1.0, |v| v.iter().fold(0.0f64, |m, x| m.max(x.abs())));
+            let pmax = t.signal("P_L").map_or(1.0, |v| {
+                v.iter()
+                    .filter(|x| x.is_finite())
+                    .fold(0.0f64, |m, x| m.max(x.abs()))
+            });
             r.x_range = t.signal("cart_position").map_or([0.0, 0.0], |v| {
                 v.iter()
                     .fold([0.0f64, 0.0f64], |[lo, hi], x| [lo.min(*x), hi.max(*x)])
@@ -384,6 +401,17 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
             Mark::Band,
         ),
     ];
+    // The key of the heat map's colour scale: its ends and its middle (log scale).
+    if let Some([c0, c1]) = s.heatmap.as_ref().and_then(|h| h.cost_range) {
+        let mid = (c0 * c1).sqrt();
+        for (t, label) in [
+            (0.0, format!("cost ≤ {}", format::number_sig(c0, 3))),
+            (0.5, format!("cost {}", format::number_sig(mid, 3))),
+            (1.0, format!("cost ≥ {}", format::number_sig(c1, 3))),
+        ] {
+            legend.push(LegendEntry::new(label, heat_ramp(t), Mark::Bar));
+        }
+    }
     // The certified map over Q, as tints: green certified stable, red proven unstable
     // somewhere in Q, grey undecided.
     if app.swarm.show_map
@@ -1333,4 +1361,28 @@ pub fn signals_readout(app: &HipsoApp, time: f64) -> Vec<String> {
         ));
     }
     lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_legend_ramp_is_the_shaders() {
+        let wgsl = include_str!("../../shaders/heatmap.wgsl");
+        for c in [
+            "vec3<f32>(0.267, 0.005, 0.329)",
+            "vec3<f32>(0.127, 1.384, 0.718)",
+            "vec3<f32>(0.630, -0.430, -0.595)",
+            "vec3<f32>(-0.040, -0.050, -0.350)",
+        ] {
+            assert!(wgsl.contains(c), "the shader's ramp no longer has {c}");
+        }
+        // Dark blue at the low end, yellow at the high end.
+        let (lo, hi) = (heat_ramp(0.0), heat_ramp(1.0));
+        assert!(
+            lo[2] > lo[1] && hi[0] > 0.9 && hi[1] > 0.8 && hi[2] < 0.2,
+            "{lo:?} {hi:?}"
+        );
+    }
 }

@@ -127,7 +127,7 @@ pub const SHORTCUTS: [(&str, &str); 9] = [
         "screenshot of the window (PNG) beside the file field's path",
     ),
     ("F1 or ?", "this help"),
-    ("Esc", "close this help"),
+    ("Esc", "close this help, then the message log"),
     ("Enter", "in a number: take the typed value"),
     ("Tab", "move between controls"),
 ];
@@ -199,8 +199,13 @@ fn keyboard(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         if i.consume_key(Modifiers::NONE, Key::F1) {
             out.push(Command::ToggleHelp);
         }
-        if i.key_pressed(Key::Escape) && app.overlays.help {
-            out.push(Command::ShowHelp(false));
+        // Esc closes the overlays: the help first, then the message log.
+        if i.key_pressed(Key::Escape) {
+            if app.overlays.help {
+                out.push(Command::ShowHelp(false));
+            } else if app.overlays.messages {
+                out.push(Command::ShowMessages(false));
+            }
         }
         if typing {
             return;
@@ -887,11 +892,16 @@ fn animation_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         format!("t = {} s", format::number_sig(r.time, 4)),
         format!("x = {} m", format::number_sig(r.x, 4)),
         format!("φ = {} rad", format::number_sig(r.phi, 4)),
-        format!(
-            "P_L = {} (scale ±{})",
-            format::with_unit(r.pl, "Pa"),
-            format::with_unit(r.pmax, "Pa")
-        ),
+        // A run with no finite, non-zero pressure (one that diverged at once) has no scale.
+        if r.pmax > 0.0 && r.pmax.is_finite() {
+            format!(
+                "P_L = {} (scale ±{})",
+                format::with_unit(r.pl, "Pa"),
+                format::with_unit(r.pmax, "Pa")
+            )
+        } else {
+            format!("P_L = {}", format::with_unit(r.pl, "Pa"))
+        },
     ];
     for (i, l) in lines.iter().enumerate() {
         painter.text(
@@ -929,13 +939,15 @@ fn animation_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     }
     // The gauge's scale, beside it.
     let g = world_to_screen(rect, view, view[1] - 0.04, 0.47);
-    painter.text(
-        g,
-        egui::Align2::RIGHT_BOTTOM,
-        format!("P_L ±{}", format::with_unit(r.pmax, "Pa")),
-        font.clone(),
-        col,
-    );
+    if r.pmax > 0.0 && r.pmax.is_finite() {
+        painter.text(
+            g,
+            egui::Align2::RIGHT_BOTTOM,
+            format!("P_L ±{}", format::with_unit(r.pmax, "Pa")),
+            font.clone(),
+            col,
+        );
+    }
     overview_strip(ui, rect, &r);
 }
 

@@ -81,6 +81,9 @@ pub struct Heatmap {
     pub values: Vec<f32>,
     /// Data rectangle covered: x0, x1, y0, y1.
     pub extent: [f32; 4],
+    /// The costs at the two ends of the colour scale (values 0 and 1; the scale is
+    /// logarithmic between them), for its key; None when no cost is finite.
+    pub cost_range: Option<[f64; 2]>,
     /// Bumped whenever `values` change, so the GPU copy is refreshed only then.
     pub version: u64,
 }
