@@ -171,17 +171,10 @@ pub fn robustness_about(
     problem.check_gains(f)?;
     problem.check_points(&[center])?;
     let qs = draw_points_about(problem, &s, center);
-    let mut poles: Vec<Vec<(f64, f64)>> = Vec::with_capacity(qs.len());
     let mut runs: Vec<RunResult> = Vec::with_capacity(qs.len());
     let mut report: Option<MonteCarloReport> = None;
     for chunk in qs.chunks(CHUNK) {
         check_cancel(cancel)?;
-        poles.par_extend(chunk.par_iter().map(|q| {
-            problem
-                .closed_loop(&problem.qbox.point(q), f)
-                .map(|cl| cl.poles())
-                .unwrap_or_default()
-        }));
         let mut part = run_points(problem, f, chunk.to_vec(), &s, None)?;
         runs.append(&mut part.runs);
         report.get_or_insert(part);
@@ -191,6 +184,8 @@ pub fn robustness_about(
         return Err(HipsoError::invalid("runs", "must be at least 1"));
     };
     let (avg, unstable) = average(runs.iter().map(|r| r.metrics.as_ref()));
+    // Each run's stability verdict came from its poles: the pole cloud shows the same ones.
+    let poles = runs.iter().map(|r| r.poles.clone()).collect();
     report.runs = runs;
     report.average = avg;
     report.unstable_runs = unstable;

@@ -97,6 +97,10 @@ pub struct RunResult {
     pub metrics: Option<StepMetrics>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<Trajectory>,
+    /// The linear closed-loop poles at q (re, im), which decide `max_real_part`; kept for
+    /// the app's pole cloud.
+    #[serde(skip)]
+    pub poles: Vec<(f64, f64)>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -217,10 +221,8 @@ fn run_one(
     sim: &SimSettings,
 ) -> Result<RunResult> {
     let p = problem.qbox.point(&q);
-    let point = combine(
-        problem.cost_at(&q).is_stable(f),
-        &problem.closed_loop(&p, f)?.poles(),
-    );
+    let poles = problem.closed_loop(&p, f)?.poles();
+    let point = combine(problem.cost_at(&q).is_stable(f), &poles);
     let (linear_stable, max_real_part) = (point.stable, point.max_real_part);
     if !linear_stable && !settings.keep_trajectories {
         // Metrics of an unstable loop mean nothing: skip the simulation.
@@ -231,6 +233,7 @@ fn run_one(
             diverged: false,
             metrics: None,
             trajectory: None,
+            poles,
         });
     }
     // Without kept trajectories only the metrics are wanted: record y_r, ε and u alone.
@@ -253,6 +256,7 @@ fn run_one(
         diverged: traj.diverged,
         metrics,
         trajectory: settings.keep_trajectories.then_some(traj),
+        poles,
     })
 }
 
