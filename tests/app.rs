@@ -324,6 +324,31 @@ mod window {
     }
 
     #[test]
+    fn fast_arrow_presses_in_one_frame_each_step_the_swarm() {
+        use hipso::app::headless::{raw_input_with, setup_context};
+        let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+        app.apply(Command::SetView(View::Swarm));
+        let last = app.swarm.history.len() - 1;
+        assert!(last >= 3 && app.swarm.iteration == last);
+        let ctx = egui::Context::default();
+        setup_context(&ctx);
+        let press = egui::Event::Key {
+            key: Key::ArrowLeft,
+            physical_key: None,
+            pressed: true,
+            repeat: false,
+            modifiers: Modifiers::NONE,
+        };
+        // Three presses that arrive within one frame (fast taps on a slow renderer).
+        let events = vec![press.clone(), press.clone(), press];
+        let mut out = ctx.run_ui(raw_input_with([1280, 800], 0.0, events), |ui| {
+            app_ui(&mut app, ui)
+        });
+        out.textures_delta.clear();
+        assert_eq!(app.swarm.iteration, last - 3);
+    }
+
+    #[test]
     fn shortcuts_work_after_enter_in_the_file_field() {
         let dir = std::env::temp_dir().join(format!("hipso-keys-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

@@ -173,7 +173,17 @@ pub fn legend_ui(ui: &mut Ui, legend: &[LegendEntry]) {
                     p.rect_filled(mark.shrink2(Vec2::new(0.0, 2.5)), 1.0, c);
                 }
                 Mark::Bar => {
-                    p.rect_filled(mark.shrink2(Vec2::new(4.0, 0.5)), 0.0, c);
+                    let bar = mark.shrink2(Vec2::new(4.0, 0.5));
+                    p.rect_filled(bar, 0.0, c);
+                    // A dark swatch (the low end of the heat map's scale) needs an edge.
+                    if text != c {
+                        p.rect_stroke(
+                            bar,
+                            0.0,
+                            Stroke::new(1.0, Color32::from_gray(150)),
+                            egui::StrokeKind::Inside,
+                        );
+                    }
                 }
                 Mark::Dot => {
                     p.circle_filled(mid, 3.5, c);

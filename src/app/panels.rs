@@ -405,9 +405,10 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
     if let Some([c0, c1]) = s.heatmap.as_ref().and_then(|h| h.cost_range) {
         let mid = (c0 * c1).sqrt();
         for (t, label) in [
-            (0.0, format!("cost ≤ {}", format::number_sig(c0, 3))),
-            (0.5, format!("cost {}", format::number_sig(mid, 3))),
-            (1.0, format!("cost ≥ {}", format::number_sig(c1, 3))),
+            // The hover readout's four digits: the scale often spans a percent or two.
+            (0.0, format!("cost ≤ {}", format::number_sig(c0, 4))),
+            (0.5, format!("cost {}", format::number_sig(mid, 4))),
+            (1.0, format!("cost ≥ {}", format::number_sig(c1, 4))),
         ] {
             legend.push(LegendEntry::new(label, heat_ramp(t), Mark::Bar));
         }

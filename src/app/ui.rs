@@ -217,11 +217,11 @@ fn keyboard(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                 Command::TogglePlay
             });
         }
-        if i.consume_key(Modifiers::NONE, Key::ArrowRight) {
-            out.push(Command::StepSwarm(1));
-        }
-        if i.consume_key(Modifiers::NONE, Key::ArrowLeft) {
-            out.push(Command::StepSwarm(-1));
+        // Every press counts, also several within one frame (a held or fast-tapped key).
+        let steps = i.count_and_consume_key(Modifiers::NONE, Key::ArrowRight) as i64
+            - i.count_and_consume_key(Modifiers::NONE, Key::ArrowLeft) as i64;
+        if steps != 0 {
+            out.push(Command::StepSwarm(steps));
         }
         if i.consume_key(Modifiers::NONE, Key::R) {
             out.push(Command::Reset);
