@@ -324,6 +324,23 @@ mod window {
     }
 
     #[test]
+    fn a_typed_iteration_outside_the_record_is_refused_with_a_message() {
+        let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+        let last = app.swarm.history.len() - 1;
+        for v in [1e308, -5.0, f64::NAN, (last + 1) as f64] {
+            app.apply(Command::SetIterationTyped(v));
+            let said = app.messages.last().cloned().unwrap_or_default();
+            assert!(
+                said.starts_with("iteration = ") && said.contains("refused"),
+                "{v}: {said}"
+            );
+            assert_eq!(app.swarm.iteration, last, "{v}");
+        }
+        app.apply(Command::SetIterationTyped(3.0));
+        assert_eq!(app.swarm.iteration, 3);
+    }
+
+    #[test]
     fn fast_arrow_presses_in_one_frame_each_step_the_swarm() {
         use hipso::app::headless::{raw_input_with, setup_context};
         let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");

@@ -149,6 +149,9 @@ pub enum Command {
     SwarmPlaying(bool),
     StepSwarm(i64),
     SetIteration(usize),
+    /// The iteration as typed or dragged: refused with a message unless it is one of the
+    /// recorded iterations.
+    SetIterationTyped(f64),
     SetAxes(usize, usize),
     ShowMap(bool),
     /// Grow and draw the certified box of gains about the gains in use.
@@ -1236,6 +1239,19 @@ impl HipsoApp {
                 if i < self.swarm.history.len() {
                     self.swarm.iteration = i;
                     self.request_heatmap();
+                }
+            }
+            Command::SetIterationTyped(v) => {
+                let n = self.swarm.history.len();
+                let k = v.round();
+                if v.is_finite() && k >= 0.0 && (k as usize) < n {
+                    self.apply(Command::SetIteration(k as usize));
+                } else {
+                    self.refuse(
+                        "iteration",
+                        v,
+                        &format!("the recorded iterations are 0 to {}", n.saturating_sub(1)),
+                    );
                 }
             }
             Command::SetAxes(x, y) => {

@@ -1033,14 +1033,17 @@ fn swarm_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         {
             out.push(Command::StepSwarm(1));
         }
-        let mut it = app.swarm.iteration;
         if n > 0
-            && ui
-                .add(egui::Slider::new(&mut it, 0..=n - 1).text("iteration"))
-                .on_hover_text("the iteration shown")
-                .changed()
+            && let Some(it) = checked_slider(
+                ui,
+                app.swarm.iteration as f64,
+                0.0..=(n - 1) as f64,
+                false,
+                "iteration",
+                "the iteration shown",
+            )
         {
-            out.push(Command::SetIteration(it));
+            out.push(Command::SetIterationTyped(it));
         }
         let mut axes = app.swarm.axes;
         for (label, axis) in [("x", &mut axes.0), ("y", &mut axes.1)] {
