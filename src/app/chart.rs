@@ -382,7 +382,14 @@ pub fn chart(
         y += h + 2.0;
     }
     for (n, c) in &data.notes {
-        let g = painter.layout_no_wrap(n.clone(), FontId::proportional(11.0), color32(*c));
+        // Wrapped to the plot, as the stale mark is: a long message (a failed design's
+        // reason) must not run past the plot's edge.
+        let g = painter.layout(
+            n.clone(),
+            FontId::proportional(11.0),
+            color32(*c),
+            (plot_rect.width() - 8.0).max(40.0),
+        );
         painter.rect_filled(
             Rect::from_min_size(
                 Pos2::new(plot_rect.left() + 2.0, y - 1.0),
