@@ -1,10 +1,10 @@
 //! Speed targets of the design engine, on 2 cores: one exact ISE evaluation under 2 µs, the
 //! full `paper` pipeline (10 particles × 50 iterations: 81 × 510 + 6561 ≈ 48k evaluations)
-//! under 100 ms, and under 10 ms with `design.tail_tolerance = 1e-6`. Measured on 2 shared
-//! cores (one thread / two): exact 55 / 46 ms, τ = 1e-6 54 / 48 ms (the 10 ms aim is not
-//! met: most tails stay exact, README "The tail tolerance"), τ = 1e-4 23 / 17 ms, and the
-//! floor with no tail (t0 = ∞) 9.1 / 9.8 ms: Åström's table, the gains' polynomials and the
-//! PSO's moves.
+//! under 100 ms, and under 10 ms with a stated `design.tail_tolerance`. Measured on 2 cores,
+//! load 2, two threads (README "Speed"): exact 23.7 ms, τ = 1e-6 29 ms (most tails stay
+//! exact: README "The tail tolerance"), τ = 1e-4 8.3 ms (16.0 ms on one thread), and the
+//! floor with no tail (t0 = ∞) 5.8 ms: Åström's table, the gains' polynomials and the PSO's
+//! moves.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hipso::core::config::Config;

@@ -18,7 +18,9 @@
 //!   modes of A slower than σ₁ = 1.4·ln(1/τ)/(2 t0) are counted (sign changes of the Routh
 //!   table of A(s − σ₁)); below ln(1/τ)/(2 t0) no shifted bound can pass, the shifted
 //!   integral being at least the unshifted one. With none, the
-//!   shifted bound is tried on a ladder of shifts from σ₁ up to 20/t0. With one, it is a real
+//!   shifted bound is tried on a ladder of shifts from σ₁ up to 20/t0. (Its first rung is
+//!   taken first: an Åström table that succeeds on the pair shifted by σ₁ shows that there is
+//!   no slow mode and gives that rung's bound, so the count runs only where it fails.) With one, it is a real
 //!   root x, split off by Newton's method from s = 0 (which reaches the rightmost real root)
 //!   and forward deflation (stable for the root of least magnitude): B/A = c/(s − x) + B̃/Ã,
 //!   ε = c e^{xt} + ε̃, and by Minkowski's inequality ∫_{t0}^∞ ε² ≤ (√T₁ + √T₂)², with
@@ -66,6 +68,8 @@ struct TailRule {
     /// With τ > 0: the modes slower than this are counted; no shifted bound can pass below
     /// ln(1/τ)/(2 t0), and this is a little above.
     sigma_min: f64,
+    /// e^{−2 σ_min t0}, the decay factor of the ladder's first rung.
+    min_decay: f64,
 }
 
 impl TailRule {
@@ -77,6 +81,8 @@ impl TailRule {
             sigma_fast,
             fast_decay: (-2.0 * sigma_fast * t0).exp(),
             sigma_min: (1.0 / tolerance).ln() / (2.0 * t0) * SHIFT_LADDER_RATIO,
+            min_decay: (-2.0 * ((1.0 / tolerance).ln() / (2.0 * t0) * SHIFT_LADDER_RATIO) * t0)
+                .exp(),
         }
     }
 
@@ -96,12 +102,25 @@ impl TailRule {
         } else {
             let limit = self.tolerance * total;
             let sigma_min = self.sigma_min;
-            let passes = match slow_modes(a, sigma_min) {
-                Some(0) => ladder_bound(b, a, t0, limit, total).is_some(),
-                // One slow mode is a real root: split it off.
-                Some(1) => split_tail_bound(b, a, t0, limit, total, sigma_min).is_some(),
-                // Two or more (possibly a complex pair): the exact tail.
-                _ => false,
+            // The ladder's first rung is σ_min itself, where the slow modes are counted: one
+            // Åström table on the pair shifted by σ_min both shows A(s − σ_min) Hurwitz (no
+            // slow mode) and gives that rung's bound, so the count is needed only where it
+            // fails.
+            let first_rung = (sigma_min >= 0.05 * self.sigma_fast && sigma_min < self.sigma_fast)
+                .then(|| tail_bound_decayed(b, a, sigma_min, self.min_decay))
+                .flatten();
+            let passes = match first_rung {
+                Some(t) => {
+                    t <= limit
+                        || ladder_from(b, a, t0, limit, sigma_min * SHIFT_LADDER_RATIO).is_some()
+                }
+                None => match slow_modes(a, sigma_min) {
+                    Some(0) => ladder_bound(b, a, t0, limit, total).is_some(),
+                    // One slow mode is a real root: split it off.
+                    Some(1) => split_tail_bound(b, a, t0, limit, total, sigma_min).is_some(),
+                    // Two or more (possibly a complex pair): the exact tail.
+                    _ => false,
+                },
             };
             if passes {
                 return total;
@@ -138,8 +157,14 @@ fn ladder_bound(b: &[f64], a: &[f64], t0: f64, limit: f64, scale: f64) -> Option
         return None;
     }
     let sigma_fast = 20.0 / t0;
-    let mut sigma =
+    let sigma =
         ((scale / limit).ln().max(0.0) / (2.0 * t0) * SHIFT_LADDER_RATIO).max(0.05 * sigma_fast);
+    ladder_from(b, a, t0, limit, sigma)
+}
+
+/// The ladder of [`ladder_bound`] from the shift `sigma` on.
+fn ladder_from(b: &[f64], a: &[f64], t0: f64, limit: f64, mut sigma: f64) -> Option<f64> {
+    let sigma_fast = 20.0 / t0;
     while sigma < sigma_fast {
         match tail_bound(b, a, t0, sigma) {
             Some(t) if t <= limit => return Some(t),
