@@ -517,7 +517,7 @@ mod tests {
         let checks = p.check_set();
         let ctx = crate::core::design::regions::RegionContext::new(&p, &checks).unwrap();
         let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let mut skipped = [0usize; 3];
+        let mut skipped = [0usize; 4];
         let mut finite = 0;
         for k in 0..400 {
             let c = &checks.costs[k % checks.len()];
@@ -536,7 +536,7 @@ mod tests {
             }
             finite += 1;
             let total = ise_of(&b, &a, f64::INFINITY);
-            for (i, tau) in [1e-6, 1e-5, 1e-3].into_iter().enumerate() {
+            for (i, tau) in [1e-6, 1e-5, 1e-4, 1e-3].into_iter().enumerate() {
                 let v = ise_with_tolerance(&b, &a, 20.0, tau);
                 assert!(
                     v >= exact * (1.0 - 1e-12) && v - exact <= tau * total * (1.0 + 1e-9),
@@ -548,7 +548,10 @@ mod tests {
             }
         }
         assert!(finite > 100, "{finite}");
-        assert!(skipped[2] > 0 && skipped[0] <= skipped[1] && skipped[1] <= skipped[2]);
+        assert!(
+            skipped[3] > 0 && skipped.windows(2).all(|w| w[0] <= w[1]),
+            "{skipped:?}"
+        );
     }
 
     #[test]
