@@ -341,6 +341,16 @@ mod window {
     }
 
     #[test]
+    fn copy_gains_says_so() {
+        let app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+        let mut h = harness(app, egui::vec2(1280.0, 800.0));
+        h.get_by_label("copy gains").click();
+        h.run_steps(2);
+        let said = h.state().messages.last().cloned().unwrap_or_default();
+        assert_eq!(said, "copied the 6 gains to the clipboard");
+    }
+
+    #[test]
     fn fast_arrow_presses_in_one_frame_each_step_the_swarm() {
         use hipso::app::headless::{raw_input_with, setup_context};
         let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");

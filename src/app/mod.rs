@@ -175,6 +175,8 @@ pub enum Command {
     ToggleHelp,
     ShowHelp(bool),
     ShowMessages(bool),
+    /// A line for the status bar (what a view did that has no other visible effect).
+    Say(String),
     ToggleControls,
 }
 
@@ -1241,6 +1243,7 @@ impl HipsoApp {
                     self.request_heatmap();
                 }
             }
+            Command::Say(m) => self.say(m),
             Command::SetIterationTyped(v) => {
                 let n = self.swarm.history.len();
                 let k = v.round();

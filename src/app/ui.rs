@@ -577,6 +577,10 @@ fn controls(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             .clicked()
     {
         ui.ctx().copy_text(gains.join(","));
+        out.push(Command::Say(format!(
+            "copied the {} gains to the clipboard",
+            gains.len()
+        )));
     }
     ui.label("use:");
     ui.horizontal_wrapped(|ui| {
