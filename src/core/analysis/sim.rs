@@ -384,6 +384,16 @@ pub enum Recording {
     Metrics,
 }
 
+impl Recording {
+    /// The plant signals recorded.
+    pub fn signals(self, problem: &Problem) -> &[Signal] {
+        match self {
+            Recording::Signals => problem.plant.signals(),
+            Recording::Metrics => &[],
+        }
+    }
+}
+
 /// [`simulate_linear`], keeping what `recording` says.
 pub fn simulate_linear_recording(
     problem: &Problem,
@@ -398,10 +408,7 @@ pub fn simulate_linear_recording(
     settings.validate()?;
     let (horizon, dt) = (settings.horizon, settings.dt);
     let reference = &problem.reference;
-    let specs = match recording {
-        Recording::Signals => problem.plant.signals(),
-        Recording::Metrics => &[],
-    };
+    let specs = recording.signals(problem);
     let n = plant.n_states;
     match law {
         Law::Continuous(controller) => {
@@ -751,10 +758,7 @@ fn nonlinear_run(
     z[sys.ds + r..].copy_from_slice(&problem.reference.x0);
 
     let times = sample_times(horizon, dt);
-    let specs = match recording {
-        Recording::Signals => problem.plant.signals(),
-        Recording::Metrics => &[],
-    };
+    let specs = recording.signals(problem);
     let mut rec = Recorder::new(specs, sys.n, times.len());
     let mut ws = Rk4Work::new(dim, sys.n);
     let mut sig = vec![0.0; specs.len()];

@@ -532,14 +532,20 @@ mod tests {
         }
     }
 
-    #[test]
-    fn etdrk4_is_exact_on_a_linear_system_and_fourth_order_on_a_nonlinear_one() {
-        // z' = J z + (0, −z0³): the stiff pole −1e4, a nonlinear slow oscillator.
+    /// J of z' = J z + (0, N, 0): a slow oscillator (ω = 2) driving the stiff pole −1e4.
+    fn stiff_oscillator() -> SmallMat {
         let mut j = SmallMat::zeros(3);
         j.set(0, 1, 1.0);
         j.set(1, 0, -4.0);
         j.set(2, 2, -1e4);
         j.set(2, 0, 1e4);
+        j
+    }
+
+    #[test]
+    fn etdrk4_is_exact_on_a_linear_system_and_fourth_order_on_a_nonlinear_one() {
+        // z' = J z + (0, −z0³): the stiff pole −1e4, a nonlinear slow oscillator.
+        let j = stiff_oscillator();
         let f_lin = |z: &[f64], d: &mut [f64]| {
             d[0] = z[1];
             d[1] = -4.0 * z[0];
@@ -573,12 +579,8 @@ mod tests {
 
     #[test]
     fn the_midpoint_is_exact_on_a_linear_system_and_of_high_order_on_a_nonlinear_one() {
-        // The system of the test above; the midpoints of steps h against RK4 at 1e-4.
-        let mut j = SmallMat::zeros(3);
-        j.set(0, 1, 1.0);
-        j.set(1, 0, -4.0);
-        j.set(2, 2, -1e4);
-        j.set(2, 0, 1e4);
+        // The stiff oscillator; the midpoints of steps h against ETDRK4 at 1e-4.
+        let j = stiff_oscillator();
         let f_nl = |cubic: f64| {
             move |z: &[f64], d: &mut [f64]| {
                 d[0] = z[1];
