@@ -13,9 +13,12 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use hipso::app::headless::Renderer;
 use hipso::app::{Command, Execution, HipsoApp, View};
 use hipso::core::config::Config;
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 const SIZE: [u32; 2] = [1280, 800];
+/// One slider move per 30 fps frame.
+const DRAG_PERIOD: Duration = Duration::from_micros(33_333);
 
 fn wait(app: &mut HipsoApp, done: impl Fn(&HipsoApp) -> bool) {
     let start = Instant::now();
@@ -25,21 +28,54 @@ fn wait(app: &mut HipsoApp, done: impl Fn(&HipsoApp) -> bool) {
     }
 }
 
+/// CPU seconds used so far by each of this process's threads whose name starts with `prefix`,
+/// by thread id (Linux's /proc; None elsewhere).
+fn thread_cpu_s(prefix: &str) -> Option<HashMap<String, f64>> {
+    let mut out = HashMap::new();
+    for task in std::fs::read_dir("/proc/self/task").ok()?.flatten() {
+        let comm = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+        if !comm.starts_with(prefix) {
+            continue;
+        }
+        let stat = std::fs::read_to_string(task.path().join("stat")).unwrap_or_default();
+        // The fields after the parenthesised name start at the state (field 3): utime and
+        // stime are fields 14 and 15, in USER_HZ ticks (100 on every Linux in use).
+        let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+        out.insert(
+            task.file_name().to_string_lossy().into_owned(),
+            (ticks(11) + ticks(12)) as f64 / 100.0,
+        );
+    }
+    Some(out)
+}
+
+/// CPU seconds the threads in `now` used since `before` (threads started since count whole;
+/// threads that ended are not counted).
+fn cpu_since(before: &HashMap<String, f64>, now: &HashMap<String, f64>) -> f64 {
+    now.iter()
+        .map(|(tid, s)| s - before.get(tid).copied().unwrap_or(0.0))
+        .sum()
+}
+
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
     sorted[i.min(sorted.len() - 1)]
 }
 
 /// Keep the heavy lane busy: the comparison table when it is not running, the certified map
-/// every eighth drag.
-fn keep_heavy_busy(app: &mut HipsoApp, k: usize) {
-    if !app.comparison.table.busy() && !app.comparison.table_wanted {
+/// every eighth drag. Returns whether a table was started (the one before it had ended).
+fn keep_heavy_busy(app: &mut HipsoApp, k: usize) -> bool {
+    let start = !app.comparison.table.busy() && !app.comparison.table_wanted;
+    if start {
         app.apply(Command::ComputeTable);
     }
     if k.is_multiple_of(8) {
         app.apply(Command::ShowMap(false));
         app.apply(Command::ShowMap(true));
     }
+    start
 }
 
 fn drag(c: &mut Criterion) {
@@ -81,11 +117,14 @@ fn drag(c: &mut Criterion) {
         let mut samples: Vec<f64> = Vec::new();
         let mut to_draws: Vec<f64> = Vec::new();
         let mut k = 0usize;
+        let mut tables = 0usize;
+        let heavy_start = Instant::now();
+        let heavy_cpu0 = thread_cpu_s("hipso-heavy");
         g.bench_function(name, |b| {
             b.iter_custom(|iters| {
                 let mut total = Duration::ZERO;
                 for _ in 0..iters {
-                    keep_heavy_busy(&mut app, k);
+                    tables += usize::from(keep_heavy_busy(&mut app, k));
                     k += 1;
                     // A drag: small steps back and forth across Q.
                     let value = lo + (hi - lo) * (0.5 + 0.45 * (0.35 * k as f64).sin());
@@ -103,19 +142,30 @@ fn drag(c: &mut Criterion) {
                     let d = start.elapsed();
                     samples.push(d.as_secs_f64() * 1e3);
                     total += d;
+                    // The next move comes a display frame later, as a mouse drag's do: the
+                    // time left over is the heavy lane's.
+                    std::thread::sleep(DRAG_PERIOD.saturating_sub(d));
                 }
                 total
             })
         });
+        // The heavy lane's progress meanwhile: it runs only on idle cores, so it must not starve.
+        let heavy_s = heavy_start.elapsed().as_secs_f64();
+        let heavy_cpu = match (heavy_cpu0, thread_cpu_s("hipso-heavy")) {
+            (Some(a), Some(b)) => format!("{:.1} CPU-s", cpu_since(&a, &b)),
+            _ => "unknown CPU time".to_string(),
+        };
         samples.sort_by(f64::total_cmp);
         to_draws.sort_by(f64::total_cmp);
         report.push(format!(
-            "{name}: p50 {:.1} ms, p95 {:.1} ms over {} drags (the draws arrive after p50 {:.1} ms, p95 {:.1} ms)",
+            "{name}: p50 {:.1} ms, p95 {:.1} ms over {} drags (the draws arrive after p50 {:.1} ms, p95 {:.1} ms); meanwhile the heavy lane used {heavy_cpu} and finished {} comparison tables in {:.0} s",
             percentile(&samples, 0.5),
             percentile(&samples, 0.95),
             samples.len(),
             percentile(&to_draws, 0.5),
             percentile(&to_draws, 0.95),
+            tables.saturating_sub(1),
+            heavy_s,
         ));
     }
     g.finish();

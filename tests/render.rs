@@ -318,3 +318,81 @@ fn a_scenario_that_loses_robustness_shows_red_poles() {
         "expected red poles and traces, found {red} red pixels"
     );
 }
+
+/// The frame `out` painted by egui-wgpu's own renderer alone, the reference for ours.
+fn painted_by_egui_wgpu(
+    gpu: &hipso::render::Gpu,
+    renderer: &mut egui_wgpu::Renderer,
+    ctx: &egui::Context,
+    out: egui::FullOutput,
+    size: [u32; 2],
+) -> image::RgbaImage {
+    let format = hipso::render::gpu::OFFSCREEN_FORMAT;
+    let target = hipso::render::Offscreen::new(gpu, size[0], size[1], format).expect("target");
+    let egui::FullOutput {
+        mut textures_delta,
+        shapes,
+        pixels_per_point,
+        ..
+    } = out;
+    for (id, deltas) in textures_delta.set.drain() {
+        for delta in &deltas {
+            renderer.update_texture(&gpu.device, &gpu.queue, id, delta);
+        }
+    }
+    textures_delta.free.clear();
+    let jobs = ctx.tessellate(shapes, pixels_per_point);
+    let screen = egui_wgpu::ScreenDescriptor {
+        size_in_pixels: size,
+        pixels_per_point,
+    };
+    let mut enc = gpu.device.create_command_encoder(&Default::default());
+    let extra = renderer.update_buffers(&gpu.device, &gpu.queue, &mut enc, &jobs, &screen);
+    {
+        let mut pass = enc
+            .begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: None,
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &target.view,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(hipso::render::bridge::CLEAR),
+                        store: wgpu::StoreOp::Store,
+                    },
+                    depth_slice: None,
+                })],
+                ..Default::default()
+            })
+            .forget_lifetime();
+        renderer.render(&mut pass, &jobs, &screen);
+    }
+    gpu.queue
+        .submit(extra.into_iter().chain(std::iter::once(enc.finish())));
+    target.read(gpu).expect("read back")
+}
+
+#[test]
+fn our_mesh_painter_draws_what_egui_wgpu_draws() {
+    // egui's meshes go through shaders/ui.wgsl (cheaper on a software rasteriser); the frame
+    // must be the one egui-wgpu's renderer would draw: widgets, text, the panels' callbacks.
+    use hipso::render::bridge::{UiRenderer, egui_renderer, render_offscreen};
+    let r = renderer();
+    let gpu = &r.gpu;
+    let format = hipso::render::gpu::OFFSCREEN_FORMAT;
+    let size = [1280, 800];
+    for view in [View::All, View::Robustness, View::Swarm] {
+        let ctx = egui::Context::default();
+        hipso::app::headless::setup_context(&ctx);
+        let mut app = headless_app(Config::paper(), view).expect("app");
+        set_frame(&mut app, usize::MAX);
+        app.adapter = gpu.describe();
+        let input = hipso::app::headless::raw_input(size, 0.0);
+        let out = ctx.run_ui(input, |ui| app_ui(&mut app, ui));
+        let mut ours = UiRenderer::new(&gpu.device, format);
+        let a = render_offscreen(gpu, &mut ours, format, &ctx, out.clone(), size).expect("ours");
+        let mut theirs = egui_renderer(&gpu.device, format);
+        let b = painted_by_egui_wgpu(gpu, &mut theirs, &ctx, out, size);
+        let differ = a.pixels().zip(b.pixels()).filter(|(p, q)| p != q).count();
+        assert_eq!(differ, 0, "{}: {differ} pixels differ", view.name());
+    }
+}

@@ -4,7 +4,7 @@
 use super::ui::app_ui;
 use super::{Execution, HipsoApp, View};
 use crate::core::config::Config;
-use crate::render::bridge::{egui_renderer, render_offscreen};
+use crate::render::bridge::{UiRenderer, render_into, render_offscreen};
 use crate::render::gpu::OFFSCREEN_FORMAT;
 use crate::render::{Gpu, RenderError};
 use std::path::{Path, PathBuf};
@@ -79,7 +79,7 @@ pub fn set_frame(app: &mut HipsoApp, k: usize) {
 /// the renderer's own `format`, and read it back: the window's screenshot.
 pub fn screenshot_image(
     gpu: &Gpu,
-    renderer: &mut egui_wgpu::Renderer,
+    renderer: &mut UiRenderer,
     format: wgpu::TextureFormat,
     ctx: &egui::Context,
     painted: &egui::FullOutput,
@@ -98,7 +98,7 @@ pub fn screenshot_image(
 pub fn serve_screenshot(
     app: &mut HipsoApp,
     gpu: &Gpu,
-    renderer: &mut egui_wgpu::Renderer,
+    renderer: &mut UiRenderer,
     format: wgpu::TextureFormat,
     ctx: &egui::Context,
     painted: &egui::FullOutput,
@@ -119,9 +119,11 @@ pub fn serve_screenshot(
 
 pub struct Renderer {
     pub gpu: Gpu,
-    egui: egui_wgpu::Renderer,
+    egui: UiRenderer,
     format: wgpu::TextureFormat,
     ctx: egui::Context,
+    /// The off-screen target frames are drawn into, kept while the size stays.
+    target: Option<crate::render::Offscreen>,
     /// When egui asked for the next frame after the last one (`Duration::MAX`: never, until
     /// input arrives); the window schedules its redraws by it.
     pub repaint_delay: std::time::Duration,
@@ -135,7 +137,7 @@ impl Renderer {
     /// A renderer whose pipelines target `format` (a window's surface is often BGRA).
     pub fn with_format(format: wgpu::TextureFormat) -> Result<Self, AppError> {
         let gpu = Gpu::headless()?;
-        let egui = egui_renderer(&gpu.device, format);
+        let egui = UiRenderer::new(&gpu.device, format);
         let ctx = egui::Context::default();
         setup_context(&ctx);
         Ok(Renderer {
@@ -143,6 +145,7 @@ impl Renderer {
             egui,
             format,
             ctx,
+            target: None,
             repaint_delay: std::time::Duration::MAX,
         })
     }
@@ -168,13 +171,14 @@ impl Renderer {
     ) -> Result<image::RgbaImage, AppError> {
         app.adapter = self.gpu.describe();
         let out = self.ctx.run_ui(raw_input(size, time), |ui| app_ui(app, ui));
-        Ok(render_offscreen(
+        Ok(render_into(
             &self.gpu,
             &mut self.egui,
             self.format,
             &self.ctx,
             out,
             size,
+            &mut self.target,
         )?)
     }
 
@@ -204,7 +208,15 @@ impl Renderer {
             pixels_per_point: out.pixels_per_point,
             ..Default::default()
         };
-        let img = render_offscreen(&self.gpu, &mut self.egui, self.format, &self.ctx, out, size)?;
+        let img = render_into(
+            &self.gpu,
+            &mut self.egui,
+            self.format,
+            &self.ctx,
+            out,
+            size,
+            &mut self.target,
+        )?;
         serve_screenshot(
             app,
             &self.gpu,

@@ -5,7 +5,7 @@ use super::headless::{AppError, serve_screenshot, setup_context};
 use super::ui::app_ui;
 use super::{Execution, HipsoApp};
 use crate::core::config::Config;
-use crate::render::bridge::{egui_renderer, paint_frame};
+use crate::render::bridge::{UiRenderer, paint_frame};
 use crate::render::{Gpu, RenderError};
 use std::sync::Arc;
 use std::time::Instant;
@@ -20,7 +20,7 @@ struct Running {
     /// `config.format` is also the format of egui's and the panels' pipelines.
     config: wgpu::SurfaceConfiguration,
     gpu: Gpu,
-    egui: egui_wgpu::Renderer,
+    egui: UiRenderer,
     state: egui_winit::State,
 }
 
@@ -65,7 +65,7 @@ fn start(event_loop: &ActiveEventLoop, app: &HipsoApp) -> Result<Running, AppErr
     config.format = format;
     config.present_mode = wgpu::PresentMode::AutoVsync;
     surface.configure(&gpu.device, &config);
-    let egui = egui_renderer(&gpu.device, format);
+    let egui = UiRenderer::new(&gpu.device, format);
     let ctx = egui::Context::default();
     setup_context(&ctx);
     ctx.set_pixels_per_point(window.scale_factor() as f32);

@@ -7,8 +7,8 @@
 //!   margins): a pool of its own, so a slider drag is answered while other jobs compute;
 //! - **heavy** (the design, the heat map, the certified map and box, the comparison study, and the
 //!   animation, whose nonlinear simulation takes a hundred times the draws' time): a second
-//!   pool whose threads run at a lower scheduling priority on Linux, so when both lanes want
-//!   the cores the live one gets them.
+//!   pool whose threads run in Linux's idle scheduling class, so they use only the cores the
+//!   live lane, the frame and the rest of the desktop leave free.
 //!
 //! Every reply names its job's kind and version; [`super::jobs::Slot`] decides what to do
 //! with it.
@@ -441,14 +441,20 @@ fn pool(name: &'static str, threads: usize, background: bool) -> Option<rayon::T
         .ok()
 }
 
-/// Give the calling thread a lower scheduling priority (nice 10). On Linux a thread's nice
-/// value is its own, so this touches only the heavy pool's threads.
+/// Put the calling thread in Linux's idle scheduling class: it runs only on a core that
+/// nothing else wants, so the heavy lane never takes time from the live draws or the frame
+/// (a nice value would still give it a share). A thread's policy is its own, so this touches
+/// only the heavy pool's threads.
 fn lower_priority() {
     #[cfg(target_os = "linux")]
-    // SAFETY: setpriority takes plain integers and changes only the calling thread's nice
-    // value (who = 0 is the caller); it has no memory effects.
+    // SAFETY: sched_setscheduler reads the parameter struct we pass and changes only the
+    // calling thread's policy (pid 0 is the caller); it has no other memory effects.
     unsafe {
-        libc::setpriority(libc::PRIO_PROCESS as _, 0, 10);
+        let param = libc::sched_param { sched_priority: 0 };
+        if libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) != 0 {
+            // Not allowed here (some sandboxes): fall back to the lowest nice value.
+            libc::setpriority(libc::PRIO_PROCESS as _, 0, 19);
+        }
     }
 }
 
@@ -524,4 +530,22 @@ pub fn run_blocking(job: Job) -> Vec<Reply> {
         }
     });
     out.into_inner().unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn heavy_threads_run_only_on_idle_cores_and_live_threads_normally() {
+        // SAFETY: sched_getscheduler only reads the calling thread's policy.
+        let policy = || unsafe { libc::sched_getscheduler(0) };
+        let heavy = pool("test-heavy", 1, true).expect("a pool");
+        let live = pool("test-live", 1, false).expect("a pool");
+        // Unprivileged threads may always move to SCHED_IDLE; the nice fallback is for
+        // systems that forbid it.
+        assert_eq!(heavy.install(policy), libc::SCHED_IDLE);
+        assert_eq!(live.install(policy), libc::SCHED_OTHER);
+    }
 }

@@ -1,10 +1,12 @@
 //! The one bridge between egui and our renderer: a paint callback that prepares and draws a
 //! panel through the [`PanelRenderer`] stored in egui-wgpu's callback resources, and the
-//! function that renders a whole egui frame into a texture view (window or off-screen).
+//! function that renders a whole egui frame into a texture view (window or off-screen): egui's
+//! meshes through our [`MeshPainter`], the panels through egui-wgpu's callbacks.
 
 use super::gpu::{Gpu, Offscreen, RenderError};
 use super::panel::PanelRenderer;
 use super::scene::Scene;
+use super::ui_mesh::MeshPainter;
 use std::sync::Arc;
 
 /// The frame's clear colour: egui's dark panel fill (gray 27), so panels need no fill.
@@ -87,11 +89,27 @@ pub fn egui_renderer(device: &wgpu::Device, format: wgpu::TextureFormat) -> egui
     r
 }
 
+/// What draws a whole egui frame: egui-wgpu's renderer (textures and the panels' callbacks)
+/// and our mesh painter (everything else), built for one colour format.
+pub struct UiRenderer {
+    pub egui: egui_wgpu::Renderer,
+    meshes: MeshPainter,
+}
+
+impl UiRenderer {
+    pub fn new(device: &wgpu::Device, format: wgpu::TextureFormat) -> Self {
+        UiRenderer {
+            egui: egui_renderer(device, format),
+            meshes: MeshPainter::new(device, format),
+        }
+    }
+}
+
 /// Upload egui's texture changes (always drained, or a debug build panics), tessellate and
 /// draw a frame into `view`.
 pub fn paint_frame(
     gpu: &Gpu,
-    renderer: &mut egui_wgpu::Renderer,
+    renderer: &mut UiRenderer,
     ctx: &egui::Context,
     output: egui::FullOutput,
     size_px: [u32; 2],
@@ -105,7 +123,9 @@ pub fn paint_frame(
     } = output;
     for (id, deltas) in textures_delta.set.drain() {
         for delta in &deltas {
-            renderer.update_texture(&gpu.device, &gpu.queue, id, delta);
+            renderer
+                .egui
+                .update_texture(&gpu.device, &gpu.queue, id, delta);
         }
     }
     let jobs = ctx.tessellate(shapes, pixels_per_point);
@@ -118,7 +138,18 @@ pub fn paint_frame(
         .create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("egui frame"),
         });
-    let extra = renderer.update_buffers(&gpu.device, &gpu.queue, &mut enc, &jobs, &screen);
+    let callbacks: Vec<egui::ClippedPrimitive> = jobs
+        .iter()
+        .filter(|j| matches!(j.primitive, egui::epaint::Primitive::Callback(_)))
+        .cloned()
+        .collect();
+    let extra =
+        renderer
+            .egui
+            .update_buffers(&gpu.device, &gpu.queue, &mut enc, &callbacks, &screen);
+    renderer
+        .meshes
+        .prepare(&gpu.device, &gpu.queue, &jobs, &renderer.egui, &screen);
     {
         let mut pass = enc
             .begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -135,12 +166,14 @@ pub fn paint_frame(
                 ..Default::default()
             })
             .forget_lifetime();
-        renderer.render(&mut pass, &jobs, &screen);
+        renderer
+            .meshes
+            .paint(&mut pass, &jobs, &renderer.egui, &screen);
     }
     gpu.queue
         .submit(extra.into_iter().chain(std::iter::once(enc.finish())));
     for id in textures_delta.free.drain() {
-        renderer.free_texture(&id);
+        renderer.egui.free_texture(&id);
     }
 }
 
@@ -149,7 +182,7 @@ pub fn paint_frame(
 /// format of its pipelines.
 pub fn render_offscreen(
     gpu: &Gpu,
-    renderer: &mut egui_wgpu::Renderer,
+    renderer: &mut UiRenderer,
     format: wgpu::TextureFormat,
     ctx: &egui::Context,
     output: egui::FullOutput,
@@ -158,4 +191,26 @@ pub fn render_offscreen(
     let target = Offscreen::new(gpu, size_px[0], size_px[1], format)?;
     paint_frame(gpu, renderer, ctx, output, size_px, &target.view);
     target.read(gpu)
+}
+
+/// As [`render_offscreen`], into `target` (kept between frames), made or remade when the
+/// size or format changes.
+pub fn render_into(
+    gpu: &Gpu,
+    renderer: &mut UiRenderer,
+    format: wgpu::TextureFormat,
+    ctx: &egui::Context,
+    output: egui::FullOutput,
+    size_px: [u32; 2],
+    target: &mut Option<Offscreen>,
+) -> Result<image::RgbaImage, RenderError> {
+    let fits = |t: &Offscreen| [t.width, t.height] == size_px && t.format == format;
+    let t = match target.take() {
+        Some(t) if fits(&t) => t,
+        _ => Offscreen::new(gpu, size_px[0], size_px[1], format)?,
+    };
+    paint_frame(gpu, renderer, ctx, output, size_px, &t.view);
+    let img = t.read(gpu);
+    *target = Some(t);
+    img
 }

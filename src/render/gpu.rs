@@ -78,13 +78,21 @@ impl Gpu {
     }
 }
 
-/// A texture to render into and copy back.
+/// A texture to render into and copy back, with its read-back buffer (both reused when the
+/// target renders frame after frame).
 pub struct Offscreen {
     pub texture: wgpu::Texture,
     pub view: wgpu::TextureView,
     pub width: u32,
     pub height: u32,
     pub format: wgpu::TextureFormat,
+    readback: wgpu::Buffer,
+}
+
+/// Bytes per row of a read-back copy: wgpu aligns rows to 256 bytes.
+fn padded_row(width: u32) -> usize {
+    let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT as usize;
+    (width as usize * 4).div_ceil(align) * align
 }
 
 /// Whether `format` stores its channels blue first (read-back swaps them to RGBA).
@@ -129,26 +137,27 @@ impl Offscreen {
             view_formats: &[],
         });
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        let readback = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("hipso readback"),
+            size: (padded_row(width) * height as usize) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         Ok(Offscreen {
             texture,
             view,
             width,
             height,
             format,
+            readback,
         })
     }
 
     /// Copy the texture to an RGBA image (blocking), swapping blue and red for BGRA targets.
     pub fn read(&self, gpu: &Gpu) -> Result<image::RgbaImage, RenderError> {
         let unpadded = self.width as usize * 4;
-        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT as usize;
-        let padded = unpadded.div_ceil(align) * align;
-        let buffer = gpu.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("hipso readback"),
-            size: (padded * self.height as usize) as u64,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let padded = padded_row(self.width);
+        let buffer = &self.readback;
         let mut enc = gpu
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -157,7 +166,7 @@ impl Offscreen {
         enc.copy_texture_to_buffer(
             self.texture.as_image_copy(),
             wgpu::TexelCopyBufferInfo {
-                buffer: &buffer,
+                buffer,
                 layout: wgpu::TexelCopyBufferLayout {
                     offset: 0,
                     bytes_per_row: Some(padded as u32),

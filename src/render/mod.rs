@@ -6,6 +6,7 @@ pub mod bridge;
 pub mod gpu;
 pub mod panel;
 pub mod scene;
+pub mod ui_mesh;
 
 pub use gpu::{Gpu, Offscreen, RenderError};
 pub use panel::PanelRenderer;

@@ -53,7 +53,7 @@ pub struct PanelRenderer {
     panels: HashMap<u64, PanelGpu>,
 }
 
-fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+pub(super) fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
@@ -66,14 +66,17 @@ fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-fn pipeline(
+/// A render pipeline of `source`'s `vs_main` and `fs_main` into `format`, with `blend`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn pipeline(
     device: &wgpu::Device,
     label: &str,
     source: &str,
-    layout: &wgpu::BindGroupLayout,
+    layouts: &[&wgpu::BindGroupLayout],
     buffers: &[Option<wgpu::VertexBufferLayout<'_>>],
     format: wgpu::TextureFormat,
     topology: wgpu::PrimitiveTopology,
+    blend: wgpu::BlendState,
 ) -> wgpu::RenderPipeline {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(label),
@@ -81,7 +84,7 @@ fn pipeline(
     });
     let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some(label),
-        bind_group_layouts: &[Some(layout)],
+        bind_group_layouts: &layouts.iter().map(|l| Some(*l)).collect::<Vec<_>>(),
         immediate_size: 0,
     });
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
@@ -106,7 +109,7 @@ fn pipeline(
             compilation_options: Default::default(),
             targets: &[Some(wgpu::ColorTargetState {
                 format,
-                blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                blend: Some(blend),
                 write_mask: wgpu::ColorWrites::ALL,
             })],
         }),
@@ -147,10 +150,11 @@ impl PanelRenderer {
             device,
             "prims",
             PRIMS_WGSL,
-            &prims_layout,
+            &[&prims_layout],
             &[Some(instance_layout)],
             format,
             wgpu::PrimitiveTopology::TriangleList,
+            wgpu::BlendState::ALPHA_BLENDING,
         );
         let line_attrs = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
         let line_layout = wgpu::VertexBufferLayout {
@@ -162,19 +166,21 @@ impl PanelRenderer {
             device,
             "lines",
             LINES_WGSL,
-            &prims_layout,
+            &[&prims_layout],
             &[Some(line_layout)],
             format,
             wgpu::PrimitiveTopology::LineList,
+            wgpu::BlendState::ALPHA_BLENDING,
         );
         let heat_pipeline = pipeline(
             device,
             "heatmap",
             HEATMAP_WGSL,
-            &heat_layout,
+            &[&heat_layout],
             &[],
             format,
             wgpu::PrimitiveTopology::TriangleList,
+            wgpu::BlendState::ALPHA_BLENDING,
         );
         PanelRenderer {
             prims_pipeline,

@@ -121,7 +121,9 @@ impl<'a> Recorder<'a> {
             traj: Trajectory {
                 t: Vec::with_capacity(cap),
                 names: specs.iter().map(|s| s.name.to_string()).collect(),
-                signals: vec![Vec::with_capacity(cap); k],
+                // Not `vec![Vec::with_capacity(cap); k]`: a cloned Vec does not keep its
+                // capacity, and every signal but the last would grow by reallocation.
+                signals: (0..k).map(|_| Vec::with_capacity(cap)).collect(),
                 y_ref: Vec::with_capacity(cap),
                 error: Vec::with_capacity(cap),
                 u: Vec::with_capacity(cap),
@@ -1026,6 +1028,24 @@ impl NlLoop<'_> {
         self.rhs(tmp, k4, xlin);
         for i in 0..z.len() {
             z[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::config::Config;
+
+    #[test]
+    fn a_recorder_reserves_room_for_every_signal() {
+        let problem = Problem::new(Config::paper()).expect("the paper's problem");
+        let specs = Recording::Signals.signals(&problem);
+        assert!(specs.len() > 1, "the pendulum records several signals");
+        // The state size only sizes the memory for integrated signals.
+        let rec = Recorder::new(specs, 6, 1001);
+        for (name, s) in rec.traj.names.iter().zip(&rec.traj.signals) {
+            assert!(s.capacity() >= 1001, "{name} has room for {}", s.capacity());
         }
     }
 }
