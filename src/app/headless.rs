@@ -171,6 +171,16 @@ impl Renderer {
     ) -> Result<image::RgbaImage, AppError> {
         app.adapter = self.gpu.describe();
         let out = self.ctx.run_ui(raw_input(size, time), |ui| app_ui(app, ui));
+        self.render(out, size)
+    }
+
+    /// `out` rendered into the kept target and read back.
+    fn render(
+        &mut self,
+        out: egui::FullOutput,
+        size: [u32; 2],
+    ) -> Result<image::RgbaImage, AppError> {
+        let t = &mut self.target;
         Ok(render_into(
             &self.gpu,
             &mut self.egui,
@@ -178,7 +188,7 @@ impl Renderer {
             &self.ctx,
             out,
             size,
-            &mut self.target,
+            t,
         )?)
     }
 
@@ -208,15 +218,7 @@ impl Renderer {
             pixels_per_point: out.pixels_per_point,
             ..Default::default()
         };
-        let img = render_into(
-            &self.gpu,
-            &mut self.egui,
-            self.format,
-            &self.ctx,
-            out,
-            size,
-            &mut self.target,
-        )?;
+        let img = self.render(out, size)?;
         serve_screenshot(
             app,
             &self.gpu,

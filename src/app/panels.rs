@@ -439,6 +439,14 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
             }
         }
         let [st, un, und, _] = m.counts();
+        // The map refines coarse to fine: while it runs, the counts are the passes so far.
+        let so_far = match app.status(JobKind::StabilityMap) {
+            Status::Computing(Some(p)) => {
+                format!(", refining {} of {} {}", p.done, p.total, p.what)
+            }
+            Status::Computing(None) => ", refining…".to_string(),
+            _ => String::new(),
+        };
         legend.push(LegendEntry::new(
             format!("certified stable over Q ({st})"),
             [0.2, 0.9, 0.3, 1.0],
@@ -450,7 +458,7 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
             Mark::Band,
         ));
         legend.push(LegendEntry::new(
-            format!("undecided ({und})"),
+            format!("undecided ({und}{so_far})"),
             [0.7, 0.7, 0.7, 1.0],
             Mark::Band,
         ));

@@ -1107,9 +1107,9 @@ fn swarm_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                     && let Some(c) = h.cost_at(x, y)
                 {
                     l.push(if c.is_finite() {
-                        format!("cost at q = {}", format::number_sig(c, 4))
+                        format!("ISE at the sliders' q = {}", format::number_sig(c, 4))
                     } else {
-                        "unstable at q".into()
+                        "unstable at the sliders' q".into()
                     });
                 }
                 l
@@ -1251,7 +1251,9 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
     let Some(s) = app.robustness.snapshot() else {
         return;
     };
-    let unit = app.problem.plant.signals().first().map_or("", |s| &s.unit);
+    // The step metrics are the tracked output's, whichever signal the chart shows.
+    let output = app.problem.plant.signals().first();
+    let unit = output.map_or("", |s| &s.unit);
     let ise_unit = format!("{unit}² s");
     let cols: [(&str, &str, usize); 5] = [
         ("steady-state error", unit, 3),
@@ -1276,7 +1278,8 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
             egui::Grid::new("metrics").striped(true).show(ui, |ui| {
                 ui.label(
                     RichText::new(format!(
-                        "{} draws, {} unstable",
+                        "{}{} draws, {} unstable",
+                        output.map_or(String::new(), |o| format!("{}: ", o.name)),
                         s.report.runs.len(),
                         s.report.unstable_runs
                     ))
@@ -1477,7 +1480,9 @@ fn margins_table(app: &HipsoApp, ui: &mut Ui) {
 
 fn convergence_view(app: &HipsoApp, ui: &mut Ui, _out: &mut Out) {
     ui.label(RichText::new("convergence").strong());
-    let unit = app.problem.plant.signals().first().map_or("", |s| &s.unit);
+    // The step metrics are the tracked output's, whichever signal the chart shows.
+    let output = app.problem.plant.signals().first();
+    let unit = output.map_or("", |s| &s.unit);
     let cost_unit = format!("{unit}² s");
     let avail = ui.available_size();
     // Three charts when there is room for them, else the history and Figs. 4/7.
@@ -1618,7 +1623,9 @@ fn comparison_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         format::number(t.variation),
         t.runs
     ));
-    let unit = app.problem.plant.signals().first().map_or("", |s| &s.unit);
+    // The step metrics are the tracked output's, whichever signal the chart shows.
+    let output = app.problem.plant.signals().first();
+    let unit = output.map_or("", |s| &s.unit);
     egui::ScrollArea::both()
         .id_salt("compare-table-scroll")
         .auto_shrink([false, true])

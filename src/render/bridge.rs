@@ -188,9 +188,7 @@ pub fn render_offscreen(
     output: egui::FullOutput,
     size_px: [u32; 2],
 ) -> Result<image::RgbaImage, RenderError> {
-    let target = Offscreen::new(gpu, size_px[0], size_px[1], format)?;
-    paint_frame(gpu, renderer, ctx, output, size_px, &target.view);
-    target.read(gpu)
+    render_into(gpu, renderer, format, ctx, output, size_px, &mut None)
 }
 
 /// As [`render_offscreen`], into `target` (kept between frames), made or remade when the
