@@ -15,9 +15,10 @@ use crate::core::analysis::margins::{
     MarginSettings, Margins, PhaseMargin, bode_frequencies, frequency_response, margins,
     tracking_loop,
 };
-use crate::core::analysis::metrics::{StepMetrics, average};
+use crate::core::analysis::metrics::StepMetrics;
 use crate::core::analysis::montecarlo::{
-    MonteCarloReport, MonteCarloSettings, RunResult, draw_points, draw_points_about, run_points,
+    MonteCarloReport, MonteCarloSettings, RunResult, draw_points, draw_points_about,
+    run_points_until,
 };
 use crate::core::analysis::sim::{SimSettings, Trajectory, simulate, spectral_radius};
 use crate::core::design::regions::RegionContext;
@@ -29,7 +30,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// Draws simulated between two looks at the cancel flag.
+/// Comparison-table draws between two looks at the cancel flag and two progress reports.
 const CHUNK: usize = 16;
 
 fn check_cancel(cancel: Option<&AtomicBool>) -> Result<()> {
@@ -171,24 +172,13 @@ pub fn robustness_about(
     problem.check_gains(f)?;
     problem.check_points(&[center])?;
     let qs = draw_points_about(problem, &s, center);
-    let mut runs: Vec<RunResult> = Vec::with_capacity(qs.len());
-    let mut report: Option<MonteCarloReport> = None;
-    for chunk in qs.chunks(CHUNK) {
-        check_cancel(cancel)?;
-        let mut part = run_points(problem, f, chunk.to_vec(), &s, None)?;
-        runs.append(&mut part.runs);
-        report.get_or_insert(part);
-    }
-    check_cancel(cancel)?;
-    let Some(mut report) = report else {
+    if qs.is_empty() {
         return Err(HipsoError::invalid("runs", "must be at least 1"));
-    };
-    let (avg, unstable) = average(runs.iter().map(|r| r.metrics.as_ref()));
+    }
+    let mut report = run_points_until(problem, f, qs, &s, None, cancel)?;
+    check_cancel(cancel)?;
     // Each run's stability verdict came from its poles: the pole cloud shows the same ones.
-    let poles = runs.iter().map(|r| r.poles.clone()).collect();
-    report.runs = runs;
-    report.average = avg;
-    report.unstable_runs = unstable;
+    let poles = report.runs.iter().map(|r| r.poles.clone()).collect();
     report.settings = s.clone();
     let nominal = simulate(problem, &problem.qbox.point(center), f, &s.sim())
         .ok()
@@ -363,16 +353,15 @@ pub fn ghosts_about(
     problem.check_gains(f)?;
     problem.check_points(&[center])?;
     let qs = draw_points_about(problem, &s, center);
-    let mut out = Vec::with_capacity(qs.len());
-    for chunk in qs.chunks(CHUNK) {
-        check_cancel(cancel)?;
-        out.par_extend(
-            chunk
-                .par_iter()
-                .filter_map(|q| simulate(problem, &problem.qbox.point(q), f, sim).ok()),
-        );
-    }
-    Ok(out)
+    // One parallel pass; each draw looks at the cancel flag before it starts.
+    let out: Vec<Option<Trajectory>> = qs
+        .par_iter()
+        .map(|q| {
+            check_cancel(cancel)?;
+            Ok(simulate(problem, &problem.qbox.point(q), f, sim).ok())
+        })
+        .collect::<Result<_>>()?;
+    Ok(out.into_iter().flatten().collect())
 }
 
 /// The four standard designs of the comparison study (PI, MPC, H∞, LMI), designed once per
@@ -633,14 +622,21 @@ pub fn bode_about(
         .filter_map(|g| on_branch(g.frequency))
         .collect();
     let qs = draw_points_about(problem, &s, center);
-    let mut draws: Vec<(FrequencyResponse, Margins)> = Vec::with_capacity(qs.len());
-    for chunk in qs.chunks(CHUNK) {
-        check_cancel(cancel)?;
-        draws.par_extend(chunk.par_iter().filter_map(|q| {
-            let l = tracking_loop(problem, q, f, LoopBreak::Input).ok()?;
-            Some((frequency_response(&l, &frequencies), margins(&l, &grid)))
-        }));
-    }
+    // One parallel pass; each draw looks at the cancel flag before it starts.
+    let draws: Vec<Option<(FrequencyResponse, Margins)>> = qs
+        .par_iter()
+        .map(|q| {
+            check_cancel(cancel)?;
+            let Ok(l) = tracking_loop(problem, q, f, LoopBreak::Input) else {
+                return Ok(None);
+            };
+            Ok(Some((
+                frequency_response(&l, &frequencies),
+                margins(&l, &grid),
+            )))
+        })
+        .collect::<Result<_>>()?;
+    let draws: Vec<(FrequencyResponse, Margins)> = draws.into_iter().flatten().collect();
     check_cancel(cancel)?;
     let n = frequencies.len();
     let mut mag = [vec![f64::INFINITY; n], vec![f64::NEG_INFINITY; n]];
@@ -758,6 +754,29 @@ mod tests {
         ));
         // Gains of the wrong size are an error, not a panic.
         assert!(robustness_about(&p, &[1.0, 2.0], &q, &settings(&p, 3, 0.0), None).is_err());
+    }
+
+    #[test]
+    fn a_flag_raised_mid_study_stops_the_runs_not_yet_started() {
+        let p = Problem::new(Config::paper()).unwrap();
+        let s = settings(&p, 400, 20.0);
+        let qs = draw_points_about(&p, &s, &p.qbox.nominal_q());
+        let stop = AtomicBool::new(false);
+        let most = std::sync::atomic::AtomicUsize::new(0);
+        let progress = |done: usize| {
+            most.fetch_max(done, Ordering::Relaxed);
+            if done == 5 {
+                stop.store(true, Ordering::Relaxed);
+            }
+        };
+        let r = run_points_until(&p, &PAPER, qs, &s, Some(&progress), Some(&stop));
+        assert!(matches!(r, Err(HipsoError::Cancelled)));
+        // Only the runs already under way when the flag rose finish: one per thread.
+        let ran = most.load(Ordering::Relaxed);
+        assert!(
+            ran < 5 + 2 * rayon::current_num_threads(),
+            "{ran} of 400 ran"
+        );
     }
 
     #[test]

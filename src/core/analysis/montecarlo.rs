@@ -24,7 +24,7 @@ use rand::RngExt;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::io::Write;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 pub use crate::core::config::MonteCarloSettings;
 
@@ -183,6 +183,20 @@ pub fn run_points(
     settings: &MonteCarloSettings,
     progress: Option<&(dyn Fn(usize) + Sync)>,
 ) -> Result<MonteCarloReport> {
+    run_points_until(problem, f, qs, settings, progress, None)
+}
+
+/// As [`run_points`], giving up with [`HipsoError::Cancelled`] once `cancel` is set: each run
+/// looks at the flag before it starts. One parallel pass over all the points, so the pool
+/// meets no barrier between batches.
+pub fn run_points_until(
+    problem: &Problem,
+    f: &[f64],
+    qs: Vec<Vec<f64>>,
+    settings: &MonteCarloSettings,
+    progress: Option<&(dyn Fn(usize) + Sync)>,
+    cancel: Option<&AtomicBool>,
+) -> Result<MonteCarloReport> {
     if f.len() != problem.gains_dim() {
         return Err(HipsoError::invalid(
             "gains",
@@ -196,6 +210,9 @@ pub fn run_points(
     let runs: Vec<RunResult> = qs
         .into_par_iter()
         .map(|q| {
+            if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                return Err(HipsoError::Cancelled);
+            }
             let r = run_one(problem, f, q, settings, &sim);
             if let Some(cb) = progress {
                 cb(done.fetch_add(1, Ordering::Relaxed) + 1);
