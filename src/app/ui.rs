@@ -164,9 +164,13 @@ fn messages_window(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         return;
     }
     let mut open = true;
+    // First shown at the bottom right, above the status bar, clear of the controls.
+    let corner = ui.ctx().content_rect().right_bottom() - egui::vec2(12.0, 40.0);
     egui::Window::new("messages")
         .open(&mut open)
         .default_width(520.0)
+        .pivot(egui::Align2::RIGHT_BOTTOM)
+        .default_pos(corner)
         .show(ui.ctx(), |ui| {
             egui::ScrollArea::vertical()
                 .max_height(360.0)
