@@ -145,7 +145,7 @@ fn swarm_view_marks_unstable_regions() {
     // unstable strip at small ε2 (see the snapshot). Check it is there, strictly.
     let mut r = renderer();
     let mut app = headless_app(Config::paper(), View::Swarm).expect("app");
-    // The certified map's tints would shift the hatch colours; this test is about the hatch.
+    // The certified map's dots would cover some of the hatch; this test is about the hatch.
     app.swarm.show_map = false;
     set_frame(&mut app, usize::MAX);
     let img = r.frame(&mut app, SIZE, 0.0).expect("frame");

@@ -25,9 +25,11 @@ pub const BAD: Rgba = [0.95, 0.25, 0.25, 0.9];
 /// A diverging draw's trace: red, light enough that the stable ones stay visible.
 const BAD_TRACE: Rgba = [0.95, 0.25, 0.25, 0.45];
 pub const BAR: Rgba = [0.3, 0.5, 0.8, 1.0];
-const CERT_STABLE: Rgba = [0.2, 0.9, 0.3, 0.10];
-const CERT_UNSTABLE: Rgba = [1.0, 0.15, 0.15, 0.30];
-const CERT_UNDECIDED: Rgba = [0.7, 0.7, 0.7, 0.35];
+const CERT_STABLE: Rgba = [0.2, 0.9, 0.3, 1.0];
+const CERT_UNSTABLE: Rgba = [1.0, 0.3, 0.3, 1.0];
+const CERT_UNDECIDED: Rgba = [0.7, 0.7, 0.7, 1.0];
+/// The dark edge that keeps a certified-map dot visible on any colour of the heat map.
+const CERT_EDGE: Rgba = [0.05, 0.05, 0.05, 1.0];
 /// The outline of the certified box of gains.
 const CERT_BOX: Rgba = [0.3, 0.95, 0.95, 1.0];
 
@@ -413,8 +415,9 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
             legend.push(LegendEntry::new(label, heat_ramp(t), Mark::Bar));
         }
     }
-    // The certified map over Q, as tints: green certified stable, red proven unstable
-    // somewhere in Q, grey undecided.
+    // The certified map over Q, as a dot at each cell's centre: green certified stable, red
+    // proven unstable somewhere in Q, grey undecided. Dots, not tints: a tint would mix with
+    // the heat map's colour under it into colours the key does not have.
     if app.swarm.show_map
         && let Some(m) = app.swarm.map.result()
     {
@@ -427,15 +430,12 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
                     CellClass::Undecided => CERT_UNDECIDED,
                     CellClass::Invalid => continue,
                 };
-                let a = [
-                    (bx[0] + i as f64 * wx) as f32,
-                    (by[0] + j as f64 * wy) as f32,
+                let c = [
+                    (bx[0] + (i as f64 + 0.5) * wx) as f32,
+                    (by[0] + (j as f64 + 0.5) * wy) as f32,
                 ];
-                let b = [
-                    (bx[0] + (i + 1) as f64 * wx) as f32,
-                    (by[0] + (j + 1) as f64 * wy) as f32,
-                ];
-                s.push(Prim::rect(a, b, color));
+                s.push(Prim::disc(c, 2.5, CERT_EDGE));
+                s.push(Prim::disc(c, 1.8, color));
             }
         }
         let [st, un, und, _] = m.counts();
@@ -449,18 +449,18 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
         };
         legend.push(LegendEntry::new(
             format!("certified stable over Q ({st})"),
-            [0.2, 0.9, 0.3, 1.0],
-            Mark::Band,
+            CERT_STABLE,
+            Mark::Dot,
         ));
         legend.push(LegendEntry::new(
             format!("unstable somewhere in Q ({un})"),
-            [1.0, 0.3, 0.3, 1.0],
-            Mark::Band,
+            CERT_UNSTABLE,
+            Mark::Dot,
         ));
         legend.push(LegendEntry::new(
             format!("undecided ({und}{so_far})"),
-            [0.7, 0.7, 0.7, 1.0],
-            Mark::Band,
+            CERT_UNDECIDED,
+            Mark::Dot,
         ));
     }
     s.outline(
