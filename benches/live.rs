@@ -5,9 +5,11 @@
 //! renders the frame that shows them (robustness view, 1280×800, one UI pass as the window
 //! runs it, read back so the frame is complete). Meanwhile the heat map is asked for at every
 //! q, the certified map is restarted every few drags, and the comparison table is recomputed
-//! whenever it ends: the heavy lane is never idle. Two cases: the paper's Q (the design done),
-//! and L made uncertain ±40 % (its 3^5-case paper-mode design runs in the background too).
-//! Prints p50 and p95 of the samples after criterion's own report.
+//! whenever it ends: the heavy lane always has work. Moves come one per 30 fps frame, as a
+//! mouse drag gives them; the heavy lane runs in the time each leaves over, and the CPU time
+//! its threads used is reported beside the latencies. Two cases: the paper's Q (the design
+//! done), and L made uncertain ±40 % (its 3^5-case paper-mode design runs in the background
+//! too). Prints p50 and p95 of the samples after criterion's own report.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hipso::app::headless::Renderer;
