@@ -1275,20 +1275,22 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
             m.ise,
         ]
     };
+    // The caption above the table, so the first column is only as wide as its row names.
+    ui.label(
+        RichText::new(format!(
+            "step metrics of {}: {} draws, {} unstable",
+            output.map_or("the output", |o| &o.name),
+            s.report.runs.len(),
+            s.report.unstable_runs
+        ))
+        .strong(),
+    );
     egui::ScrollArea::both()
         .id_salt("metrics-scroll")
         .auto_shrink([false, true])
         .show(ui, |ui| {
             egui::Grid::new("metrics").striped(true).show(ui, |ui| {
-                ui.label(
-                    RichText::new(format!(
-                        "{}{} draws, {} unstable",
-                        output.map_or(String::new(), |o| format!("{}: ", o.name)),
-                        s.report.runs.len(),
-                        s.report.unstable_runs
-                    ))
-                    .strong(),
-                );
+                ui.label("");
                 for (h, _, _) in cols {
                     ui.label(RichText::new(h).strong());
                 }
