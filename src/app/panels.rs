@@ -767,10 +767,10 @@ pub fn poles_chart(app: &HipsoApp, aspect: f32) -> Option<ChartData> {
     }
     let clip = |v: f32, lo: f32, hi: f32| v.clamp(lo - (hi - lo), hi + (hi - lo));
     let mut bad = 0;
-    for (poles, run) in snap.poles.iter().zip(&snap.report.runs) {
+    for run in &snap.report.runs {
         let stable = RobustnessSnapshot::is_bounded(run);
         bad += usize::from(!stable);
-        for &(re, im) in poles {
+        for &(re, im) in &run.poles {
             let color = if stable { [0.5, 0.8, 1.0, 0.6] } else { BAD };
             let p = [
                 clip(re as f32, view[0], view[1]),
@@ -782,7 +782,7 @@ pub fn poles_chart(app: &HipsoApp, aspect: f32) -> Option<ChartData> {
     let mut c = ChartData::new(s, "Re [1/s]", "Im [1/s]");
     c.legend = vec![
         LegendEntry::new(
-            format!("poles of {} stable draws", snap.poles.len() - bad),
+            format!("poles of {} stable draws", snap.report.runs.len() - bad),
             [0.5, 0.8, 1.0, 1.0],
             Mark::Dot,
         ),
@@ -807,8 +807,8 @@ pub fn pole_near(
     reach: f32,
 ) -> Option<(usize, f64, f64)> {
     let mut best: Option<(f32, usize, f64, f64)> = None;
-    for (i, poles) in snap.poles.iter().enumerate() {
-        for &(re, im) in poles {
+    for (i, run) in snap.report.runs.iter().enumerate() {
+        for &(re, im) in &run.poles {
             let d = plot.to_screen(re, im).distance(pos);
             if d <= reach && best.is_none_or(|b| d < b.0) {
                 best = Some((d, i, re, im));

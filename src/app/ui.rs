@@ -1256,7 +1256,7 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
         return;
     };
     // The step metrics are the tracked output's, whichever signal the chart shows.
-    let output = app.problem.plant.signals().first();
+    let output = app.problem.output_signal();
     let unit = output.map_or("", |s| &s.unit);
     let ise_unit = format!("{unit}² s");
     let cols: [(&str, &str, usize); 5] = [
@@ -1486,9 +1486,7 @@ fn margins_table(app: &HipsoApp, ui: &mut Ui) {
 
 fn convergence_view(app: &HipsoApp, ui: &mut Ui, _out: &mut Out) {
     ui.label(RichText::new("convergence").strong());
-    // The step metrics are the tracked output's, whichever signal the chart shows.
-    let output = app.problem.plant.signals().first();
-    let unit = output.map_or("", |s| &s.unit);
+    let unit = app.problem.output_unit();
     let cost_unit = format!("{unit}² s");
     let avail = ui.available_size();
     // Three charts when there is room for them, else the history and Figs. 4/7.
@@ -1629,9 +1627,7 @@ fn comparison_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         format::number(t.variation),
         t.runs
     ));
-    // The step metrics are the tracked output's, whichever signal the chart shows.
-    let output = app.problem.plant.signals().first();
-    let unit = output.map_or("", |s| &s.unit);
+    let unit = app.problem.output_unit();
     egui::ScrollArea::both()
         .id_salt("compare-table-scroll")
         .auto_shrink([false, true])

@@ -174,6 +174,7 @@ pub fn paint_frame(
         .submit(extra.into_iter().chain(std::iter::once(enc.finish())));
     for id in textures_delta.free.drain() {
         renderer.egui.free_texture(&id);
+        renderer.meshes.free_texture(&id);
     }
 }
 

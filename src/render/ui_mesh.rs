@@ -47,9 +47,13 @@ pub struct MeshPainter {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     samplers: HashMap<egui::TextureOptions, wgpu::Sampler>,
-    /// This frame's texture bind groups (rebuilt each frame: egui-wgpu may replace a texture).
-    groups: HashMap<egui::TextureId, wgpu::BindGroup>,
+    /// A bind group per egui texture, with the wgpu texture and options it was made for:
+    /// egui-wgpu replaces the texture on a full update, and the group is remade then.
+    groups: HashMap<egui::TextureId, (wgpu::Texture, egui::TextureOptions, wgpu::BindGroup)>,
     slices: Vec<MeshSlice>,
+    /// The frame's meshes packed into one vertex and one index list (kept for their room).
+    vertex_data: Vec<egui::epaint::Vertex>,
+    index_data: Vec<u32>,
 }
 
 fn buffer(
@@ -66,8 +70,8 @@ fn buffer(
     })
 }
 
-/// `data` written at the start of `buf`, grown (doubling) when it does not fit; wgpu needs
-/// writes in multiples of 4 bytes.
+/// `data` written at the start of `buf`, grown (to a power of two) when it does not fit. Its
+/// length is a multiple of 4 bytes, as wgpu needs: vertices are 20 bytes, indices 4.
 fn upload(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
@@ -76,17 +80,11 @@ fn upload(
     usage: wgpu::BufferUsages,
     data: &[u8],
 ) {
-    let len = (data.len() as u64).next_multiple_of(4);
+    let len = data.len() as u64;
     if len > buf.size() {
         *buf = buffer(device, label, len.next_power_of_two(), usage);
     }
-    if data.len().is_multiple_of(4) {
-        queue.write_buffer(buf, 0, data);
-    } else {
-        let mut padded = data.to_vec();
-        padded.resize(len as usize, 0);
-        queue.write_buffer(buf, 0, &padded);
-    }
+    queue.write_buffer(buf, 0, data);
 }
 
 impl MeshPainter {
@@ -156,6 +154,8 @@ impl MeshPainter {
             samplers: HashMap::new(),
             groups: HashMap::new(),
             slices: Vec::new(),
+            vertex_data: Vec::new(),
+            index_data: Vec::new(),
         }
     }
 
@@ -181,10 +181,10 @@ impl MeshPainter {
                 size: [size[0], size[1], 0.0, 0.0],
             }),
         );
-        let mut vertices: Vec<egui::epaint::Vertex> = Vec::new();
-        let mut indices: Vec<u32> = Vec::new();
+        let (vertices, indices) = (&mut self.vertex_data, &mut self.index_data);
+        vertices.clear();
+        indices.clear();
         self.slices.clear();
-        self.groups.clear();
         for job in jobs {
             let egui::epaint::Primitive::Mesh(mesh) = &job.primitive else {
                 continue;
@@ -197,9 +197,6 @@ impl MeshPainter {
             });
             vertices.extend_from_slice(&mesh.vertices);
             indices.extend_from_slice(&mesh.indices);
-            if self.groups.contains_key(&mesh.texture_id) {
-                continue;
-            }
             let Some(egui_wgpu::Texture {
                 texture: Some(texture),
                 options: Some(options),
@@ -208,6 +205,13 @@ impl MeshPainter {
             else {
                 continue;
             };
+            let current = self
+                .groups
+                .get(&mesh.texture_id)
+                .is_some_and(|(t, o, _)| t == texture && o == options);
+            if current {
+                continue;
+            }
             let sampler = self
                 .samplers
                 .entry(*options)
@@ -227,10 +231,11 @@ impl MeshPainter {
                     },
                 ],
             });
-            self.groups.insert(mesh.texture_id, group);
+            self.groups
+                .insert(mesh.texture_id, (texture.clone(), *options, group));
         }
         let usage = wgpu::BufferUsages::VERTEX;
-        let bytes = bytemuck::cast_slice(&vertices);
+        let bytes = bytemuck::cast_slice(vertices);
         upload(
             device,
             queue,
@@ -240,8 +245,13 @@ impl MeshPainter {
             bytes,
         );
         let usage = wgpu::BufferUsages::INDEX;
-        let bytes = bytemuck::cast_slice(&indices);
+        let bytes = bytemuck::cast_slice(indices);
         upload(device, queue, &mut self.indices, "ui indices", usage, bytes);
+    }
+
+    /// Drop what was kept for texture `id`, which egui has freed.
+    pub fn free_texture(&mut self, id: &egui::TextureId) {
+        self.groups.remove(id);
     }
 
     /// Draw `jobs` (the ones given to [`MeshPainter::prepare`]) in order: meshes here, paint
@@ -263,7 +273,7 @@ impl MeshPainter {
                     let Some(slice) = meshes.next() else {
                         return;
                     };
-                    let Some(group) = self.groups.get(&slice.texture) else {
+                    let Some((_, _, group)) = self.groups.get(&slice.texture) else {
                         continue;
                     };
                     // The clip rect in whole pixels, inside the target.

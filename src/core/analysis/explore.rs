@@ -131,9 +131,9 @@ pub struct MetricSpread {
 
 /// Seeded draws about one point of Q, with everything the robustness view shows.
 pub struct RobustnessSnapshot {
+    /// The draws; each run's `poles` (plant + controller) decided its stability verdict and
+    /// are the pole cloud the app draws.
     pub report: MonteCarloReport,
-    /// Closed-loop poles (plant + controller) of each draw.
-    pub poles: Vec<Vec<(f64, f64)>>,
     /// Worst real part over the draws.
     pub max_real_part: f64,
     /// The response at the centre itself (the sliders' q), the reference of the deviations;
@@ -172,14 +172,8 @@ pub fn robustness_about(
     problem.check_gains(f)?;
     problem.check_points(&[center])?;
     let qs = draw_points_about(problem, &s, center);
-    if qs.is_empty() {
-        return Err(HipsoError::invalid("runs", "must be at least 1"));
-    }
-    let mut report = run_points_until(problem, f, qs, &s, None, cancel)?;
+    let report = run_points_until(problem, f, qs, &s, None, cancel)?;
     check_cancel(cancel)?;
-    // Each run's stability verdict came from its poles: the pole cloud shows the same ones.
-    let poles = report.runs.iter().map(|r| r.poles.clone()).collect();
-    report.settings = s.clone();
     let nominal = simulate(problem, &problem.qbox.point(center), f, &s.sim())
         .ok()
         .filter(|t| !t.diverged);
@@ -200,7 +194,6 @@ pub fn robustness_about(
         .fold(f64::NEG_INFINITY, f64::max);
     Ok(RobustnessSnapshot {
         report,
-        poles,
         max_real_part,
         nominal,
         spread,

@@ -927,11 +927,16 @@ impl NlLoop<'_> {
     #[inline]
     fn outputs(&self, z: &[f64], xlin: &mut [f64]) -> (f64, f64, f64) {
         self.nl.to_linear(&z[..self.ds], xlin);
-        let xc = &z[self.ds..self.ds + self.r];
         let y = dot(self.c, xlin);
         let yr = z[self.ds + self.r];
-        let u = self.limits.saturate(dot(self.fx, xlin) + dot(self.fe, xc));
+        let u = self.limits.saturate(self.law(z, xlin));
         (y, yr, u)
+    }
+
+    /// The controller's output before saturation, from the linear state `xlin` of `z`.
+    #[inline]
+    fn law(&self, z: &[f64], xlin: &[f64]) -> f64 {
+        dot(self.fx, xlin) + dot(self.fe, &z[self.ds..self.ds + self.r])
     }
 
     fn rhs(&self, z: &[f64], dz: &mut [f64], xlin: &mut [f64]) {
@@ -963,7 +968,7 @@ impl NlLoop<'_> {
         if self.limits.input.is_none() {
             return true;
         }
-        let v = dot(self.fx, xlin) + dot(self.fe, &z[self.ds..self.ds + self.r]);
+        let v = self.law(z, xlin);
         self.limits.saturate(v) == v
     }
 
@@ -974,7 +979,7 @@ impl NlLoop<'_> {
         let mut xlin = [0.0; MAX_DIM];
         let xlin = &mut xlin[..self.n];
         self.nl.to_linear(&z[..self.ds], xlin);
-        let v = dot(self.fx, xlin) + dot(self.fe, &z[self.ds..self.ds + self.r]);
+        let v = self.law(z, xlin);
         let u = self.limits.saturate(v);
         self.nl.rhs(self.p, &z[..self.ds], u, &mut dz[..self.ds]);
         self.limits.input.is_none() || u == v

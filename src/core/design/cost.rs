@@ -75,14 +75,14 @@ struct TailRule {
 impl TailRule {
     fn new(t0: f64, tolerance: f64) -> Self {
         let sigma_fast = 20.0 / t0;
+        let sigma_min = (1.0 / tolerance).ln() / (2.0 * t0) * SHIFT_LADDER_RATIO;
         TailRule {
             t0,
             tolerance,
             sigma_fast,
             fast_decay: (-2.0 * sigma_fast * t0).exp(),
-            sigma_min: (1.0 / tolerance).ln() / (2.0 * t0) * SHIFT_LADDER_RATIO,
-            min_decay: (-2.0 * ((1.0 / tolerance).ln() / (2.0 * t0) * SHIFT_LADDER_RATIO) * t0)
-                .exp(),
+            sigma_min,
+            min_decay: (-2.0 * sigma_min * t0).exp(),
         }
     }
 
