@@ -56,6 +56,40 @@ fn background_jobs_stream_back_to_the_ui() {
 }
 
 #[test]
+fn the_first_design_wakes_a_waker_installed_after_it_started() {
+    // The window installs its waker after `HipsoApp::new` has submitted the first design; a
+    // typed plant's design finishes in milliseconds, often before. Either way its reply must
+    // wake the window, which otherwise sits on "designing" until the mouse moves.
+    for wait_ms in [0, 1500] {
+        let text = include_str!("../assets/plants/acc-benchmark.toml");
+        let cfg = Config::from_toml_str(text, "acc").expect("config");
+        let mut app = HipsoApp::new(cfg, Execution::Background).expect("app");
+        std::thread::sleep(Duration::from_millis(wait_ms));
+        let wakes = Arc::new(AtomicUsize::new(0));
+        let w = Arc::clone(&wakes);
+        app.set_waker(Arc::new(move || {
+            w.fetch_add(1, Ordering::SeqCst);
+        }));
+        // Poll only once woken, as the window does.
+        let start = Instant::now();
+        let mut seen = 0;
+        while app.design.robust.is_none() {
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "no wake brought the design (waited {wait_ms} ms before the waker)"
+            );
+            let now = wakes.load(Ordering::SeqCst);
+            if now > seen {
+                seen = now;
+                app.poll();
+            } else {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+    }
+}
+
+#[test]
 fn the_latest_request_wins_under_a_drag() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
     // With no spread every draw is the sliders' q itself, so a result names its request.

@@ -592,7 +592,7 @@ fn grid_stable_but_interior_unstable_gains_are_caught() {
     assert_eq!(grid.len(), 81);
     // Stable at every one of the 81 grid points, by eigenvalues and by Routh.
     let costs = p.cases(grid.clone());
-    assert!(costs.all_stable(&f));
+    assert!(costs.all_meet_decay(&f));
     let grid_max = grid
         .iter()
         .map(|q| max_real_part(&p, &f, q))

@@ -454,7 +454,16 @@ fn a_monte_carlo_with_no_stable_run_says_so_instead_of_printing_nan() {
         "--nonlinear",
     ]);
     assert_eq!(code, 0, "{err}");
-    assert!(out.contains("unstable or diverging runs: 4 of 4"), "{out}");
-    assert!(out.contains("no stable run: no averages"), "{out}");
+    // The linear loop is Hurwitz at every draw; the pendulum falls over from 80°: divergence,
+    // counted on its own, not as instability.
+    assert!(
+        out.contains("unstable runs (linear loop not Hurwitz): 0 of 4"),
+        "{out}"
+    );
+    assert!(
+        out.contains("diverged runs (Hurwitz, but the simulation left its bounds): 4 of 4"),
+        "{out}"
+    );
+    assert!(out.contains("no run settled: no averages"), "{out}");
     assert!(!out.contains("NaN"), "{out}");
 }

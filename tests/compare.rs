@@ -4,7 +4,7 @@
 mod support;
 
 use hipso::core::analysis::compare::LmiVertices;
-use hipso::core::analysis::compare::hinf::HinfController;
+use hipso::core::analysis::compare::hinf::{HinfController, HinfProblem};
 use hipso::core::analysis::compare::lmi::{LmiController, vertex_models};
 use hipso::core::analysis::compare::mpc::{Mpc, discretize};
 use hipso::core::analysis::compare::pi::{PiController, exact_ise};
@@ -111,6 +111,34 @@ fn care_without_stabilising_solution_is_an_error() {
     let g = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 1.0]);
     let q = DMatrix::identity(2, 2);
     assert!(care_general(&a, &g, &q).is_err());
+}
+
+#[test]
+fn the_hinf_peak_is_found_at_zero_frequency_and_between_grid_points() {
+    // T(s) = [1; 0]/(s + 1) (K = 0, Q = 1, R = 1): its peak, exactly 1, is at ω = 0, below the
+    // sweep's first grid frequency of 1e-4 rad/s (where it is 1 − 5e-9).
+    let lowpass = HinfProblem {
+        a: DMatrix::from_row_slice(1, 1, &[-1.0]),
+        b: DMatrix::from_row_slice(1, 1, &[1.0]),
+        bw: DMatrix::from_row_slice(1, 1, &[1.0]),
+        q: DMatrix::identity(1, 1),
+        r: 1.0,
+    };
+    let peak = lowpass.closed_loop_peak(&DMatrix::zeros(1, 1));
+    assert!((peak - 1.0).abs() < 1e-15, "{peak}");
+    // A resonance with ζ = 0.001 (bandwidth 2e-3 rad/s, narrower than the grid's spacing of
+    // 7e-3 at 1 rad/s): peak 1/(2ζ√(1 − ζ²)) of |1/(s² + 2ζ s + 1)|.
+    let zeta = 1e-3;
+    let resonance = HinfProblem {
+        a: DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -1.0, -2.0 * zeta]),
+        b: DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+        bw: DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+        q: DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]),
+        r: 1.0,
+    };
+    let peak = resonance.closed_loop_peak(&DMatrix::zeros(1, 2));
+    let exact = 1.0 / (2.0 * zeta * (1.0 - zeta * zeta).sqrt());
+    assert!((peak - exact).abs() < 1e-9 * exact, "{peak} vs {exact}");
 }
 
 #[test]

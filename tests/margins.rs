@@ -439,7 +439,7 @@ fn cli_json_keys() {
         for key in [
             "gain_margins",
             "phase_margin_deg",
-            "phase_crossover_frequency",
+            "gain_crossover_frequency",
             "delay_margin_s",
             "disk_margin",
         ] {

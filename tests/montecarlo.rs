@@ -189,7 +189,7 @@ fn monte_carlo_is_identical_for_any_thread_count() {
         assert_eq!(ca, cb);
         let csv = String::from_utf8(ca).unwrap();
         assert_eq!(csv.lines().count(), s.runs + 1);
-        assert!(csv.starts_with("run,Kq,Cleak,Kc,beta,stable,max_real_part,"));
+        assert!(csv.starts_with("run,Kq,Cleak,Kc,beta,stable,diverged,max_real_part,"));
     }
 }
 
@@ -261,11 +261,11 @@ fn settings_are_validated() {
     let pb = problem();
     let mut s = settings(0, Sampling::Paper, 5.0);
     let e = montecarlo::run(&pb, &PAPER_GAINS, &s, None).unwrap_err();
-    assert!(e.to_string().contains("`runs`"), "{e}");
+    assert!(e.to_string().contains("`montecarlo.runs`"), "{e}");
     s.runs = 1;
     s.variation = -1.0;
     let e = montecarlo::run(&pb, &PAPER_GAINS, &s, None).unwrap_err();
-    assert!(e.to_string().contains("`variation`"), "{e}");
+    assert!(e.to_string().contains("`montecarlo.variation`"), "{e}");
     s.runs = 3;
     s.variation = 20.0;
     s.validate().unwrap();

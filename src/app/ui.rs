@@ -1277,12 +1277,22 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
     };
     // The caption above the table, so the first column is only as wide as its row names.
     ui.label(
-        RichText::new(format!(
-            "step metrics of {}: {} draws, {} unstable",
-            output.map_or("the output", |o| &o.name),
-            s.report.runs.len(),
-            s.report.unstable_runs
-        ))
+        RichText::new(if s.report.diverged_runs > 0 {
+            format!(
+                "step metrics of {}: {} draws, {} unstable, {} diverged",
+                output.map_or("the output", |o| &o.name),
+                s.report.runs.len(),
+                s.report.unstable_runs,
+                s.report.diverged_runs
+            )
+        } else {
+            format!(
+                "step metrics of {}: {} draws, {} unstable",
+                output.map_or("the output", |o| &o.name),
+                s.report.runs.len(),
+                s.report.unstable_runs
+            )
+        })
         .strong(),
     );
     egui::ScrollArea::both()
@@ -1650,7 +1660,13 @@ fn comparison_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                     for r in &t.rows {
                         ui.label(r.controller.title());
                         let a = &r.average;
-                        ui.label(format::with_unit(a.steady_state_error, unit));
+                        ui.label(
+                            if a.steady_state_resolved() || !a.steady_state_error.is_finite() {
+                                format::with_unit(a.steady_state_error, unit)
+                            } else {
+                                format!("< {:.0e} {unit}", a.steady_state_resolution())
+                            },
+                        );
                         ui.label(format::with_unit_sig(a.time_to_peak, "s", 5));
                         ui.label(format::with_unit_sig(a.settling_time, "s", 5));
                         ui.label(format::with_unit_sig(a.rise_time, "s", 5));

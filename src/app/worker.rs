@@ -482,23 +482,28 @@ impl Default for Worker {
 }
 
 impl Worker {
-    /// Called after each reply is sent (the window passes winit's `request_redraw`).
+    /// Called after each reply is sent (the window passes winit's `request_redraw`). A job
+    /// reads the waker when it replies, not when it was submitted, so a job started before
+    /// the window existed (the first design) still wakes it; and the waker is called once
+    /// here, for replies that arrived before it.
     pub fn set_waker(&self, w: Waker) {
         if let Ok(mut g) = self.waker.lock() {
-            *g = Some(w);
+            *g = Some(w.clone());
         }
+        w();
     }
 
     pub fn submit(&self, job: Job) {
         let lane = job.kind.lane();
         let tx = Mutex::new(self.tx.clone());
-        let waker = self.waker.lock().ok().and_then(|g| g.clone());
+        let waker = Arc::clone(&self.waker);
         let task = move || {
             let send = |r: Reply| {
                 if let Ok(tx) = tx.lock() {
                     let _ = tx.send(r);
                 }
-                if let Some(w) = &waker {
+                let w = waker.lock().ok().and_then(|g| g.clone());
+                if let Some(w) = w {
                     w();
                 }
             };

@@ -156,6 +156,7 @@ fn row_json(r: &ControllerSummary) -> Value {
         "runs": r.runs,
         "unstable_runs": r.unstable_runs,
         "steady_state_error": num(a.steady_state_error),
+        "steady_state_error_resolution": num(a.steady_state_resolution()),
         "time_to_peak": num(a.time_to_peak),
         "settling_time": num(a.settling_time),
         "rise_time": num(a.rise_time),
@@ -188,10 +189,16 @@ pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings, unit: &str) -> 
     ));
     for r in &t.rows {
         let a = &r.average;
+        // Below the simulation's resolution the figure is noise: its bound is printed.
+        let ss = if a.steady_state_resolved() || !a.steady_state_error.is_finite() {
+            format!("{:.3e}", a.steady_state_error)
+        } else {
+            format!("< {:.0e}", a.steady_state_resolution())
+        };
         s.push_str(&format!(
-            "  {:<38} {:>12.3e} {:>10.4} {:>10.4} {:>10.4} {:>9} {:>11.4e}\n",
+            "  {:<38} {:>12} {:>10.4} {:>10.4} {:>10.4} {:>9} {:>11.4e}\n",
             r.controller.title(),
-            a.steady_state_error,
+            ss,
             a.time_to_peak,
             a.settling_time,
             a.rise_time,
@@ -212,7 +219,22 @@ pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings, unit: &str) -> 
 }
 
 pub fn run(args: &CompareArgs) -> CliResult<()> {
-    let cfg = load_config(&args.common.config)?;
+    let mut cfg = load_config(&args.common.config)?;
+    let given = [
+        ("montecarlo.runs", "--runs", args.runs.is_some()),
+        ("montecarlo.horizon", "--horizon", args.horizon.is_some()),
+        ("montecarlo.settling_band", "--band", args.band.is_some()),
+        (
+            "compare.variations",
+            "--variation",
+            args.variation.is_some(),
+        ),
+    ];
+    for (key, flag, set) in given {
+        if set {
+            cfg.source.set_by_flag(key, flag);
+        }
+    }
     let problem = Problem::new(cfg)?;
     warn_problem(&problem);
     let f = gains_or_paper(&problem, &args.gains)?;
@@ -221,7 +243,7 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
     if let Some(v) = &args.variation {
         settings.variations = v.clone();
     }
-    settings.validate()?;
+    settings.validate().map_err(|e| problem.config.locate(e))?;
     let mut mc = MonteCarloSettings::from_config(&problem.config);
     mc.nonlinear = false;
     set(&mut mc.runs, args.runs.map(|r| r as usize));
@@ -229,7 +251,7 @@ pub fn run(args: &CompareArgs) -> CliResult<()> {
     set(&mut mc.horizon, args.horizon);
     set(&mut mc.settling_band, args.band);
     set(&mut mc.seed, args.seed);
-    mc.validate()?;
+    mc.validate().map_err(|e| problem.config.locate(e))?;
     limits::check_count(
         "--runs",
         "samples over the study (variations × 5 controllers × runs × horizon / dt)",

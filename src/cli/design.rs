@@ -88,9 +88,11 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
     }
     if let Some(p) = args.particles {
         cfg.pso.particles = p as usize;
+        cfg.source.set_by_flag("pso.particles", "--particles");
     }
     if let Some(i) = args.iterations {
         cfg.pso.iterations = i as usize;
+        cfg.source.set_by_flag("pso.iterations", "--iterations");
     }
     if let Some(b) = &args.bounds {
         cfg.design.bounds = BoundsSpec::Named(*b);
@@ -156,6 +158,10 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             "max_real_part": num(d.verification.max_real_part),
             "worst_q": named(&names, &d.verification.worst_q),
             "checked_points": d.verification.checked_points,
+            "min_decay": num(d.verification.min_decay),
+            "decay_met": d.verification.decay_met,
+            "unresolved_points": d.verification.unresolved_points,
+            "undecided_points": d.verification.undecided_points,
             "certificate": d.certificate.as_ref().map(|c| certificate_json(&names, c)),
             "skipped_candidates": d.skipped.iter().map(|s| json!({
                 "case": s.case,
@@ -275,6 +281,18 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         d.verification.max_real_part,
         fmt_q(&names, &d.verification.worst_q)
     );
+    if d.verification.min_decay > 0.0 {
+        outln!(
+            o,
+            "  decay margin (every pole Re < -{}, design.min_decay): {}",
+            d.verification.min_decay,
+            if d.verification.decay_met {
+                "met"
+            } else {
+                "NOT met"
+            }
+        );
+    }
     for s in &d.skipped {
         let which = match s.case {
             Some(c) => format!("the candidate of grid case {c}"),

@@ -6,6 +6,7 @@ use crate::core::analysis::metrics::StepMetrics;
 use crate::core::analysis::sim::{SimSettings, simulate};
 use crate::core::design::modes::verify;
 use crate::core::model::problem::Problem;
+use crate::core::verify::certify::Certifier;
 use crate::core::verify::point::combine;
 use clap::Args;
 use serde_json::{Value, json};
@@ -30,7 +31,9 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
     let pn = problem.qbox.point(&qn);
     let poles = problem.closed_loop(&pn, &f)?.poles();
     let cost = problem.cost_at(&qn);
-    let nominal = combine(cost.is_stable(&f), &poles);
+    let nominal = combine(cost.is_hurwitz(&f), &poles, || {
+        Certifier::point_coefficients(&problem, &f, &qn)
+    });
     let ise = cost.ise(&f);
     let mc = &problem.config.montecarlo;
     let sim = SimSettings {
@@ -42,10 +45,12 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
     // Step metrics of an unstable loop mean nothing: they are absent, with the reason.
     // The largest |u| of the nominal response (NaN where it is not simulated).
     let mut peak_input = f64::NAN;
-    let (m, why_absent) = if nominal.marginal {
+    let (m, why_absent) = if nominal.undecided {
         (
             None,
-            Some("the nominal loop is marginal (the Routh test fails)".to_string()),
+            Some(
+                "the nominal loop is undecided: the Routh test and the eigenvalues disagree, and the interval Routh table does not decide".to_string(),
+            ),
         )
     } else if !nominal.stable {
         (
@@ -77,16 +82,24 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
             "max_real_part": num(v.max_real_part),
             "worst_q": named(&names, &v.worst_q),
             "checked_points": v.checked_points,
+            "min_decay": num(v.min_decay),
+            "decay_met": v.decay_met,
+            "unresolved_points": v.unresolved_points,
+            "undecided_points": v.undecided_points,
             "nominal_poles": poles.iter().map(|p| nums(&[p.0, p.1])).collect::<Vec<_>>(),
             "nominal": {
                 "stable": nominal.stable,
                 "max_real_part": num(nominal.max_real_part),
+                "poles_resolved": nominal.resolved,
+                "undecided": nominal.undecided,
                 "ise": num(ise),
                 "t0": num(problem.t0()),
                 "time_to_peak": metric(|m| m.time_to_peak),
                 "rise_time": metric(|m| m.rise_time),
                 "settling_time": metric(|m| m.settling_time),
                 "steady_state_error": metric(|m| m.steady_state_error),
+                "steady_state_error_resolution": metric(|m| m.steady_state_resolution()),
+                "peak_output": metric(|m| m.peak),
                 "metrics_absent": why_absent,
                 "peak_input": num(peak_input),
                 "settling_band": mc.settling_band,
@@ -113,7 +126,46 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
         v.max_real_part,
         fmt_q(&names, &v.worst_q)
     );
-    outln!(o, "  nominal closed-loop poles:");
+    if v.min_decay > 0.0 {
+        outln!(
+            o,
+            "  decay margin (every pole Re < -{}, design.min_decay): {}",
+            v.min_decay,
+            if v.decay_met { "met" } else { "NOT met" }
+        );
+    }
+    if v.unresolved_points > 0 {
+        outln!(
+            o,
+            "  at {} points the eigenvalues disagree with the interval Routh table, which decides there (their real part is its proven bound)",
+            v.unresolved_points
+        );
+    }
+    if v.undecided_points > 0 {
+        outln!(
+            o,
+            "  {} points are undecided (the Routh test and the eigenvalues disagree, and the interval Routh table cannot decide: a loop marginal within rounding, or one too ill-conditioned to enclose); they count as not stable",
+            v.undecided_points
+        );
+    }
+    if nominal.resolved {
+        outln!(o, "  nominal closed-loop poles:");
+    } else if nominal.undecided {
+        outln!(
+            o,
+            "  nominal closed-loop poles (as the eigenvalue solver gives them; undecided: the Routh test disagrees and the interval table does not decide):"
+        );
+    } else {
+        outln!(
+            o,
+            "  nominal closed-loop poles (as the eigenvalue solver gives them, not resolved: the interval Routh table proves the loop {}):",
+            if nominal.stable {
+                "Hurwitz"
+            } else {
+                "unstable"
+            }
+        );
+    }
     for p in &poles {
         outln!(o, "    {:+.6e} {:+.6e}i", p.0, p.1);
     }
@@ -131,9 +183,8 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
             outln!(o, "    settling time       {:.4} s", m.settling_time);
             outln!(
                 o,
-                "    steady-state error  {:.3e} {}",
-                m.steady_state_error,
-                problem.output_unit()
+                "    steady-state error  {}",
+                m.steady_state_text(problem.output_unit())
             );
             outln!(o, "    peak |u|            {peak_input:.4e}");
         }

@@ -19,7 +19,10 @@ pub fn run_gui(args: &GuiArgs) -> CliResult<()> {
 
 fn parse_view(s: &str) -> Result<View, String> {
     View::parse(s).ok_or_else(|| {
-        format!("'{s}' is not one of animation, swarm, robustness, convergence, comparison, all")
+        format!(
+            "'{}' is not one of animation, swarm, robustness, bode, convergence, comparison, all",
+            crate::core::config::limits::short_text(s)
+        )
     })
 }
 
@@ -52,7 +55,7 @@ pub struct RenderArgs {
     #[arg(long, value_parser = parse_view)]
     pub view: View,
     /// Frames to render (animation time steps, or PSO iterations for swarm).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..10000))]
+    #[arg(long, default_value_t = 1, value_parser = super::parse_frames, allow_negative_numbers = true)]
     pub frames: u64,
     #[arg(long, default_value = "1280x800", value_parser = parse_size)]
     pub size: [u32; 2],

@@ -31,7 +31,7 @@ pub struct MarginsArgs {
     #[arg(long, value_enum, default_value_t = BreakArg::Input)]
     pub at: BreakArg,
     /// Compass-search evaluations per figure in the worst case over Q.
-    #[arg(long, default_value_t = 150)]
+    #[arg(long, default_value_t = 150, value_parser = super::parse_polish, allow_negative_numbers = true)]
     pub polish: usize,
 }
 
@@ -55,7 +55,7 @@ fn nominal_json(m: &Margins) -> Value {
         "open_loop_unstable_poles": m.open_loop_unstable_poles,
         "gain_margins": m.gain_margins.iter().map(gm_json).collect::<Vec<_>>(),
         "phase_margin_deg": m.phase_margin.map(|p| num(p.degrees)),
-        "phase_crossover_frequency": m.phase_margin.map(|p| num(p.frequency)),
+        "gain_crossover_frequency": m.phase_margin.map(|p| num(p.frequency)),
         "phase_margins": m.phase_margins.iter().map(|p| json!({
             "degrees": num(p.degrees), "frequency": num(p.frequency),
         })).collect::<Vec<_>>(),
@@ -96,7 +96,7 @@ fn worst_json(names: &[&str], w: &WorstMargins) -> Value {
         "unstable_max_real_part": w.unstable_max_real_part.map(num),
         "gain_margins": gms,
         "phase_margin_deg": w.phase_margin.as_ref().map(|p| num(p.margin.degrees)),
-        "phase_crossover_frequency": w.phase_margin.as_ref().map(|p| num(p.margin.frequency)),
+        "gain_crossover_frequency": w.phase_margin.as_ref().map(|p| num(p.margin.frequency)),
         "delay_margin_s": w.delay_margin.as_ref().map(|d| num(d.margin.seconds)),
         "delay_margin_frequency": w.delay_margin.as_ref().map(|d| num(d.margin.frequency)),
         "disk_margin": w.disk_margin.as_ref().map(|d| with_q(disk_json(&d.margin), &d.q)),

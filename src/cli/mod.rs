@@ -319,6 +319,16 @@ fn count(s: &str, min: u64, max: u64) -> Result<u64, String> {
     }
 }
 
+/// `--polish`: 0 to [`limits::MAX_POLISH`] compass-search evaluations per figure.
+pub fn parse_polish(s: &str) -> Result<usize, String> {
+    count(s, 0, limits::MAX_POLISH as u64).map(|v| v as usize)
+}
+
+/// `--frames`: 1 to [`limits::MAX_FRAMES`].
+pub fn parse_frames(s: &str) -> Result<u64, String> {
+    count(s, 1, limits::MAX_FRAMES as u64)
+}
+
 /// `--runs`: 1 to [`limits::MAX_RUNS`].
 pub fn parse_runs(s: &str) -> Result<u64, String> {
     count(s, 1, limits::MAX_RUNS as u64)

@@ -51,7 +51,27 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
     if args.csv.as_deref() == Some("") {
         return Err(HipsoError::invalid("--csv", "must name a file").into());
     }
-    let cfg = load_config(&args.common.config)?;
+    let mut cfg = load_config(&args.common.config)?;
+    let given = [
+        ("montecarlo.runs", "--runs", args.runs.is_some()),
+        (
+            "montecarlo.variation",
+            "--variation",
+            args.variation.is_some(),
+        ),
+        ("montecarlo.horizon", "--horizon", args.horizon.is_some()),
+        ("montecarlo.settling_band", "--band", args.band.is_some()),
+        (
+            "montecarlo.initial_angle_deg",
+            "--initial-angle",
+            args.initial_angle.is_some(),
+        ),
+    ];
+    for (key, flag, set) in given {
+        if set {
+            cfg.source.set_by_flag(key, flag);
+        }
+    }
     let problem = Problem::new(cfg)?;
     warn_problem(&problem);
     let f = gains_or_paper(&problem, &args.gains)?;
@@ -65,7 +85,7 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
     set(&mut settings.initial_angle_deg, args.initial_angle);
     settings.nonlinear |= args.nonlinear;
     set(&mut settings.seed, args.seed);
-    settings.validate()?;
+    settings.validate().map_err(|e| problem.config.locate(e))?;
     let pb = progress_bar(settings.runs as u64, "Monte Carlo");
     let progress = |done: usize| pb.set_position(done as u64);
     let report = run_mc(&problem, &f, &settings, Some(&progress));
@@ -113,8 +133,10 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
             "horizon": settings.horizon,
             "seed": settings.seed,
             "unstable_runs": report.unstable_runs,
+            "diverged_runs": report.diverged_runs,
             "average": {
                 "steady_state_error": num(a.steady_state_error),
+                "steady_state_error_resolution": num(a.steady_state_resolution()),
                 "time_to_peak": num(a.time_to_peak),
                 "settling_time": num(a.settling_time),
                 "rise_time": num(a.rise_time),
@@ -140,25 +162,30 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
     );
     outln!(
         o,
-        "  unstable or diverging runs: {} of {}",
+        "  unstable runs (linear loop not Hurwitz): {} of {}",
         report.unstable_runs,
         settings.runs
     );
-    if report.unstable_runs == settings.runs {
+    outln!(
+        o,
+        "  diverged runs (Hurwitz, but the simulation left its bounds): {} of {}",
+        report.diverged_runs,
+        settings.runs
+    );
+    if report.failed_runs() == settings.runs {
         // Averages over no run would print as NaN.
-        outln!(o, "  no stable run: no averages");
+        outln!(o, "  no run settled: no averages");
     } else {
         outln!(
             o,
-            "  averages over the stable runs (horizon {} s, settling band {} %):",
+            "  averages over the runs that are stable and did not diverge (horizon {} s, settling band {} %):",
             settings.horizon,
             settings.settling_band * 100.0
         );
         outln!(
             o,
-            "    steady-state error  {:.3e} {}",
-            a.steady_state_error,
-            problem.output_unit()
+            "    steady-state error  {}",
+            a.steady_state_text(problem.output_unit())
         );
         outln!(o, "    time to peak        {:.4} s", a.time_to_peak);
         outln!(o, "    settling time       {:.4} s", a.settling_time);

@@ -46,9 +46,19 @@ pub fn print_json(v: &Value) -> CliResult<()> {
         .map_err(stdout_error)
 }
 
-/// A JSON number, or null for NaN/±∞ (JSON has no such numbers).
+/// A JSON number. JSON has no infinities: ±∞ is written as the string `"inf"` or `"-inf"`
+/// (Python's `float()` reads both), and NaN, a number that was not computed, as null. The
+/// README ("JSON") gives the rule and what each infinity means.
 pub fn num(x: f64) -> Value {
-    if x.is_finite() { json!(x) } else { Value::Null }
+    if x.is_finite() {
+        json!(x)
+    } else if x == f64::INFINITY {
+        Value::String("inf".into())
+    } else if x == f64::NEG_INFINITY {
+        Value::String("-inf".into())
+    } else {
+        Value::Null
+    }
 }
 
 pub fn nums(xs: &[f64]) -> Value {

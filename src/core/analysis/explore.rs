@@ -304,23 +304,25 @@ fn metric_spread(
             m.settling_time,
             m.rise_time,
             m.ise,
+            m.peak,
         ]
     };
-    let of = |v: [f64; 5]| StepMetrics {
+    let of = |v: [f64; 6]| StepMetrics {
         steady_state_error: v[0],
         time_to_peak: v[1],
         settling_time: v[2],
         rise_time: v[3],
         ise: v[4],
+        peak: v[5],
     };
-    let all: Vec<[f64; 5]> = report
+    let all: Vec<[f64; 6]> = report
         .runs
         .iter()
         .filter_map(|r| r.metrics.as_ref().map(fields))
         .collect();
-    let mut min = [f64::NAN; 5];
-    let mut max = [f64::NAN; 5];
-    for j in 0..5 {
+    let mut min = [f64::NAN; 6];
+    let mut max = [f64::NAN; 6];
+    for j in 0..6 {
         [min[j], max[j]] = finite_range(all.iter().map(|m| m[j]));
     }
     MetricSpread {
@@ -461,9 +463,7 @@ pub fn comparison_table(
     ))
 }
 
-/// Output steps of RK4 a nonlinear simulation may take before a typed value is refused: the
-/// paper's plant takes about 5e5 over the animation's 20 s.
-pub const MAX_RK4_STEPS: f64 = 5e7;
+pub use crate::core::config::limits::MAX_RK4_STEPS;
 
 /// Whether the model takes box point `q` (typed by the user): every value finite and in its
 /// parameter's domain, the linear model finite, and, when `sim` is nonlinear, a simulation of

@@ -15,9 +15,18 @@
 //!   between that sample and the next; 0 if it never exceeds it.
 //! - **ise:** ∫ ε² dt over [0, t_end] by the trapezoid rule on the samples. The design cost uses
 //!   the exact method of [`crate::core::design::cost`]; this sampled one is for validation only.
+//! - **peak:** P itself.
+//!
+//! A simulated steady-state error below [`RESOLUTION`]·P is rounding noise, not a figure: the
+//! exponentials that propagate a loop leave errors of up to about 1e-11 of the response's size
+//! (8e-12 on the DC servo's unit step, whose exact error is about 1e-39), so such a value is
+//! printed as "< 1e-10·P" ([`StepMetrics::steady_state_resolved`]).
 
 use crate::core::analysis::sim::Trajectory;
 use serde::Serialize;
+
+/// The smallest steady-state error, relative to the peak |y|, that a simulation resolves.
+pub const RESOLUTION: f64 = 1e-10;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct StepMetrics {
@@ -26,6 +35,8 @@ pub struct StepMetrics {
     pub settling_time: f64,
     pub rise_time: f64,
     pub ise: f64,
+    /// The largest |y| over the samples.
+    pub peak: f64,
 }
 
 impl StepMetrics {
@@ -37,6 +48,30 @@ impl StepMetrics {
             settling_time: f64::NAN,
             rise_time: f64::NAN,
             ise: f64::NAN,
+            peak: f64::NAN,
+        }
+    }
+
+    /// The steady-state error below which the figure is rounding noise: [`RESOLUTION`]·peak.
+    pub fn steady_state_resolution(&self) -> f64 {
+        RESOLUTION * self.peak
+    }
+
+    /// True when the steady-state error is at or above its resolution (a figure, not noise).
+    pub fn steady_state_resolved(&self) -> bool {
+        self.steady_state_error >= self.steady_state_resolution()
+    }
+
+    /// The steady-state error for a report, in `unit`: the figure, or "< bound" below the
+    /// resolution.
+    pub fn steady_state_text(&self, unit: &str) -> String {
+        if self.steady_state_resolved() || !self.steady_state_error.is_finite() {
+            format!("{:.3e} {unit}", self.steady_state_error)
+        } else {
+            format!(
+                "< {:.0e} {unit} (below the simulation's resolution, 1e-10 of the peak)",
+                self.steady_state_resolution()
+            )
         }
     }
 
@@ -105,6 +140,7 @@ impl StepMetrics {
             settling_time,
             rise_time,
             ise,
+            peak,
         })
     }
 }
@@ -135,7 +171,7 @@ pub fn average<'a, I>(runs: I) -> (StepMetrics, usize)
 where
     I: IntoIterator<Item = Option<&'a StepMetrics>>,
 {
-    let mut sum = [0.0f64; 5];
+    let mut sum = [0.0f64; 6];
     let mut count = 0usize;
     let mut unstable = 0usize;
     for r in runs {
@@ -148,6 +184,7 @@ where
                     m.settling_time,
                     m.rise_time,
                     m.ise,
+                    m.peak,
                 ]) {
                     *s += v;
                 }
@@ -166,6 +203,7 @@ where
             settling_time: sum[2] / c,
             rise_time: sum[3] / c,
             ise: sum[4] / c,
+            peak: sum[5] / c,
         },
         unstable,
     )
@@ -219,6 +257,7 @@ mod tests {
             settling_time: 3.0,
             rise_time: 4.0,
             ise: 5.0,
+            peak: 1.0,
         };
         let b = StepMetrics {
             steady_state_error: 3.0,
@@ -231,5 +270,25 @@ mod tests {
         let (m, u) = average([None]);
         assert_eq!(u, 1);
         assert!(m.time_to_peak.is_nan());
+    }
+
+    #[test]
+    fn a_steady_state_error_below_resolution_says_so() {
+        let mut m = StepMetrics {
+            steady_state_error: 8e-12,
+            time_to_peak: 1.0,
+            settling_time: 2.0,
+            rise_time: 0.5,
+            ise: 0.1,
+            peak: 1.0,
+        };
+        assert!(!m.steady_state_resolved());
+        assert_eq!(
+            m.steady_state_text("rad"),
+            "< 1e-10 rad (below the simulation's resolution, 1e-10 of the peak)"
+        );
+        m.steady_state_error = 4.6e-6;
+        assert!(m.steady_state_resolved());
+        assert_eq!(m.steady_state_text("rad"), "4.600e-6 rad");
     }
 }

@@ -19,6 +19,7 @@ use crate::core::config::{Sampling, limits};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::Domain;
 use crate::core::model::problem::{self, Problem, stream};
+use crate::core::verify::certify::Certifier;
 use crate::core::verify::point::combine;
 use rand::RngExt;
 use rayon::prelude::*;
@@ -31,11 +32,11 @@ pub use crate::core::config::MonteCarloSettings;
 impl MonteCarloSettings {
     pub fn validate(&self) -> Result<()> {
         if self.runs == 0 {
-            return Err(HipsoError::invalid("runs", "must be at least 1"));
+            return Err(HipsoError::invalid("montecarlo.runs", "must be at least 1"));
         }
         if !(self.variation >= 0.0 && self.variation.is_finite()) {
             return Err(HipsoError::invalid(
-                "variation",
+                "montecarlo.variation",
                 format!(
                     "must be a non-negative percentage, got {}",
                     limits::short_num(self.variation)
@@ -44,29 +45,34 @@ impl MonteCarloSettings {
         }
         if !(self.settling_band > 0.0 && self.settling_band < 1.0) {
             return Err(HipsoError::invalid(
-                "settling_band",
+                "montecarlo.settling_band",
                 format!(
                     "must lie in (0, 1), got {}",
                     limits::short_num(self.settling_band)
                 ),
             ));
         }
-        limits::check_count("runs", "runs", self.runs as f64, limits::MAX_RUNS as f64)?;
         limits::check_count(
-            "variation",
+            "montecarlo.runs",
+            "runs",
+            self.runs as f64,
+            limits::MAX_RUNS as f64,
+        )?;
+        limits::check_count(
+            "montecarlo.variation",
             "percent",
             self.variation,
             limits::MAX_VARIATION,
         )?;
         if self.initial_angle_deg.abs() >= limits::MAX_INITIAL_ANGLE_DEG {
             return Err(HipsoError::invalid(
-                "initial_angle_deg",
+                "montecarlo.initial_angle_deg",
                 "must lie in (-90, 90) degrees",
             ));
         }
         self.sim().validate()?;
         limits::check_count(
-            "runs",
+            "montecarlo.runs",
             "samples over all runs (runs × horizon / dt)",
             self.runs as f64 * limits::sim_samples(self.horizon, self.dt),
             limits::MAX_TOTAL_SAMPLES,
@@ -87,13 +93,15 @@ impl MonteCarloSettings {
 pub struct RunResult {
     /// Box coordinates (one value per uncertain parameter, in `qbox.params` order).
     pub q: Vec<f64>,
-    /// Linear loop Hurwitz at q and the simulation did not diverge.
+    /// The linear loop is Hurwitz at q ([`combine`]); exactly when `max_real_part < 0`.
     pub stable: bool,
     /// Largest real part of the linear closed-loop poles at q.
     pub max_real_part: f64,
-    /// The simulation stopped early (non-finite or out of bounds).
+    /// The simulation stopped early: non-finite, past the divergence bound, or out of the
+    /// plant's state limits. A loop that is linearly stable can still diverge once its input
+    /// saturates or it leaves its stroke; that is this field, not `stable`.
     pub diverged: bool,
-    /// None for an unstable run.
+    /// None for an unstable or diverged run.
     pub metrics: Option<StepMetrics>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<Trajectory>,
@@ -109,9 +117,20 @@ pub struct MonteCarloReport {
     /// Names of the uncertain parameters, the order of each run's `q`.
     pub parameter_names: Vec<String>,
     pub runs: Vec<RunResult>,
-    /// Mean metrics over the stable runs (NaN when there are none).
+    /// Mean metrics over the runs with metrics (NaN when there are none).
     pub average: StepMetrics,
+    /// Runs whose linear loop is not Hurwitz.
     pub unstable_runs: usize,
+    /// Runs whose linear loop is Hurwitz but whose simulation diverged (saturation, state
+    /// limits, the nonlinear plant).
+    pub diverged_runs: usize,
+}
+
+impl MonteCarloReport {
+    /// Runs without step metrics: unstable or diverged.
+    pub fn failed_runs(&self) -> usize {
+        self.unstable_runs + self.diverged_runs
+    }
 }
 
 /// The uncertainty points of `settings`, drawn sequentially from the seeded stream.
@@ -140,7 +159,7 @@ pub fn draw_points_about(
                     let r: f64 = rng.random();
                     match settings.sampling {
                         Sampling::Paper => u.lo + (u.hi - u.lo) * r * v,
-                        Sampling::Uniform => u.lo + (u.hi - u.lo) * r,
+                        Sampling::Uniform => u.at(r),
                         Sampling::Percent => {
                             let half = if nom != 0.0 {
                                 nom.abs() * v
@@ -220,13 +239,16 @@ pub fn run_points_until(
             r
         })
         .collect::<Result<_>>()?;
-    let (avg, unstable_runs) = average(runs.iter().map(|r| r.metrics.as_ref()));
+    let (avg, _) = average(runs.iter().map(|r| r.metrics.as_ref()));
+    let unstable_runs = runs.iter().filter(|r| !r.stable).count();
+    let diverged_runs = runs.iter().filter(|r| r.stable && r.diverged).count();
     Ok(MonteCarloReport {
         settings: settings.clone(),
         parameter_names: problem.qbox.names().iter().map(|s| s.to_string()).collect(),
         runs,
         average: avg,
         unstable_runs,
+        diverged_runs,
     })
 }
 
@@ -239,7 +261,9 @@ fn run_one(
 ) -> Result<RunResult> {
     let p = problem.qbox.point(&q);
     let poles = problem.closed_loop(&p, f)?.poles();
-    let point = combine(problem.cost_at(&q).is_stable(f), &poles);
+    let point = combine(problem.cost_at(&q).is_hurwitz(f), &poles, || {
+        Certifier::point_coefficients(problem, f, &q)
+    });
     let (linear_stable, max_real_part) = (point.stable, point.max_real_part);
     if !linear_stable && !settings.keep_trajectories {
         // Metrics of an unstable loop mean nothing: skip the simulation.
@@ -260,15 +284,14 @@ fn run_one(
         Recording::Metrics
     };
     let traj = simulate_recording(problem, &p, f, sim, recording)?;
-    let stable = linear_stable && !traj.diverged;
-    let metrics = if stable {
+    let metrics = if linear_stable && !traj.diverged {
         StepMetrics::from_trajectory(&traj, settings.settling_band)
     } else {
         None
     };
     Ok(RunResult {
         q,
-        stable,
+        stable: linear_stable,
         max_real_part,
         diverged: traj.diverged,
         metrics,
@@ -285,6 +308,7 @@ pub fn write_csv<W: Write>(report: &MonteCarloReport, mut w: W) -> std::io::Resu
     header.extend(
         [
             "stable",
+            "diverged",
             "max_real_part",
             "steady_state_error",
             "time_to_peak",
@@ -299,6 +323,7 @@ pub fn write_csv<W: Write>(report: &MonteCarloReport, mut w: W) -> std::io::Resu
         let mut row = vec![i.to_string()];
         row.extend(r.q.iter().map(|v| v.to_string()));
         row.push(r.stable.to_string());
+        row.push(r.diverged.to_string());
         row.push(r.max_real_part.to_string());
         match &r.metrics {
             Some(m) => row.extend(

@@ -6,15 +6,17 @@
 //! [`StateSpace`] with outputs [y_r, ε, u], which feeds back the unclamped u = k·z),
 //! z' = M z + [b; 0; 0] (sat(u) − u). This is integrated by classical RK4 at an internal step
 //! h = min(dt, 0.5/ρ), ρ the spectral radius of M (as the nonlinear simulation of
-//! [`crate::core::analysis::sim`]), with outputs every dt. Signals, divergence and the state
+//! [`crate::core::analysis::sim`]), with outputs every dt; a loop that would take more than
+//! [`MAX_RK4_STEPS`] steps is refused before the first one, naming `plant.limits.input`. Signals, divergence and the state
 //! bound are handled as in the unsaturated simulation, through the same
 //! [`crate::core::analysis::sim::Recorder`]; `u` records the input the plant received.
 //!
 //! [`Limits::input`]: crate::core::model::plant::Limits::input
 
 use crate::core::analysis::sim::{
-    DIVERGENCE_BOUND, Recorder, Trajectory, dot, sample_times, spectral_radius,
+    DIVERGENCE_BOUND, MAX_RK4_STEPS, Recorder, Trajectory, dot, sample_times, spectral_radius,
 };
+use crate::core::config::limits;
 use crate::core::error::Result;
 use crate::core::model::plant::{Limits, Signal};
 use crate::core::model::state_space::StateSpace;
@@ -56,6 +58,19 @@ pub(crate) fn simulate_saturated(
         }
     };
     let times = sample_times(horizon, dt);
+    // A stiff loop would take ρ·horizon steps: refuse it up front, as the nonlinear
+    // simulation does, rather than run for minutes.
+    let steps: f64 = times
+        .iter()
+        .skip(1)
+        .map(|&(_, interval)| (interval / h_max).ceil().max(1.0))
+        .sum();
+    limits::check_count(
+        "plant.limits.input",
+        "RK4 steps of the saturated loop (horizon × 2ρ, ρ the loop's spectral radius)",
+        steps,
+        MAX_RK4_STEPS,
+    )?;
     let mut rec = Recorder::new(specs, n, times.len());
     let mut k = [
         vec![0.0; dim],

@@ -55,8 +55,7 @@ use std::ops::Range;
 pub const DIVERGENCE_BOUND: f64 = 1e12;
 /// |output| above which the nonlinear simulation counts as diverged (φ: fallen over).
 pub const NONLINEAR_OUTPUT_LIMIT: f64 = std::f64::consts::FRAC_PI_2;
-/// Most RK4 steps of one nonlinear simulation (a stiff loop needs h = 0.5/ρ).
-pub const MAX_RK4_STEPS: f64 = 2e8;
+pub use crate::core::config::limits::MAX_RK4_STEPS;
 
 /// Sampled time response.
 #[derive(Debug, Clone, Serialize)]
@@ -219,7 +218,10 @@ impl SimSettings {
     pub fn validate(&self) -> Result<()> {
         check_time_grid(self.horizon, self.dt)?;
         if !self.initial_angle_rad.is_finite() {
-            return Err(HipsoError::invalid("initial_angle_deg", "must be finite"));
+            return Err(HipsoError::invalid(
+                "montecarlo.initial_angle_deg",
+                "must be finite",
+            ));
         }
         Ok(())
     }
@@ -230,18 +232,18 @@ impl SimSettings {
 fn check_time_grid(horizon: f64, dt: f64) -> Result<()> {
     if !(horizon > 0.0 && horizon.is_finite()) {
         return Err(HipsoError::invalid(
-            "horizon",
+            "montecarlo.horizon",
             "must be positive and finite",
         ));
     }
     if !(dt > 0.0 && dt.is_finite() && dt <= horizon) {
         return Err(HipsoError::invalid(
-            "dt",
+            "montecarlo.dt",
             "must be positive and at most the horizon",
         ));
     }
     limits::check_count(
-        "horizon",
+        "montecarlo.horizon",
         "samples (horizon / dt)",
         limits::sim_samples(horizon, dt),
         limits::MAX_SIM_SAMPLES,

@@ -29,6 +29,14 @@ pub const MAX_PSO_EVALUATIONS: usize = 10_000_000;
 pub const MAX_DESIGN_EVALUATIONS: f64 = 2e8;
 /// Sub-boxes one certificate may examine.
 pub const MAX_CERTIFY_BOXES: u64 = 10_000_000;
+/// RK4 steps of one simulation (nonlinear, or linear with a saturated input), in the command
+/// line and the app alike: a stiff loop needs a step of 0.5/ρ, and 5e7 steps take seconds to
+/// tens of seconds (the paper's plant takes about 2e6 over 30 s at its stiffest corner).
+pub const MAX_RK4_STEPS: f64 = 5e7;
+/// Compass-search evaluations per figure of `margins --polish`.
+pub const MAX_POLISH: usize = 100_000;
+/// Frames of one `render` (`--frames`).
+pub const MAX_FRAMES: usize = 9_999;
 /// Variations of one comparison study.
 pub const MAX_VARIATIONS: usize = 100;
 /// Largest variation [%]: beyond it the draws leave any physical range.

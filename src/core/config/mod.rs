@@ -38,6 +38,9 @@ pub struct Config {
     pub source: ConfigSource,
 }
 
+/// The origin of the embedded default configuration in messages.
+pub const EMBEDDED_ORIGIN: &str = "the embedded default";
+
 /// `[app]`: how the app draws the model (display only).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -53,6 +56,9 @@ pub struct ConfigSource {
     pub origin: String,
     /// Dotted key (`pso.particles`) to its 1-based line in the user's text.
     pub lines: BTreeMap<String, usize>,
+    /// Dotted key to the command-line flag that set it (`--particles`): a message names the
+    /// flag, not a line of a file that the flag overrode.
+    pub flags: BTreeMap<String, String>,
 }
 
 impl ConfigSource {
@@ -63,6 +69,10 @@ impl ConfigSource {
             .next()
             .unwrap_or(field)
             .trim_start_matches('[');
+        // The embedded default is not the user's text: a line of it would mislead.
+        if self.origin == EMBEDDED_ORIGIN {
+            return String::new();
+        }
         loop {
             if let Some(line) = self.lines.get(key) {
                 return format!(" (in {}, line {line})", short_text(&self.origin));
@@ -74,10 +84,22 @@ impl ConfigSource {
         }
     }
 
-    /// The error with the line of its key appended, when the user's text set that key.
+    /// Record that the command-line `flag` set the configuration key `key`.
+    pub fn set_by_flag(&mut self, key: &str, flag: &str) {
+        self.flags.insert(key.to_string(), flag.to_string());
+    }
+
+    /// The error with the line of its key appended, when the user's text set that key; named
+    /// by its flag instead when a flag set it.
     pub fn locate(&self, e: HipsoError) -> HipsoError {
         match e {
             HipsoError::Invalid { field, reason } => {
+                if let Some(flag) = self.flags.get(&field) {
+                    return HipsoError::Invalid {
+                        field: flag.clone(),
+                        reason,
+                    };
+                }
                 let at = self.location(&field);
                 HipsoError::Invalid {
                     reason: format!("{reason}{at}"),
@@ -305,7 +327,7 @@ impl MonteCarloSettings {
 impl Config {
     /// The embedded paper configuration.
     pub fn paper() -> Self {
-        match Self::from_toml_str(DEFAULT_TOML, "the embedded default") {
+        match Self::from_toml_str(DEFAULT_TOML, EMBEDDED_ORIGIN) {
             Ok(c) => c,
             // The embedded file is checked by a test; reaching this is a build defect.
             Err(e) => panic!("embedded default configuration is invalid: {e}"),
@@ -316,11 +338,12 @@ impl Config {
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {
         let base: toml::Table = DEFAULT_TOML
             .parse()
-            .map_err(|e| toml_error(DEFAULT_TOML, "the embedded default", e))?;
+            .map_err(|e| toml_error(DEFAULT_TOML, EMBEDDED_ORIGIN, e))?;
         let user: toml::Table = text.parse().map_err(|e| toml_error(text, origin, e))?;
         let source = ConfigSource {
             origin: origin.to_string(),
             lines: key_lines(text),
+            flags: BTreeMap::new(),
         };
         check_known_keys(&user, &base).map_err(|e| source.locate(e))?;
         let mut merged = base;

@@ -373,7 +373,7 @@ pub struct IseCost {
     /// The horizon t0 and the relative tolerance on the [t0, ∞) tail
     /// (`design.tail_tolerance`; 0: exact), with their constants: set by the constructors.
     tail: TailRule,
-    /// The decay margin σ of [`IseCost::is_stable`] (`design.min_decay`).
+    /// The decay margin σ of [`IseCost::meets_decay`] (`design.min_decay`).
     pub decay: f64,
 }
 
@@ -403,7 +403,7 @@ impl IseCost {
         self
     }
 
-    /// The same cost with a decay margin σ ≥ 0: [`IseCost::is_stable`] then asks for every
+    /// The same cost with a decay margin σ ≥ 0: [`IseCost::meets_decay`] then asks for every
     /// pole to have Re < −σ, and [`IseCost::ise`] is +∞ where it does not.
     pub fn with_decay(mut self, decay: f64) -> Self {
         self.decay = decay;
@@ -423,16 +423,26 @@ impl IseCost {
         self.tail.ise(&b[..n], &a[..=n])
     }
 
-    /// Routh–Hurwitz test of the closed loop for gains `f` (of A(s − σ) with a decay margin).
-    pub fn is_stable(&self, f: &[f64]) -> bool {
+    /// The design's requirement on the closed loop for gains `f`: every pole with Re < −σ,
+    /// by the Routh test of A(s − σ) (plain Hurwitz when σ = 0). A search criterion, not a
+    /// stability verdict: a loop can be Hurwitz and miss it ([`IseCost::is_hurwitz`]).
+    pub fn meets_decay(&self, f: &[f64]) -> bool {
+        if self.decay > 0.0 {
+            let n = self.polys.degree;
+            let mut a = [0.0f64; MAX_DIM + 1];
+            self.polys.char_poly_into(f, &mut a[..=n]);
+            shifted_hurwitz(&a[..=n], self.decay)
+        } else {
+            self.is_hurwitz(f)
+        }
+    }
+
+    /// Routh–Hurwitz test of the closed loop for gains `f`, whatever the decay margin.
+    pub fn is_hurwitz(&self, f: &[f64]) -> bool {
         let n = self.polys.degree;
         let mut a = [0.0f64; MAX_DIM + 1];
         self.polys.char_poly_into(f, &mut a[..=n]);
-        if self.decay > 0.0 {
-            shifted_hurwitz(&a[..=n], self.decay)
-        } else {
-            poly::is_hurwitz(&a[..=n])
-        }
+        poly::is_hurwitz(&a[..=n])
     }
 }
 
@@ -456,9 +466,10 @@ impl CaseSet {
     pub fn is_empty(&self) -> bool {
         self.qs.is_empty()
     }
-    /// True when the loop is Hurwitz at every point.
-    pub fn all_stable(&self, f: &[f64]) -> bool {
-        self.costs.iter().all(|c| c.is_stable(f))
+    /// True when the loop meets the design's decay requirement at every point (Hurwitz,
+    /// with every pole left of −σ when `design.min_decay` = σ > 0).
+    pub fn all_meet_decay(&self, f: &[f64]) -> bool {
+        self.costs.iter().all(|c| c.meets_decay(f))
     }
     /// Mean ISE over the points (+∞ if any is unstable).
     pub fn mean_ise(&self, f: &[f64]) -> f64 {

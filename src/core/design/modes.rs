@@ -32,7 +32,7 @@ use crate::core::model::problem::{Problem, rng, stream};
 use crate::core::model::tracking::Realization;
 use crate::core::numerics::linalg::MAX_DIM;
 use crate::core::verify::certify::{Certificate, Certifier, CertifySettings, Verdict};
-use crate::core::verify::point::combine;
+use crate::core::verify::point::{PointStability, combine};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::AtomicBool;
@@ -134,42 +134,64 @@ pub fn certify_candidates(
     )))
 }
 
-/// Robust stability of one gain vector over a set of uncertainty points.
+/// Robust stability of one gain vector over a set of uncertainty points, and the design's
+/// decay requirement: two questions, each answered on its own.
 #[derive(Debug, Clone, Serialize)]
 pub struct Verification {
+    /// Hurwitz at every point ([`combine`]); exactly when `max_real_part < 0`.
     pub robust_stable: bool,
-    /// Largest real part of any closed-loop pole over the points.
+    /// Largest real part of any closed-loop pole over the points (or its proven bound where
+    /// the eigenvalues are not resolved; see [`crate::core::verify::point`]).
     pub max_real_part: f64,
     /// Box coordinates of the point where it occurs.
     pub worst_q: Vec<f64>,
     pub checked_points: usize,
+    /// The decay margin σ asked for (`design.min_decay`; 0: none).
+    pub min_decay: f64,
+    /// Every pole at every point has Re < −σ: `max_real_part < −min_decay`.
+    pub decay_met: bool,
+    /// Points where the eigenvalue solver disagreed with the interval Routh table that
+    /// decided them (their `max_real_part` is the proven bound).
+    pub unresolved_points: usize,
+    /// Points that nothing decided (marginal within rounding): they count as not stable.
+    pub undecided_points: usize,
 }
 
-/// Eigenvalue and Routh check at every point of `cases`, combined per point
-/// ([`combine`]): `robust_stable` holds exactly when `max_real_part < 0`, and `worst_q` is
-/// where `max_real_part` occurs.
+/// Eigenvalue and Routh check at every point of `cases`, combined per point ([`combine`],
+/// an interval Routh table deciding where the two disagree): `robust_stable` holds exactly
+/// when `max_real_part < 0`, and `worst_q` is where `max_real_part` occurs.
 pub fn verify(problem: &Problem, f: &[f64], cases: &CaseSet) -> Result<Verification> {
     let controller = problem.tracking_controller(f)?;
-    let worst: Vec<(f64, usize)> = cases
+    let points: Vec<PointStability> = cases
         .qs
         .par_iter()
         .zip(&cases.costs)
-        .enumerate()
-        .map(|(i, (q, cost))| {
+        .map(|(q, cost)| {
             let model = problem.plant.linearize(&problem.qbox.point(q));
             let cl = crate::core::model::tracking::closed_loop(&model, &controller)?;
-            Ok((combine(cost.is_stable(f), &cl.poles()).max_real_part, i))
+            Ok(combine(cost.is_hurwitz(f), &cl.poles(), || {
+                Certifier::point_coefficients(problem, f, q)
+            }))
         })
         .collect::<Result<_>>()?;
-    let (max_re, idx) = worst
+    let (max_re, idx) = points
         .iter()
-        .copied()
+        .enumerate()
+        .map(|(i, p)| (p.max_real_part, i))
         .fold((f64::NEG_INFINITY, 0), |a, b| if b.0 > a.0 { b } else { a });
+    let sigma = problem.config.design.min_decay;
     Ok(Verification {
         robust_stable: max_re < 0.0,
         max_real_part: max_re,
         worst_q: cases.qs.get(idx).cloned().unwrap_or_default(),
         checked_points: cases.len(),
+        min_decay: sigma,
+        decay_met: max_re < -sigma,
+        unresolved_points: points
+            .iter()
+            .filter(|p| !p.resolved && !p.undecided)
+            .count(),
+        undecided_points: points.iter().filter(|p| p.undecided).count(),
     })
 }
 
@@ -360,7 +382,7 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
             // certificate only the first passing one can be reported, so the stability checks
             // stop there (each is a Routh test at every grid and sample point).
             let passes =
-                |&i: &usize| gains_of(&inner[i].best).is_some_and(|f| checks.all_stable(&f));
+                |&i: &usize| gains_of(&inner[i].best).is_some_and(|f| checks.all_meet_decay(&f));
             let wanted = if certify.is_some() { usize::MAX } else { 1 };
             let mut passing: Vec<(Option<usize>, f64, Vec<f64>)> = order
                 .into_iter()
@@ -411,7 +433,7 @@ pub fn design(problem: &Problem, mode: Mode, hooks: Hooks) -> Result<Design> {
             };
             let cost = |eps: &[f64]| {
                 with_gains(eps, &|f| {
-                    if samples.all_stable(f) && within_limit(f) {
+                    if samples.all_meet_decay(f) && within_limit(f) {
                         grid.mean_ise(f)
                     } else {
                         f64::INFINITY

@@ -683,7 +683,7 @@ pub fn stable_fraction(
         .filter(|eps| {
             ctx.aug
                 .gains(&ctx.transform, eps)
-                .is_some_and(|f| cases.all_stable(&f))
+                .is_some_and(|f| cases.all_meet_decay(&f))
         })
         .count();
     stable as f64 / samples as f64

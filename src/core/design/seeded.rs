@@ -262,7 +262,7 @@ fn box_fraction(problem: &Problem, checks: &CaseSet, bounds: &[[f64; 2]], sample
                 .collect()
         })
         .collect();
-    let ok = pts.par_iter().filter(|f| checks.all_stable(f)).count();
+    let ok = pts.par_iter().filter(|f| checks.all_meet_decay(f)).count();
     ok as f64 / samples.max(1) as f64
 }
 
@@ -272,7 +272,7 @@ pub fn peak_input(problem: &Problem, f: &[f64]) -> f64 {
     let Ok(system) = problem.tracking_loop(&problem.qbox.nominal, f) else {
         return f64::INFINITY;
     };
-    if !problem.cost_at(&problem.qbox.nominal_q()).is_stable(f) {
+    if !problem.cost_at(&problem.qbox.nominal_q()).meets_decay(f) {
         return f64::INFINITY;
     }
     let mc = &problem.config.montecarlo;
@@ -339,7 +339,7 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
             }
         };
         let cost = grid.mean_ise(&f);
-        if !checks.all_stable(&f) || !cost.is_finite() {
+        if !checks.all_meet_decay(&f) || !cost.is_finite() {
             continue;
         }
         let peak = peak_input(problem, &f);

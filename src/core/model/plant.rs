@@ -123,6 +123,13 @@ pub trait Plant: Send + Sync {
         let _ = p;
         None
     }
+    /// Why the linear model is singular at `p`, where the plant can tell (a descriptor E that
+    /// is not invertible, a transfer function whose leading denominator coefficient is 0):
+    /// the reason an overflow message gives. None otherwise.
+    fn singularity(&self, p: &[f64]) -> Option<String> {
+        let _ = p;
+        None
+    }
     /// Signals recorded by simulations, in terms of the linear state.
     fn signals(&self) -> &[Signal];
     /// The nonlinear model, if the plant has one.

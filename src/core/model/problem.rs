@@ -139,12 +139,13 @@ impl Problem {
             let at = culprit.map_or("the nominal point".to_string(), |k| {
                 format!("{} = {}", specs[k].name, limits::short_num(nominal[k]))
             });
-            return Err(HipsoError::invalid(
-                field,
-                format!(
+            let reason = match self.plant.singularity(nominal) {
+                Some(why) => format!("the linear model is singular at {at}: {why}"),
+                None => format!(
                     "the linear model overflows at {at} (non-finite entries); use a value of a physical size"
                 ),
-            ));
+            };
+            return Err(HipsoError::invalid(field, reason));
         }
         let d = self.qbox.dim();
         if d > 16 {
@@ -167,13 +168,22 @@ impl Problem {
                 finite_at(&self.qbox.point(&q))
             });
             let u = &self.qbox.params[culprit.unwrap_or(0)];
+            let at = format!(
+                "{} = {}",
+                u.name,
+                limits::short_num(corner[culprit.unwrap_or(0)])
+            );
+            let reason = match self.plant.singularity(&self.qbox.point(&corner)) {
+                Some(why) => format!(
+                    "the linear model is singular at a corner of Q ({at}): {why}; use a range that keeps it invertible"
+                ),
+                None => format!(
+                    "the linear model overflows at a corner of Q ({at}); use a range of a physical size"
+                ),
+            };
             return Err(HipsoError::invalid(
                 format!("uncertainty.{}", u.name),
-                format!(
-                    "the linear model overflows at a corner of Q ({} = {}); use a range of a physical size",
-                    u.name,
-                    limits::short_num(corner[culprit.unwrap_or(0)])
-                ),
+                reason,
             ));
         }
         Ok(())
@@ -234,7 +244,7 @@ impl Problem {
                 self.qbox
                     .params
                     .iter()
-                    .map(|u| u.lo + (u.hi - u.lo) * r.random::<f64>())
+                    .map(|u| u.at(r.random::<f64>()))
                     .collect()
             })
             .collect()

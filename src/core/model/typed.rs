@@ -115,6 +115,8 @@ pub struct TypedPlant {
     n: usize,
     /// n×n row-major, or None for E = I.
     e: Option<Vec<Expr>>,
+    /// The model came from `plant.num` / `plant.den` (E then holds den[0]).
+    from_transfer_function: bool,
     /// F (the A of E x' = A x + B u), n×n row-major.
     f: Vec<Expr>,
     g: Vec<Expr>,
@@ -148,7 +150,18 @@ impl Symbols {
         Expr::parse(text, &|n| self.slot(n), &|| self.names.clone()).map_err(|e| {
             invalid(
                 field,
-                format!("column {} of \"{text}\": {}", e.column, e.message),
+                if text.chars().count() <= 60 {
+                    format!("column {} of \"{text}\": {}", e.column, e.message)
+                } else {
+                    // The message already echoes the culprit (cut short); a long expression
+                    // is placed by its column alone.
+                    format!(
+                        "column {} of the expression ({} characters): {}",
+                        e.column,
+                        text.chars().count(),
+                        e.message
+                    )
+                },
             )
         })
     }
@@ -392,6 +405,7 @@ impl TypedPlant {
             def_names: symbols.names[np..].to_vec(),
             n,
             e,
+            from_transfer_function: tf,
             f,
             g,
             c,
@@ -1088,6 +1102,21 @@ impl Plant for TypedPlant {
     }
     fn default_gains(&self, _r: usize) -> Option<Vec<f64>> {
         self.gains.clone()
+    }
+    fn singularity(&self, p: &[f64]) -> Option<String> {
+        let e = self.e.as_ref()?;
+        let slots = self.slots(p);
+        let n = self.n;
+        let m = nalgebra::DMatrix::from_fn(n, n, |i, j| e[i * n + j].eval_f64(&slots));
+        let det = m.determinant();
+        if det != 0.0 && det.is_finite() {
+            return None;
+        }
+        Some(if self.from_transfer_function {
+            "the denominator's leading coefficient (plant.den[0]) is 0 there".to_string()
+        } else {
+            "the descriptor matrix E (plant.E) is singular there".to_string()
+        })
     }
 }
 

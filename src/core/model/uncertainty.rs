@@ -17,6 +17,26 @@ pub struct UncertainParam {
     pub hi: f64,
 }
 
+impl UncertainParam {
+    /// The point a fraction `t` ∈ [0, 1] of the way from lo to hi, always within [lo, hi]:
+    /// lo + (hi − lo)·t where hi − lo is a float, and lo·(1 − t) + hi·t where it overflows
+    /// (a range of ±1e308), which would otherwise put points at ±∞, outside Q.
+    pub fn at(&self, t: f64) -> f64 {
+        let width = self.hi - self.lo;
+        let x = if width.is_finite() {
+            self.lo + width * t
+        } else {
+            self.lo * (1.0 - t) + self.hi * t
+        };
+        x.clamp(self.lo, self.hi)
+    }
+
+    /// The midpoint, without overflow.
+    pub fn midpoint(&self) -> f64 {
+        (0.5 * self.lo + 0.5 * self.hi).clamp(self.lo, self.hi)
+    }
+}
+
 /// The uncertainty box Q over the parameters whose range is not a point.
 #[derive(Debug, Clone)]
 pub struct UncertainBox {
@@ -52,9 +72,9 @@ impl UncertainBox {
                 k /= levels;
                 let u = &self.params[i];
                 q[i] = if levels == 1 {
-                    0.5 * (u.lo + u.hi)
+                    u.midpoint()
                 } else {
-                    u.lo + (u.hi - u.lo) * l as f64 / (levels - 1) as f64
+                    u.at(l as f64 / (levels - 1) as f64)
                 };
             }
             out.push(q);

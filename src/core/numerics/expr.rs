@@ -27,6 +27,7 @@
 //! symbols encloses its exact real value at every point they stand for. Numeric literals are
 //! the floats they parse to; the model is that of those floats.
 
+use crate::core::config::limits::short_text;
 use crate::core::numerics::interval::{Affine, Interval};
 use std::fmt;
 use std::ops::{Add, Div, Mul, Neg, Sub};
@@ -448,12 +449,12 @@ fn tokenize(text: &str) -> Result<Vec<Token>, ExprError> {
             let s: String = chars[start..i].iter().collect();
             let v: f64 = s.parse().map_err(|_| ExprError {
                 column,
-                message: format!("bad number `{s}`"),
+                message: format!("bad number `{}`", short_text(&s)),
             })?;
             if !v.is_finite() {
                 return Err(ExprError {
                     column,
-                    message: format!("number `{s}` is out of range"),
+                    message: format!("number `{}` is out of range", short_text(&s)),
                 });
             }
             out.push(Token {
@@ -607,7 +608,8 @@ impl Parser<'_> {
                         return Err(ExprError {
                             column,
                             message: format!(
-                                "unknown function `{name}` (known: {})",
+                                "unknown function `{}` (known: {})",
+                                short_text(name),
                                 names.join(", ")
                             ),
                         });
@@ -626,7 +628,8 @@ impl Parser<'_> {
                     return Err(ExprError {
                         column,
                         message: format!(
-                            "unknown symbol `{name}` (known: {})",
+                            "unknown symbol `{}` (known: {})",
+                            short_text(name),
                             (self.known)().join(", ")
                         ),
                     });

@@ -686,6 +686,19 @@ impl<'a> Certifier<'a> {
         }
     }
 
+    /// Enclosures of the loop polynomial's coefficients at one point q (a degenerate box),
+    /// highest power first: what [`crate::core::verify::point::combine`] decides by where the
+    /// floating-point tests do not. Needs no enclosure of all of Q, so it does not go through
+    /// [`Certifier::new`]'s checks.
+    pub fn point_coefficients(problem: &Problem, f: &[f64], q: &[f64]) -> Option<Vec<Interval>> {
+        if problem.qbox.dim() > MAX_SYMBOLS {
+            return None;
+        }
+        let c = Certifier { problem };
+        let g = c.prepare(f).ok()?;
+        c.coefficient_ranges(&g, q, q)
+    }
+
     /// Routh test of the loop at one point q (a degenerate box), in interval arithmetic.
     pub fn point_routh(&self, g: &PreparedGains, q: &[f64]) -> RouthOutcome {
         match self.coefficient_ranges(g, q, q) {

@@ -13,7 +13,7 @@
 //!   bisection on that test ([`crate::core::numerics::riccati::care_general`]), and the controller is built at
 //!   γ = [`HinfSettings::gamma_margin`] · γ_min, because the gain grows without bound as
 //!   γ → γ_min. Both are reported, with the closed loop's ‖T_zw‖∞ measured by a frequency
-//!   sweep.
+//!   sweep that includes ω = 0 and is refined about its peak.
 //! - All of it in the coordinates of [`super::Scaling`], gains unscaled at the end.
 
 use super::{
@@ -91,8 +91,10 @@ impl HinfProblem {
         Ok(hi)
     }
 
-    /// Peak over frequency of σ_max(T_zw(jω)) for the state feedback u = K x (scaled),
-    /// sampled on a logarithmic grid, and whether the loop is stable.
+    /// Peak over frequency of σ_max(T_zw(jω)) for the state feedback u = K x (scaled), or +∞
+    /// where the loop is not stable: at ω = 0 (where a loop with integral action often has
+    /// its peak), on a logarithmic grid from 1e-4 to 1e5 rad/s, and refined by golden-section
+    /// search between the neighbours of the best grid point.
     pub fn closed_loop_peak(&self, k: &DMatrix<f64>) -> f64 {
         let n = self.a.nrows();
         let acl = &self.a + &self.b * k;
@@ -108,10 +110,7 @@ impl HinfProblem {
         cz.view_mut((n, 0), (1, n)).copy_from(&(k * self.r.sqrt()));
         let czc = cz.map(|v| Complex::new(v, 0.0));
         let bwc = self.bw.map(|v| Complex::new(v, 0.0));
-        let mut peak: f64 = 0.0;
-        let pts = 3000;
-        for i in 0..=pts {
-            let w = 10f64.powf(-4.0 + 9.0 * i as f64 / pts as f64);
+        let sigma = |w: f64| -> Option<f64> {
             let m = DMatrix::from_fn(n, n, |r, c| {
                 let diag = if r == c {
                     Complex::new(0.0, w)
@@ -120,12 +119,41 @@ impl HinfProblem {
                 };
                 diag - Complex::new(acl[(r, c)], 0.0)
             });
-            let Some(sol) = m.lu().solve(&bwc) else {
+            let sol = m.lu().solve(&bwc)?;
+            let t = &czc * sol;
+            Some(t.svd(false, false).singular_values.max())
+        };
+        let pts = 3000;
+        let mut grid = vec![0.0];
+        grid.extend((0..=pts).map(|i| 10f64.powf(-4.0 + 9.0 * i as f64 / pts as f64)));
+        let mut values = Vec::with_capacity(grid.len());
+        for &w in &grid {
+            let Some(s) = sigma(w) else {
                 return f64::INFINITY;
             };
-            let t = &czc * sol;
-            let s = t.svd(false, false).singular_values.max();
-            peak = peak.max(s);
+            values.push(s);
+        }
+        let best = (0..values.len())
+            .max_by(|&a, &b| values[a].total_cmp(&values[b]))
+            .unwrap_or(0);
+        let mut peak = values[best];
+        // A peak between grid points: golden-section search on [ω_{i−1}, ω_{i+1}].
+        let (mut lo, mut hi) = (grid[best.saturating_sub(1)], grid[(best + 1).min(pts + 1)]);
+        let r = 0.5 * (5f64.sqrt() - 1.0);
+        for _ in 0..60 {
+            if hi - lo <= 1e-12 * hi {
+                break;
+            }
+            let (x1, x2) = (hi - r * (hi - lo), lo + r * (hi - lo));
+            let (Some(s1), Some(s2)) = (sigma(x1), sigma(x2)) else {
+                break;
+            };
+            peak = peak.max(s1).max(s2);
+            if s1 >= s2 {
+                hi = x2;
+            } else {
+                lo = x1;
+            }
         }
         peak
     }
