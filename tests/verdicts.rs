@@ -147,6 +147,18 @@ fn an_ill_conditioned_loop_gets_no_false_unstable() {
     }
     let (_, out, _) = with_config("big-d", text, &["certify", "--json"]);
     assert_eq!(json(&out)["verdict"], "certified");
+    // The worst-case search maximised the solver's spurious +929 and called the loop unstable.
+    let (code, out, err) = with_config("big-d", text, &["worstcase", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v = json(&out);
+    assert_eq!(v["unstable_at_q"], false, "{v}");
+    assert!(v["value"].as_f64().unwrap() < 0.0, "{v}");
+    // So did the margins' worst case over Q ("closed loop UNSTABLE … max Re = 2.5e2").
+    let (code, out, err) = with_config("big-d", text, &["margins", "--polish", "5", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v = json(&out);
+    assert_eq!(v["nominal"]["stable"], true, "{v}");
+    assert_eq!(v["worst"]["stable"], true, "{v}");
 }
 
 /// The maglev design (robust mode, seed 1).

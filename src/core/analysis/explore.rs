@@ -12,8 +12,8 @@ use crate::core::analysis::compare::{
 };
 use crate::core::analysis::margins::{
     DelayMargin, DiskMargin, FrequencyResponse, GainMargin, LoopBreak, LoopTransfer,
-    MarginSettings, Margins, PhaseMargin, bode_frequencies, frequency_response, margins,
-    tracking_loop,
+    MarginSettings, Margins, PhaseMargin, bode_frequencies, frequency_response, tracking_loop,
+    tracking_margins,
 };
 use crate::core::analysis::metrics::StepMetrics;
 use crate::core::analysis::montecarlo::{
@@ -576,7 +576,7 @@ pub fn bode_about(
     s.sampling = crate::core::config::Sampling::Percent;
     let grid = MarginSettings::default();
     let l = tracking_loop(problem, center, f, LoopBreak::Input)?;
-    let at_center = margins(&l, &grid);
+    let at_center = tracking_margins(problem, center, f, &l, &grid);
     let crossings: Vec<f64> = at_center
         .gain_margins
         .iter()
@@ -625,7 +625,7 @@ pub fn bode_about(
             };
             Ok(Some((
                 frequency_response(&l, &frequencies),
-                margins(&l, &grid),
+                tracking_margins(problem, q, f, &l, &grid),
             )))
         })
         .collect::<Result<_>>()?;

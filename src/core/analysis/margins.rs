@@ -67,6 +67,8 @@ use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::{Problem, stream};
 use crate::core::numerics::linalg::{MAX_DIM, balance_strided, eigenvalues, spectral_abscissa};
 use crate::core::numerics::poly;
+use crate::core::verify::certify::Certifier;
+use crate::core::verify::point::combine;
 use nalgebra::{Complex, DMatrix};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -553,10 +555,16 @@ fn s_minus_t(l: C64) -> f64 {
     }
 }
 
-/// All margins of `l` (see the module doc).
+/// All margins of `l` (see the module doc), with its closed-loop stability from the
+/// eigenvalues.
 pub fn margins(l: &dyn LoopTransfer, settings: &MarginSettings) -> Margins {
+    let max_re = spectral_abscissa(&l.closed_loop_poles());
+    margins_given(l, settings, max_re)
+}
+
+/// All margins of `l`, given the closed loop's largest real part (its sign is the verdict).
+fn margins_given(l: &dyn LoopTransfer, settings: &MarginSettings, max_re: f64) -> Margins {
     let closed = l.closed_loop_poles();
-    let max_re = spectral_abscissa(&closed);
     let open = l.open_loop_poles();
     let open_unstable = open
         .iter()
@@ -872,7 +880,30 @@ pub fn margins_at(
     at: LoopBreak,
     settings: &MarginSettings,
 ) -> Result<Margins> {
-    Ok(margins(&tracking_loop(problem, q, f, at)?, settings))
+    Ok(tracking_margins(
+        problem,
+        q,
+        f,
+        &tracking_loop(problem, q, f, at)?,
+        settings,
+    ))
+}
+
+/// The margins of the tracking loop `l` of gains `f` at q ([`tracking_loop`]), with the
+/// verdict of one point of Q as everywhere else: an interval Routh table decides where the
+/// eigenvalues and the float Routh test disagree.
+pub fn tracking_margins(
+    problem: &Problem,
+    q: &[f64],
+    f: &[f64],
+    l: &StateSpaceLoop,
+    settings: &MarginSettings,
+) -> Margins {
+    let routh = problem.cost_at(q).is_hurwitz(f);
+    let point = combine(routh, &l.closed_loop_poles(), || {
+        Certifier::point_coefficients(problem, f, q)
+    });
+    margins_given(l, settings, point.max_real_part)
 }
 
 /// A loop's frequency response on a grid: magnitude in dB and phase in degrees, the phase

@@ -24,7 +24,8 @@ use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::{Problem, rng, stream};
 use crate::core::model::state_space::StateSpace;
 use crate::core::model::tracking::closed_loop;
-use crate::core::numerics::linalg::spectral_abscissa;
+use crate::core::verify::certify::Certifier;
+use crate::core::verify::point::combine;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -99,10 +100,19 @@ struct Evaluator<'a> {
 }
 
 impl Evaluator<'_> {
+    /// The largest real part at q as [`combine`] gives it: the eigenvalues' where the float
+    /// Routh test agrees, an interval Routh table's proven bound where it does not, so an
+    /// ill-conditioned loop's spurious +15 is never the worst case found.
     fn max_real_part(&self, q: &[f64]) -> f64 {
         let model = self.problem.plant.linearize(&self.problem.qbox.point(q));
-        closed_loop(&model, &self.controller)
-            .map_or(f64::INFINITY, |cl| spectral_abscissa(&cl.poles()))
+        let Ok(cl) = closed_loop(&model, &self.controller) else {
+            return f64::INFINITY;
+        };
+        let routh = self.problem.cost_at(q).is_hurwitz(&self.gains);
+        combine(routh, &cl.poles(), || {
+            Certifier::point_coefficients(self.problem, &self.gains, q)
+        })
+        .max_real_part
     }
 
     fn value(&self, q: &[f64]) -> f64 {
