@@ -1,6 +1,6 @@
 //! The linear loop of a plant whose input saturates ([`Limits::input`]): the plant receives
-//! u clamped to [lo, hi], so the loop is piecewise linear and is no longer propagated by one
-//! matrix exponential.
+//! u clamped to [lo, hi], so the loop is piecewise linear and is not propagated by one matrix
+//! exponential.
 //!
 //! With z = [x, x_k, x_r] and the matrix M of the tracking loop (a
 //! [`StateSpace`] with outputs [y_r, ε, u], which feeds back the unclamped u = k·z),
@@ -20,6 +20,7 @@ use crate::core::config::limits;
 use crate::core::error::Result;
 use crate::core::model::plant::{Limits, Signal};
 use crate::core::model::state_space::StateSpace;
+use crate::core::numerics::rk4::Rk4;
 
 /// The tracking loop `system` (no input, outputs [y_r, ε, u], the plant's state first) of
 /// `plant`, from `z`, with the plant's input clamped by `limits`.
@@ -72,35 +73,13 @@ pub(crate) fn simulate_saturated(
         MAX_RK4_STEPS,
     )?;
     let mut rec = Recorder::new(specs, n, times.len());
-    let mut k = [
-        vec![0.0; dim],
-        vec![0.0; dim],
-        vec![0.0; dim],
-        vec![0.0; dim],
-    ];
-    let mut tmp = vec![0.0; dim];
+    let mut rk4 = Rk4::new(dim);
     for (step, &(t, interval)) in times.iter().enumerate() {
         if step > 0 {
             let count = (interval / h_max).ceil().max(1.0) as usize;
             let h = interval / count as f64;
             for _ in 0..count {
-                let [k1, k2, k3, k4] = &mut k;
-                rhs(&z, k1);
-                for i in 0..dim {
-                    tmp[i] = z[i] + 0.5 * h * k1[i];
-                }
-                rhs(&tmp, k2);
-                for i in 0..dim {
-                    tmp[i] = z[i] + 0.5 * h * k2[i];
-                }
-                rhs(&tmp, k3);
-                for i in 0..dim {
-                    tmp[i] = z[i] + h * k3[i];
-                }
-                rhs(&tmp, k4);
-                for i in 0..dim {
-                    z[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-                }
+                rk4.step(&mut z, h, rhs);
             }
         }
         if z.iter().any(|v| !v.is_finite()) {

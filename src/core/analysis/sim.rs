@@ -48,6 +48,7 @@ use crate::core::numerics::etd::{Etdrk4, jacobian};
 use crate::core::numerics::linalg::{
     MAX_DIM, SmallMat, eigenvalues, expm_balanced, spectral_abscissa,
 };
+use crate::core::numerics::rk4::Rk4;
 use serde::Serialize;
 use std::ops::Range;
 
@@ -909,16 +910,14 @@ struct NlLoop<'a> {
 }
 
 struct Rk4Work {
-    k: [Vec<f64>; 4],
-    tmp: Vec<f64>,
+    rk4: Rk4,
     xlin: Vec<f64>,
 }
 
 impl Rk4Work {
     fn new(dim: usize, n: usize) -> Self {
         Rk4Work {
-            k: std::array::from_fn(|_| vec![0.0; dim]),
-            tmp: vec![0.0; dim],
+            rk4: Rk4::new(dim),
             xlin: vec![0.0; n],
         }
     }
@@ -1018,24 +1017,8 @@ impl NlLoop<'_> {
     }
 
     fn rk4_step(&self, z: &mut [f64], h: f64, w: &mut Rk4Work) {
-        let Rk4Work { k, tmp, xlin } = w;
-        let [k1, k2, k3, k4] = k;
-        self.rhs(z, k1, xlin);
-        for i in 0..z.len() {
-            tmp[i] = z[i] + 0.5 * h * k1[i];
-        }
-        self.rhs(tmp, k2, xlin);
-        for i in 0..z.len() {
-            tmp[i] = z[i] + 0.5 * h * k2[i];
-        }
-        self.rhs(tmp, k3, xlin);
-        for i in 0..z.len() {
-            tmp[i] = z[i] + h * k3[i];
-        }
-        self.rhs(tmp, k4, xlin);
-        for i in 0..z.len() {
-            z[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-        }
+        let Rk4Work { rk4, xlin } = w;
+        rk4.step(z, h, |z, dz| self.rhs(z, dz, xlin));
     }
 }
 

@@ -666,10 +666,27 @@ pub fn stable_fraction(
     bounds: &[[f64; 2]],
     samples: usize,
 ) -> f64 {
+    box_fraction(problem, bounds, samples, 0, |eps| {
+        ctx.aug
+            .gains(&ctx.transform, eps)
+            .is_some_and(|f| cases.all_meet_decay(&f))
+    })
+}
+
+/// The one measure of a box: the fraction of `samples` points drawn uniformly in `bounds`
+/// (from the seeded stream [`stream::BOX_SAMPLES`], sub-stream `sub`) that `accepts` takes;
+/// NaN for no samples, which measure nothing.
+pub fn box_fraction(
+    problem: &Problem,
+    bounds: &[[f64; 2]],
+    samples: usize,
+    sub: u64,
+    accepts: impl Fn(&[f64]) -> bool + Sync,
+) -> f64 {
     if samples == 0 {
         return f64::NAN;
     }
-    let mut r = rng(problem.config.seed, stream::BOX_SAMPLES, 0);
+    let mut r = rng(problem.config.seed, stream::BOX_SAMPLES, sub);
     let points: Vec<Vec<f64>> = (0..samples)
         .map(|_| {
             bounds
@@ -678,13 +695,6 @@ pub fn stable_fraction(
                 .collect()
         })
         .collect();
-    let stable = points
-        .par_iter()
-        .filter(|eps| {
-            ctx.aug
-                .gains(&ctx.transform, eps)
-                .is_some_and(|f| cases.all_meet_decay(&f))
-        })
-        .count();
-    stable as f64 / samples as f64
+    let accepted = points.par_iter().filter(|x| accepts(x)).count();
+    accepted as f64 / samples as f64
 }

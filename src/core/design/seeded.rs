@@ -42,16 +42,15 @@
 use crate::core::analysis::sim::propagate;
 use crate::core::config::{BoundsSpec, Realization};
 use crate::core::design::cost::CaseSet;
+use crate::core::design::regions;
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::problem::{Problem, rng, stream};
+use crate::core::model::problem::Problem;
 use crate::core::model::state_space::StateSpace;
 use crate::core::model::tracking::{convert_gains, initial_state};
 use crate::core::numerics::linalg::balance_strided;
 use crate::core::numerics::poly;
 use crate::core::numerics::riccati::lqr;
 use nalgebra::DMatrix;
-use rand::RngExt;
-use rayon::prelude::*;
 use serde::Serialize;
 
 /// The R weights tried for the seed: 10^k for k = −12 … 12.
@@ -253,17 +252,7 @@ fn realization_floor(problem: &Problem, floor_aug: &[f64]) -> Vec<f64> {
 
 /// Fraction of `samples` uniform points of `bounds` robustly stable on `checks`.
 fn box_fraction(problem: &Problem, checks: &CaseSet, bounds: &[[f64; 2]], samples: usize) -> f64 {
-    let mut r = rng(problem.config.seed, stream::BOX_SAMPLES, 1);
-    let pts: Vec<Vec<f64>> = (0..samples)
-        .map(|_| {
-            bounds
-                .iter()
-                .map(|b| b[0] + (b[1] - b[0]) * r.random::<f64>())
-                .collect()
-        })
-        .collect();
-    let ok = pts.par_iter().filter(|f| checks.all_meet_decay(f)).count();
-    ok as f64 / samples.max(1) as f64
+    regions::box_fraction(problem, bounds, samples, 1, |f| checks.all_meet_decay(f))
 }
 
 /// Peak |u| of the nominal linear loop's response to the reference over `montecarlo.horizon`,

@@ -10,5 +10,6 @@ pub mod interval;
 pub mod linalg;
 pub mod poly;
 pub mod riccati;
+pub mod rk4;
 pub mod small_mat;
 pub mod trig;

@@ -234,13 +234,6 @@ impl Controller for HinfController {
         .scalar("gamma", self.gamma)
         .scalar("achieved_hinf_norm", self.achieved)
     }
-    fn summary(&self) -> String {
-        format!(
-            "hinf: u = K [x; xi], xi' = -{} xi + e; channel y_r -> [Q^1/2 x_a; R^1/2 u]; \
-             gamma_min = {:.6e}, built at gamma = {:.6e}, achieved ||T_zw||inf = {:.6e}; K = {:?}",
-            self.leak, self.gamma_min, self.gamma, self.achieved, self.gain
-        )
-    }
     fn law(&self) -> Law<'_> {
         Law::Continuous(&self.ss)
     }

@@ -322,20 +322,6 @@ impl Controller for LmiController {
             format!("{:?}, {} vertex model(s)", self.vertices, self.problem.vertices.len()),
         )
     }
-    fn summary(&self) -> String {
-        format!(
-            "lmi: u = K [x; xi], xi' = -{} xi + e; min kappa s.t. decay {} and disk (centre -{}, \
-             radius {}) at {} vertex model(s) ({:?}); kappa = {:.6e}; K = {:?}",
-            self.leak,
-            self.problem.alpha,
-            self.problem.c,
-            self.problem.rho,
-            self.problem.vertices.len(),
-            self.vertices,
-            self.solution.kappa,
-            self.gain
-        )
-    }
     fn law(&self) -> Law<'_> {
         Law::Continuous(&self.ss)
     }

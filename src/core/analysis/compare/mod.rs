@@ -126,10 +126,13 @@ pub fn integral_state_feedback(kx: &[f64], k_xi: f64, k_e: f64, leak: f64) -> St
 /// One design of the study.
 pub trait Controller: Send + Sync {
     fn kind(&self) -> ControllerKind;
-    /// Structure, criterion and the design's key numbers, in a few lines.
-    fn summary(&self) -> String;
-    /// Every number needed to rebuild the design with another tool.
+    /// Every number needed to rebuild the design with another tool: the one description of
+    /// the design, which [`Controller::summary`] reads out.
     fn design(&self) -> DesignRecord;
+    /// Structure, criterion and the design's key numbers on one line: its record.
+    fn summary(&self) -> String {
+        self.design().one_line()
+    }
     fn law(&self) -> Law<'_>;
 }
 
@@ -153,6 +156,39 @@ pub enum DesignValue {
 }
 
 impl DesignRecord {
+    /// `id: law; name = value; …`, numbers to 6 significant digits.
+    pub fn one_line(&self) -> String {
+        let num = |v: f64| format!("{v:.6e}");
+        let vec = |v: &[f64]| {
+            format!(
+                "[{}]",
+                v.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", ")
+            )
+        };
+        let values: Vec<String> = self
+            .values
+            .iter()
+            .map(|(name, v)| {
+                let text = match v {
+                    DesignValue::Scalar(x) => num(*x),
+                    DesignValue::Vector(x) => vec(x),
+                    DesignValue::Matrix(rows) => format!(
+                        "[{}]",
+                        rows.iter().map(|r| vec(r)).collect::<Vec<_>>().join(", ")
+                    ),
+                    DesignValue::Text(t) => t.clone(),
+                };
+                format!("{name} = {text}")
+            })
+            .collect();
+        format!(
+            "{}: {}; {}",
+            self.controller.id(),
+            self.law,
+            values.join("; ")
+        )
+    }
+
     pub fn new(controller: ControllerKind, law: impl Into<String>) -> Self {
         DesignRecord {
             controller,

@@ -298,18 +298,6 @@ impl Controller for Mpc {
         .vector("unconstrained_gain_x", &self.kx)
         .vector("unconstrained_gain_x_r", &self.kr)
     }
-    fn summary(&self) -> String {
-        format!(
-            "mpc: reference preview, Ts = {} s, N = {} (horizon {} s), |x_v| <= {} m, DARE \
-             terminal cost, exact box QP (active set) each sample; unconstrained law k_x = {:?}, k_r = {:?}",
-            self.settings.sample_time,
-            self.settings.horizon,
-            self.settings.sample_time * self.settings.horizon as f64,
-            self.settings.input_limit,
-            self.kx,
-            self.kr
-        )
-    }
     fn law(&self) -> Law<'_> {
         Law::Sampled(self)
     }

@@ -206,14 +206,6 @@ impl Controller for PiController {
         .scalar("leak", self.leak)
         .scalar("nominal_ise", self.ise)
     }
-    fn summary(&self) -> String {
-        format!(
-            "pi: u = K_in x + kp e + ki xi, xi' = -{} xi + e; inner LQR K_in = {:?}; tuned by \
-             min ISE (nominal, exact) s.t. damping >= constraint: kp = {:.6e}, ki = {:.6e}, \
-             ISE = {:.6e}",
-            self.leak, self.inner, self.kp, self.ki, self.ise
-        )
-    }
     fn law(&self) -> Law<'_> {
         Law::Continuous(&self.ss)
     }

@@ -39,13 +39,6 @@ impl Controller for Proposed {
         )
         .vector("gains_f", &self.gains)
     }
-    fn summary(&self) -> String {
-        let g: Vec<String> = self.gains.iter().map(|v| format!("{v}")).collect();
-        format!(
-            "proposed: internal-model tracking controller (Sections 3-5), gains f = ({})",
-            g.join(", ")
-        )
-    }
     fn law(&self) -> Law<'_> {
         Law::Continuous(&self.ss)
     }
