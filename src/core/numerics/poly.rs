@@ -89,7 +89,13 @@ fn routh_in_place(a: &mut [f64]) -> bool {
 
 /// One step of Routh's table on the first `len` coefficients (a[1] ≠ 0): the leading power
 /// goes, a_i ← a_{i+1} (i even), a_{i+1} − α a_{i+2} (i odd), α = a_0/a_1; `len − 1` remain.
-pub fn routh_step(a: &mut [f64], len: usize) {
+/// The one Routh step of the crate: over floats for the Routh test and Åström's ISE table,
+/// over intervals and affine forms for the certificate.
+#[inline]
+pub fn routh_step<T>(a: &mut [T], len: usize)
+where
+    T: Copy + std::ops::Sub<Output = T> + std::ops::Mul<Output = T> + std::ops::Div<Output = T>,
+{
     let alpha = a[0] / a[1];
     for i in 0..len - 1 {
         a[i] = if i % 2 == 1 && i + 2 < len {
@@ -153,13 +159,7 @@ fn ise_in_place(a: &mut [f64], b: &mut [f64]) -> Option<f64> {
         let beta = b[0] / a1;
         total += beta * beta / (2.0 * alpha);
         // Reduce A_k to A_{k-1} (Routh) and B_k to B_{k-1}.
-        for i in 0..k {
-            a[i] = if i % 2 == 0 {
-                a[i + 1]
-            } else {
-                a[i + 1] - if i + 2 <= k { alpha * a[i + 2] } else { 0.0 }
-            };
-        }
+        routh_step(a, k + 1);
         // b_i^{k-1} (coefficient of s^{k-1-i}, i = 1..k-1) = b_{i+1} (i odd), b_{i+1} − β a_{i+1} (i even),
         // with the old a (before reduction) — recompute from a's new values: old a_{i+1} for
         // i even is new a_i.

@@ -472,14 +472,7 @@ pub fn routh<T: Enclosure>(a: &[T]) -> RouthOutcome {
         if p.is_positive() != lead_positive {
             change = true;
         }
-        let alpha = v[0] / v[1];
-        for i in 0..len - 1 {
-            v[i] = if i % 2 == 1 && i + 2 < len {
-                v[i + 1] - alpha * v[i + 2]
-            } else {
-                v[i + 1]
-            };
-        }
+        crate::core::numerics::poly::routh_step(&mut v, len);
         len -= 1;
     }
     if change {
