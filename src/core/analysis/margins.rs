@@ -63,8 +63,10 @@
 //! one q come from one margin analysis, and a PSO per figure would cost thousands of them.
 
 use crate::core::analysis::worstcase::compass_search;
+use crate::core::config::Realization;
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::{Problem, stream};
+use crate::core::model::tracking::{broken_loop, tracking_controller};
 use crate::core::numerics::linalg::{MAX_DIM, balance_strided, eigenvalues, spectral_abscissa};
 use crate::core::numerics::poly;
 use crate::core::verify::certify::Certifier;
@@ -77,25 +79,7 @@ use std::time::Instant;
 
 type C64 = Complex<f64>;
 
-/// Where the loop is broken.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum LoopBreak {
-    /// At the plant input u (the spool displacement x_v).
-    #[default]
-    Input,
-    /// At the plant output y (φ), with the state feedback closed.
-    Output,
-}
-
-impl LoopBreak {
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            LoopBreak::Input => "input",
-            LoopBreak::Output => "output",
-        }
-    }
-}
+pub use crate::core::model::tracking::LoopBreak;
 
 /// A SISO loop transfer L(s), closed by unity negative feedback.
 pub trait LoopTransfer: Sync {
@@ -804,7 +788,8 @@ fn margins_given(l: &dyn LoopTransfer, settings: &MarginSettings, max_re: f64) -
 }
 
 /// The tracking loop of `problem` at q (box coordinates) for gains `f` (configured
-/// realization), broken at `at`, with the reference set to zero (see the module doc).
+/// realization), broken at `at`, with the reference set to zero: [`broken_loop`] of the plant
+/// linearised at q and the tracking controller (see the module doc).
 pub fn tracking_loop(
     problem: &Problem,
     q: &[f64],
@@ -814,62 +799,21 @@ pub fn tracking_loop(
     problem.check_gains(f)?;
     problem.check_points(&[q])?;
     let model = problem.plant.linearize(&problem.qbox.point(q));
-    let fa = problem.to_augmented(f)?;
-    let n = model.n_states;
-    let r = problem.reference.order();
-    let (fe, fx) = fa.split_at(r);
-    let ad = problem.reference.matrix();
-    let dim = n + r;
-    let mut a = vec![0.0; dim * dim];
-    let mut b = vec![0.0; dim];
-    let mut c = vec![0.0; dim];
-    for i in 0..n {
-        for j in 0..n {
-            a[i * dim + j] = model.a(i, j);
-        }
-    }
-    for i in 0..r {
-        for j in 0..r {
-            a[(n + i) * dim + n + j] = ad.get(i, j);
-        }
-    }
-    match at {
-        LoopBreak::Input => {
-            // z = [x; x_c]: x' = A x + b u_in, x_c' = A_D x_c + e_r c x; L = −[f_x f_e] z.
-            for j in 0..n {
-                a[(n + r - 1) * dim + j] += model.c[j];
-            }
-            b[..n].copy_from_slice(&model.b);
-            for j in 0..n {
-                c[j] = -fx[j];
-            }
-            for j in 0..r {
-                c[n + j] = -fe[j];
-            }
-        }
-        LoopBreak::Output => {
-            // x' = (A + b f_x) x + b f_e x_c, x_c' = A_D x_c + e_r y_in; L = −c x.
-            for i in 0..n {
-                for j in 0..n {
-                    a[i * dim + j] += model.b[i] * fx[j];
-                }
-                for j in 0..r {
-                    a[i * dim + n + j] += model.b[i] * fe[j];
-                }
-            }
-            b[n + r - 1] = 1.0;
-            for j in 0..n {
-                c[j] = -model.c[j];
-            }
-        }
-    }
-    if a.iter().chain(&b).chain(&c).any(|v| !v.is_finite()) {
+    // The controller in the augmented realization (x_c' = A_D x_c + e_r ε, u = f_x x + f_e x_c),
+    // whatever the configured one: the same transfer, in the basis the margins were checked in.
+    let controller = tracking_controller(
+        &problem.reference,
+        Realization::Augmented,
+        &problem.to_augmented(f)?,
+    );
+    let l = broken_loop(&model, &controller, at)?;
+    if l.a.iter().chain(&l.b).chain(&l.c).any(|v| !v.is_finite()) {
         return Err(HipsoError::invalid(
             "gains",
             "make the loop's matrices overflow (entries not finite); give gains of a size the loop can hold",
         ));
     }
-    StateSpaceLoop::new(&a, &b, &c, 0.0)
+    StateSpaceLoop::new(&l.a, &l.b, &l.c, l.d[0])
 }
 
 /// [`margins`] of the tracking loop at q.

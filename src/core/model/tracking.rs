@@ -332,6 +332,142 @@ pub fn closed_loop(plant: &StateSpace, controller: &StateSpace) -> Result<StateS
     )
 }
 
+/// Where a loop is broken to read its margins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LoopBreak {
+    /// At the plant input u (the spool displacement x_v).
+    #[default]
+    Input,
+    /// At the plant output y (φ), with the state feedback closed.
+    Output,
+}
+
+impl LoopBreak {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            LoopBreak::Input => "input",
+            LoopBreak::Output => "output",
+        }
+    }
+}
+
+/// The loop of [`closed_loop`] broken at `at`, with y_r = 0, as the open-loop transfer L
+/// that unity negative feedback closes: state [x (n); x_k (m)], one input, output −(the
+/// signal at the break).
+/// - `Input`: the plant is driven by the input u_in, the controller sees [x; c x] and L's
+///   output is −u (L = −K P at the plant input).
+/// - `Output`: the controller sees [x; y_in], so the state feedback stays closed, the plant is
+///   driven by its u, and L's output is −c x.
+pub fn broken_loop(
+    plant: &StateSpace,
+    controller: &StateSpace,
+    at: LoopBreak,
+) -> Result<StateSpace> {
+    let n = plant.n_states;
+    let m = controller.n_states;
+    if plant.n_inputs != 1 || plant.n_outputs != 1 || plant.d[0] != 0.0 {
+        return Err(HipsoError::invalid(
+            "plant",
+            "the loop needs one input, one output and no feedthrough",
+        ));
+    }
+    if controller.n_inputs != n + 1 || controller.n_outputs != 1 {
+        return Err(HipsoError::invalid(
+            "controller",
+            format!(
+                "takes {} inputs and gives {} outputs; the plant of order {n} needs n + 1 and 1",
+                controller.n_inputs, controller.n_outputs
+            ),
+        ));
+    }
+    let dim = n + m;
+    let c = &plant.c;
+    // w = W [x; x_k] + w_in · (the loop's input): x itself, then ε = c x (input break) or the
+    // broken output y_in (output break).
+    let w_row = |k: usize, j: usize| -> f64 {
+        if k < n {
+            if j == k { 1.0 } else { 0.0 }
+        } else if at == LoopBreak::Input && j < n {
+            c[j]
+        } else {
+            0.0
+        }
+    };
+    let w_in = |k: usize| {
+        if k == n && at == LoopBreak::Output {
+            1.0
+        } else {
+            0.0
+        }
+    };
+    // u = C_k x_k + D_k w: a row over [x; x_k] and a coefficient of the loop's input.
+    let mut u = vec![0.0; dim];
+    for (j, uj) in u.iter_mut().enumerate() {
+        let mut v = 0.0;
+        for k in 0..=n {
+            v += controller.d(0, k) * w_row(k, j);
+        }
+        if j >= n {
+            v += controller.c(0, j - n);
+        }
+        *uj = v;
+    }
+    let mut u_in = 0.0;
+    for k in 0..=n {
+        u_in += controller.d(0, k) * w_in(k);
+    }
+    let mut a = vec![0.0; dim * dim];
+    let mut b = vec![0.0; dim];
+    for i in 0..n {
+        for j in 0..n {
+            a[i * dim + j] = plant.a(i, j);
+        }
+        match at {
+            LoopBreak::Input => b[i] = plant.b[i],
+            LoopBreak::Output => {
+                for j in 0..dim {
+                    a[i * dim + j] += plant.b[i] * u[j];
+                }
+                b[i] += plant.b[i] * u_in;
+            }
+        }
+    }
+    for i in 0..m {
+        for j in 0..m {
+            a[(n + i) * dim + n + j] += controller.a(i, j);
+        }
+        for j in 0..dim {
+            let mut v = 0.0;
+            for k in 0..=n {
+                v += controller.b(i, k) * w_row(k, j);
+            }
+            a[(n + i) * dim + j] += v;
+        }
+        let mut v = 0.0;
+        for k in 0..=n {
+            v += controller.b(i, k) * w_in(k);
+        }
+        b[n + i] += v;
+    }
+    let (out, d) = match at {
+        LoopBreak::Input => (u.iter().map(|v| -v).collect(), -u_in),
+        LoopBreak::Output => {
+            let mut row = vec![0.0; dim];
+            for j in 0..n {
+                row[j] = -c[j];
+            }
+            (row, 0.0)
+        }
+    };
+    let states = Label::concat(&plant.states, &controller.states);
+    Ok(StateSpace::new(dim, 1, 1, a, b, out, vec![d]).with_labels(
+        states,
+        vec![Label::new("loop input", "")],
+        vec![Label::new("loop output", "")],
+    ))
+}
+
 /// Initial state of a tracking loop driven by `reference` (state [x (n), x_k, x_r (r)]): the
 /// plant at `x0`, the controller at rest, the reference at its x_r(0).
 pub fn initial_state(system: &StateSpace, x0: &[f64], reference: &ReferenceGenerator) -> Vec<f64> {
@@ -500,5 +636,49 @@ fn affine(m: &[f64], cols: usize, f: &[f64], out: &mut [f64]) {
             s += c * fj;
         }
         *o = s;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::config::Config;
+    use crate::core::model::problem::Problem;
+
+    fn sorted(mut p: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+        p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        p
+    }
+
+    #[test]
+    fn a_broken_loop_closed_by_unity_feedback_is_the_closed_loop() {
+        // Closing the broken loop by v = −y (D = 0) gives A − b c, whose poles are those of
+        // `closed_loop`, in both realizations and at both breaks.
+        let p = Problem::new(Config::paper()).unwrap();
+        let model = p.plant.linearize(&p.qbox.nominal);
+        for realization in [Realization::Printed, Realization::Augmented] {
+            let f = match realization {
+                Realization::Printed => PAPER_GAINS.to_vec(),
+                Realization::Augmented => p.to_augmented(&PAPER_GAINS).unwrap(),
+            };
+            let k = tracking_controller(&p.reference, realization, &f);
+            let want = sorted(closed_loop(&model, &k).unwrap().poles());
+            for at in [LoopBreak::Input, LoopBreak::Output] {
+                let l = broken_loop(&model, &k, at).unwrap();
+                let dim = l.n_states;
+                let a: Vec<f64> = (0..dim * dim)
+                    .map(|ij| l.a[ij] - l.b[ij / dim] * l.c[ij % dim])
+                    .collect();
+                let closed = StateSpace::new(dim, 1, 1, a, l.b.clone(), l.c.clone(), l.d.clone());
+                let got = sorted(closed.poles());
+                for (g, w) in got.iter().zip(&want) {
+                    let tol = 1e-7 * w.0.hypot(w.1).max(1.0);
+                    assert!(
+                        (g.0 - w.0).abs() < tol && (g.1 - w.1).abs() < tol,
+                        "{realization:?} {at:?}: {got:?} vs {want:?}"
+                    );
+                }
+            }
+        }
     }
 }
