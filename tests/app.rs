@@ -594,3 +594,48 @@ fn a_typed_plant_takes_an_initial_output_and_a_signal() {
     app.apply(Command::ShowCertifiedBox(true));
     assert!(app.swarm.cert.result().is_none() && !app.swarm.cert.busy());
 }
+
+#[test]
+fn the_comparison_designs_follow_the_gains_where_their_scales_do() {
+    // The DC servo gives no [compare] scales: they are sized from the proposed design's
+    // response, so the four designs belong to the gains in use. Switching gains and asking
+    // again must give the designs of the new gains, as if the app had started with them.
+    let servo = include_str!("../assets/plants/dc-servo.toml");
+    let with_gains = |g: &[f64]| {
+        let list: Vec<String> = g.iter().map(|v| format!("{v:?}")).collect();
+        let text = servo.replacen(
+            "form = \"controllable\"",
+            &format!("form = \"controllable\"\ngains = [{}]", list.join(", ")),
+            1,
+        );
+        Config::from_toml_str(&text, "servo").expect("config")
+    };
+    let designs = |app: &mut HipsoApp| -> Vec<String> {
+        app.request_comparison_table();
+        wait_for(app, |a| {
+            a.comparison.controllers.result().is_some() && !a.comparison.controllers.busy()
+        });
+        let set = app.comparison.controllers.result().expect("designs");
+        set.controllers.iter().map(|c| c.summary()).collect()
+    };
+    let own = [
+        -15.5,
+        -0.04095002899560751,
+        -0.0007087655823675167,
+        -4.872699664913519e-10,
+    ];
+    let mut switched = HipsoApp::new(with_gains(&own), Execution::Background).expect("app");
+    let before = designs(&mut switched);
+    wait_for(&mut switched, |a| a.design.robust.is_some());
+    switched.apply(Command::UseDesign(hipso::core::design::modes::Mode::Robust));
+    assert_ne!(switched.gains, own);
+    let after = designs(&mut switched);
+    let mut direct =
+        HipsoApp::new(with_gains(&switched.gains), Execution::Background).expect("app");
+    let want = designs(&mut direct);
+    assert_ne!(
+        before, want,
+        "the two gains give the same designs: the test proves nothing"
+    );
+    assert_eq!(after, want, "the designs of the gains used first were kept");
+}

@@ -275,9 +275,10 @@ impl RobustnessState {
 }
 
 pub struct ComparisonState {
-    /// The four standard designs, once per configuration (`controllers_for`).
+    /// The four standard designs, once per configuration, and once per gains where their
+    /// Bryson scales are sized from the proposed design's response (`controllers_for`).
     pub controllers: Slot<StandardControllers>,
-    pub controllers_for: Option<u64>,
+    pub controllers_for: Option<(u64, Option<u64>)>,
     pub runs: Slot<Vec<(ControllerKind, ControllerRun)>>,
     /// (config, q, gains) versions the responses were asked for.
     pub runs_key: Option<(u64, u64, u64)>,
@@ -655,8 +656,17 @@ impl HipsoApp {
     /// The four standard designs of the comparison, once per configuration. Returns them when
     /// ready; otherwise asks for them (once) and returns None.
     fn standard_controllers(&mut self) -> Option<Arc<StandardControllers>> {
+        // For a typed plant the scales come from the gains in use: the designs are theirs.
+        let key = (
+            self.config_version,
+            self.problem
+                .config
+                .compare
+                .sized_from_gains()
+                .then_some(self.gains_version),
+        );
         let c = &mut self.comparison;
-        if c.controllers_for == Some(self.config_version) {
+        if c.controllers_for == Some(key) {
             return c.controllers.result().cloned();
         }
         if self.gains.is_empty() {
@@ -664,7 +674,7 @@ impl HipsoApp {
             self.comparison.controllers.block(why);
             return None;
         }
-        c.controllers_for = Some(self.config_version);
+        c.controllers_for = Some(key);
         c.controllers.clear();
         if let Some(t) = c.controllers.request() {
             let work = Work::Controllers {

@@ -59,16 +59,21 @@ fn scale(v: f64) -> f64 {
 }
 
 impl CompareSettings {
+    /// True when some scale is left to the plant, so that the comparison designs depend on the
+    /// proposed controller's gains as well as on the configuration.
+    pub fn sized_from_gains(&self) -> bool {
+        self.state_max.is_empty()
+            || self.input_max == 0.0
+            || self.error_max == 0.0
+            || self.integral_max == 0.0
+            || self.mpc.input_limit == 0.0
+    }
+
     /// The settings with every scale left to the plant (see the module doc) filled in from
     /// the response of the proposed controller with gains `f`.
     pub fn sized_to(&self, problem: &Problem, f: &[f64]) -> Result<CompareSettings> {
         let mut out = self.clone();
-        let needs = self.state_max.is_empty()
-            || self.input_max == 0.0
-            || self.error_max == 0.0
-            || self.integral_max == 0.0
-            || self.mpc.input_limit == 0.0;
-        if !needs {
+        if !self.sized_from_gains() {
             return Ok(out);
         }
         let (xs, u, e, ie) = excursions(problem, f)?;
