@@ -285,7 +285,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         outln!(
             o,
             "  decay margin (every pole Re < -{}, design.min_decay): {}",
-            d.verification.min_decay,
+            crate::core::config::limits::short_num(d.verification.min_decay),
             if d.verification.decay_met {
                 "met"
             } else {

@@ -130,7 +130,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
         outln!(
             o,
             "  decay margin (every pole Re < -{}, design.min_decay): {}",
-            v.min_decay,
+            crate::core::config::limits::short_num(v.min_decay),
             if v.decay_met { "met" } else { "NOT met" }
         );
     }

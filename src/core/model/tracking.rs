@@ -240,11 +240,25 @@ pub fn controller_inputs(n: usize) -> Vec<Label> {
     w
 }
 
-/// The loop of `plant` (one input u, one output y, D = 0) and a `controller` with input
-/// w = [x; ε], ε = y − y_r, and output u: state [x (n); x_k (m)], input y_r, outputs [ε; u].
-/// Its poles are the closed-loop poles; driven by the reference generator
-/// ([`StateSpace::driven_by`]) it is the whole tracking loop, state [x, x_k, x_r].
-pub fn closed_loop(plant: &StateSpace, controller: &StateSpace) -> Result<StateSpace> {
+/// How [`wire`] connects plant and controller: where ε comes from (c x, plus `eps_input`
+/// times the loop's one input v) and what drives the plant (the controller's u, or v).
+struct Wiring {
+    eps_from_plant: bool,
+    eps_input: f64,
+    plant_driven_by_input: bool,
+}
+
+/// The state [x (n); x_k (m)] of plant and controller wired as `wiring` says: A and b over
+/// that state and the loop's input v, and the controller's output u as a row over the state
+/// and a coefficient of v.
+struct Wired {
+    a: Vec<f64>,
+    b: Vec<f64>,
+    u: Vec<f64>,
+    u_input: f64,
+}
+
+fn wire(plant: &StateSpace, controller: &StateSpace, wiring: Wiring) -> Result<Wired> {
     let n = plant.n_states;
     let m = controller.n_states;
     if plant.n_inputs != 1 || plant.n_outputs != 1 || plant.d[0] != 0.0 {
@@ -263,19 +277,19 @@ pub fn closed_loop(plant: &StateSpace, controller: &StateSpace) -> Result<StateS
         ));
     }
     let dim = n + m;
-    // w = W [x; x_k] + w_r y_r: x itself, then ε = c x − y_r.
+    // w = W [x; x_k] + w_v v: x itself, then ε.
     let c = &plant.c;
     let w_row = |k: usize, j: usize| -> f64 {
         if k < n {
             if j == k { 1.0 } else { 0.0 }
-        } else if j < n {
+        } else if wiring.eps_from_plant && j < n {
             c[j]
         } else {
             0.0
         }
     };
-    let w_ref = |k: usize| if k < n { 0.0 } else { -1.0 };
-    // u = C_k x_k + D_k w, as a row over [x; x_k] and a coefficient of y_r.
+    let w_v = |k: usize| if k < n { 0.0 } else { wiring.eps_input };
+    // u = C_k x_k + D_k w, as a row over [x; x_k] and a coefficient of v.
     let mut u = vec![0.0; dim];
     for (j, uj) in u.iter_mut().enumerate() {
         let mut v = 0.0;
@@ -287,9 +301,9 @@ pub fn closed_loop(plant: &StateSpace, controller: &StateSpace) -> Result<StateS
         }
         *uj = v;
     }
-    let mut u_ref = 0.0;
+    let mut u_input = 0.0;
     for k in 0..=n {
-        u_ref += controller.d(0, k) * w_ref(k);
+        u_input += controller.d(0, k) * w_v(k);
     }
     let mut a = vec![0.0; dim * dim];
     let mut b = vec![0.0; dim];
@@ -297,10 +311,14 @@ pub fn closed_loop(plant: &StateSpace, controller: &StateSpace) -> Result<StateS
         for j in 0..n {
             a[i * dim + j] = plant.a(i, j);
         }
-        for j in 0..dim {
-            a[i * dim + j] += plant.b[i] * u[j];
+        if wiring.plant_driven_by_input {
+            b[i] = plant.b[i];
+        } else {
+            for j in 0..dim {
+                a[i * dim + j] += plant.b[i] * u[j];
+            }
+            b[i] += plant.b[i] * u_input;
         }
-        b[i] += plant.b[i] * u_ref;
     }
     for i in 0..m {
         for j in 0..m {
@@ -315,16 +333,31 @@ pub fn closed_loop(plant: &StateSpace, controller: &StateSpace) -> Result<StateS
         }
         let mut v = 0.0;
         for k in 0..=n {
-            v += controller.b(i, k) * w_ref(k);
+            v += controller.b(i, k) * w_v(k);
         }
         b[n + i] += v;
     }
+    Ok(Wired { a, b, u, u_input })
+}
+
+/// The loop of `plant` (one input u, one output y, D = 0) and a `controller` with input
+/// w = [x; ε], ε = y − y_r, and output u: state [x (n); x_k (m)], input y_r, outputs [ε; u].
+/// Its poles are the closed-loop poles; driven by the reference generator
+/// ([`StateSpace::driven_by`]) it is the whole tracking loop, state [x, x_k, x_r].
+pub fn closed_loop(plant: &StateSpace, controller: &StateSpace) -> Result<StateSpace> {
+    let wiring = Wiring {
+        eps_from_plant: true,
+        eps_input: -1.0,
+        plant_driven_by_input: false,
+    };
+    let Wired { a, b, u, u_input } = wire(plant, controller, wiring)?;
+    let (n, dim) = (plant.n_states, b.len());
     let mut cm = vec![0.0; 2 * dim];
-    cm[..n].copy_from_slice(c);
+    cm[..n].copy_from_slice(&plant.c);
     cm[dim..].copy_from_slice(&u);
     let states = Label::concat(&plant.states, &controller.states);
     Ok(
-        StateSpace::new(dim, 1, 2, a, b, cm, vec![-1.0, u_ref]).with_labels(
+        StateSpace::new(dim, 1, 2, a, b, cm, vec![-1.0, u_input]).with_labels(
             states,
             vec![Label::new("y_r", "")],
             vec![Label::new("error", ""), Label::new("u", "")],
@@ -364,98 +397,26 @@ pub fn broken_loop(
     controller: &StateSpace,
     at: LoopBreak,
 ) -> Result<StateSpace> {
-    let n = plant.n_states;
-    let m = controller.n_states;
-    if plant.n_inputs != 1 || plant.n_outputs != 1 || plant.d[0] != 0.0 {
-        return Err(HipsoError::invalid(
-            "plant",
-            "the loop needs one input, one output and no feedthrough",
-        ));
-    }
-    if controller.n_inputs != n + 1 || controller.n_outputs != 1 {
-        return Err(HipsoError::invalid(
-            "controller",
-            format!(
-                "takes {} inputs and gives {} outputs; the plant of order {n} needs n + 1 and 1",
-                controller.n_inputs, controller.n_outputs
-            ),
-        ));
-    }
-    let dim = n + m;
-    let c = &plant.c;
-    // w = W [x; x_k] + w_in · (the loop's input): x itself, then ε = c x (input break) or the
-    // broken output y_in (output break).
-    let w_row = |k: usize, j: usize| -> f64 {
-        if k < n {
-            if j == k { 1.0 } else { 0.0 }
-        } else if at == LoopBreak::Input && j < n {
-            c[j]
-        } else {
-            0.0
-        }
+    let wiring = match at {
+        LoopBreak::Input => Wiring {
+            eps_from_plant: true,
+            eps_input: 0.0,
+            plant_driven_by_input: true,
+        },
+        LoopBreak::Output => Wiring {
+            eps_from_plant: false,
+            eps_input: 1.0,
+            plant_driven_by_input: false,
+        },
     };
-    let w_in = |k: usize| {
-        if k == n && at == LoopBreak::Output {
-            1.0
-        } else {
-            0.0
-        }
-    };
-    // u = C_k x_k + D_k w: a row over [x; x_k] and a coefficient of the loop's input.
-    let mut u = vec![0.0; dim];
-    for (j, uj) in u.iter_mut().enumerate() {
-        let mut v = 0.0;
-        for k in 0..=n {
-            v += controller.d(0, k) * w_row(k, j);
-        }
-        if j >= n {
-            v += controller.c(0, j - n);
-        }
-        *uj = v;
-    }
-    let mut u_in = 0.0;
-    for k in 0..=n {
-        u_in += controller.d(0, k) * w_in(k);
-    }
-    let mut a = vec![0.0; dim * dim];
-    let mut b = vec![0.0; dim];
-    for i in 0..n {
-        for j in 0..n {
-            a[i * dim + j] = plant.a(i, j);
-        }
-        match at {
-            LoopBreak::Input => b[i] = plant.b[i],
-            LoopBreak::Output => {
-                for j in 0..dim {
-                    a[i * dim + j] += plant.b[i] * u[j];
-                }
-                b[i] += plant.b[i] * u_in;
-            }
-        }
-    }
-    for i in 0..m {
-        for j in 0..m {
-            a[(n + i) * dim + n + j] += controller.a(i, j);
-        }
-        for j in 0..dim {
-            let mut v = 0.0;
-            for k in 0..=n {
-                v += controller.b(i, k) * w_row(k, j);
-            }
-            a[(n + i) * dim + j] += v;
-        }
-        let mut v = 0.0;
-        for k in 0..=n {
-            v += controller.b(i, k) * w_in(k);
-        }
-        b[n + i] += v;
-    }
+    let Wired { a, b, u, u_input } = wire(plant, controller, wiring)?;
+    let (n, dim) = (plant.n_states, b.len());
     let (out, d) = match at {
-        LoopBreak::Input => (u.iter().map(|v| -v).collect(), -u_in),
+        LoopBreak::Input => (u.iter().map(|v| -v).collect(), -u_input),
         LoopBreak::Output => {
             let mut row = vec![0.0; dim];
-            for j in 0..n {
-                row[j] = -c[j];
+            for (r, c) in row.iter_mut().zip(&plant.c).take(n) {
+                *r = -c;
             }
             (row, 0.0)
         }
