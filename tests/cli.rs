@@ -442,28 +442,3 @@ fn without_a_display_the_window_says_so_in_one_line() {
         "{err}"
     );
 }
-
-#[test]
-fn a_monte_carlo_with_no_stable_run_says_so_instead_of_printing_nan() {
-    let (code, out, err) = hipso(&[
-        "montecarlo",
-        "--runs",
-        "4",
-        "--initial-angle",
-        "80",
-        "--nonlinear",
-    ]);
-    assert_eq!(code, 0, "{err}");
-    // The linear loop is Hurwitz at every draw; the pendulum falls over from 80°: divergence,
-    // counted on its own, not as instability.
-    assert!(
-        out.contains("unstable runs (linear loop not Hurwitz): 0 of 4"),
-        "{out}"
-    );
-    assert!(
-        out.contains("diverged runs (Hurwitz, but the simulation left its bounds): 4 of 4"),
-        "{out}"
-    );
-    assert!(out.contains("no run settled: no averages"), "{out}");
-    assert!(!out.contains("NaN"), "{out}");
-}

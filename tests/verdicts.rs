@@ -312,15 +312,32 @@ fn a_flag_value_is_blamed_on_the_flag_not_a_file_line() {
 #[test]
 fn a_diverged_run_is_not_called_unstable() {
     // Linearly stable at every draw; from 80° the pendulum falls over.
-    let (code, out, err) = hipso(&[
+    let args = [
         "montecarlo",
         "--runs",
         "4",
         "--initial-angle",
         "80",
         "--nonlinear",
-        "--json",
-    ]);
+    ];
+    let (code, out, err) = hipso(&args);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("unstable runs (linear loop not Hurwitz): 0 of 4"),
+        "{out}"
+    );
+    assert!(
+        out.contains("diverged runs (Hurwitz, but the simulation left its bounds): 4 of 4"),
+        "{out}"
+    );
+    // No averages over no run, rather than NaN.
+    assert!(
+        out.contains("no run settled: no averages") && !out.contains("NaN"),
+        "{out}"
+    );
+    let mut with_json = args.to_vec();
+    with_json.push("--json");
+    let (code, out, err) = hipso(&with_json);
     assert_eq!(code, 0, "{err}");
     let v = json(&out);
     assert_eq!(v["unstable_runs"], 0);

@@ -6,9 +6,9 @@
 use super::output::{emit, outln};
 use super::output::{num, print_json};
 use super::{
-    CliResult, Common, Gains, SamplingArg, check_horizon, gains_or_paper, load_config, parse_band,
-    parse_gains, parse_horizon, parse_non_negative, parse_runs, parse_seed, progress_bar, set,
-    warn_problem,
+    CliResult, Common, Gains, SamplingArg, check_horizon, flags_set, gains_or_paper, load_config,
+    parse_band, parse_gains, parse_horizon, parse_non_negative, parse_runs, parse_seed,
+    progress_bar, set, warn_problem,
 };
 use crate::core::analysis::compare::{
     CompareSettings, Controller, ControllerKind, ControllerSummary, DesignRecord, DesignValue,
@@ -220,21 +220,19 @@ pub fn format_table(t: &VariationTable, mc: &MonteCarloSettings, unit: &str) -> 
 
 pub fn run(args: &CompareArgs) -> CliResult<()> {
     let mut cfg = load_config(&args.common.config)?;
-    let given = [
-        ("montecarlo.runs", "--runs", args.runs.is_some()),
-        ("montecarlo.horizon", "--horizon", args.horizon.is_some()),
-        ("montecarlo.settling_band", "--band", args.band.is_some()),
-        (
-            "compare.variations",
-            "--variation",
-            args.variation.is_some(),
-        ),
-    ];
-    for (key, flag, set) in given {
-        if set {
-            cfg.source.set_by_flag(key, flag);
-        }
-    }
+    flags_set(
+        &mut cfg,
+        &[
+            ("montecarlo.runs", "--runs", args.runs.is_some()),
+            ("montecarlo.horizon", "--horizon", args.horizon.is_some()),
+            ("montecarlo.settling_band", "--band", args.band.is_some()),
+            (
+                "compare.variations",
+                "--variation",
+                args.variation.is_some(),
+            ),
+        ],
+    );
     let problem = Problem::new(cfg)?;
     warn_problem(&problem);
     let f = gains_or_paper(&problem, &args.gains)?;

@@ -248,6 +248,16 @@ fn shorten_quoted(s: &str) -> String {
         .join("'")
 }
 
+/// Record in `cfg` which configuration keys the given flags set, so that a message about one
+/// names the flag (`(key, flag, given)`).
+pub fn flags_set(cfg: &mut Config, flags: &[(&str, &str, bool)]) {
+    for &(key, flag, given) in flags {
+        if given {
+            cfg.source.set_by_flag(key, flag);
+        }
+    }
+}
+
 pub fn load_config(path: &Option<String>) -> CliResult<Config> {
     Ok(match path {
         Some(p) => Config::from_file(p)?,

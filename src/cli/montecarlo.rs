@@ -3,9 +3,9 @@
 use super::output::{emit, outln};
 use super::output::{named, num, print_json};
 use super::{
-    CliError, CliResult, Common, Gains, SamplingArg, check_horizon, gains_or_paper, load_config,
-    parse_angle, parse_band, parse_gains, parse_horizon, parse_non_negative, parse_runs,
-    parse_seed, progress_bar, set, warn_problem,
+    CliError, CliResult, Common, Gains, SamplingArg, check_horizon, flags_set, gains_or_paper,
+    load_config, parse_angle, parse_band, parse_gains, parse_horizon, parse_non_negative,
+    parse_runs, parse_seed, progress_bar, set, warn_problem,
 };
 use crate::core::analysis::montecarlo::{MonteCarloSettings, run as run_mc, write_csv};
 use crate::core::error::HipsoError;
@@ -52,26 +52,24 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
         return Err(HipsoError::invalid("--csv", "must name a file").into());
     }
     let mut cfg = load_config(&args.common.config)?;
-    let given = [
-        ("montecarlo.runs", "--runs", args.runs.is_some()),
-        (
-            "montecarlo.variation",
-            "--variation",
-            args.variation.is_some(),
-        ),
-        ("montecarlo.horizon", "--horizon", args.horizon.is_some()),
-        ("montecarlo.settling_band", "--band", args.band.is_some()),
-        (
-            "montecarlo.initial_angle_deg",
-            "--initial-angle",
-            args.initial_angle.is_some(),
-        ),
-    ];
-    for (key, flag, set) in given {
-        if set {
-            cfg.source.set_by_flag(key, flag);
-        }
-    }
+    flags_set(
+        &mut cfg,
+        &[
+            ("montecarlo.runs", "--runs", args.runs.is_some()),
+            (
+                "montecarlo.variation",
+                "--variation",
+                args.variation.is_some(),
+            ),
+            ("montecarlo.horizon", "--horizon", args.horizon.is_some()),
+            ("montecarlo.settling_band", "--band", args.band.is_some()),
+            (
+                "montecarlo.initial_angle_deg",
+                "--initial-angle",
+                args.initial_angle.is_some(),
+            ),
+        ],
+    );
     let problem = Problem::new(cfg)?;
     warn_problem(&problem);
     let f = gains_or_paper(&problem, &args.gains)?;
