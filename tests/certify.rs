@@ -2,6 +2,7 @@
 //! against exact rational evaluation, Kharitonov against brute force, the verdicts on designs
 //! of known answer, the worst-case search, the stability map and the CLI contract.
 
+mod support;
 use hipso::core::analysis::stability_map::{
     CellClass, MapSpace, MapSpec, cell_centre, stability_map,
 };
@@ -18,7 +19,6 @@ use hipso::core::verify::certify::{
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::cmp::Ordering;
-use std::process::Command;
 use std::sync::atomic::AtomicBool;
 
 const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
@@ -853,17 +853,7 @@ fn certified_design_carries_its_certificate() {
 // ---------------------------------------------------------------------------------------------
 // CLI contract.
 
-fn hipso(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_hipso"))
-        .args(args)
-        .output()
-        .expect("run hipso");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use support::hipso;
 
 #[test]
 fn cli_certify_json_has_the_promised_fields() {

@@ -3,34 +3,8 @@
 
 use std::process::{Command, Stdio};
 
-fn hipso(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_hipso"))
-        .args(args)
-        .output()
-        .expect("the hipso binary runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn with_config(text: &str, args: &[&str]) -> (i32, String, String) {
-    let dir = std::env::temp_dir().join(format!("hipso-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(format!("{:x}.toml", fxhash(text)));
-    std::fs::write(&path, text).unwrap();
-    let p = path.to_string_lossy().into_owned();
-    let mut all = vec![args[0], "--config", &p];
-    all.extend_from_slice(&args[1..]);
-    hipso(&all)
-}
-
-fn fxhash(s: &str) -> u64 {
-    s.bytes().fold(0xcbf29ce484222325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x100000001b3)
-    })
-}
+mod support;
+use support::{hipso, with_config};
 
 fn assert_bad_input(result: (i32, String, String), needle: &str) {
     let (code, _out, err) = result;

@@ -1,32 +1,10 @@
 //! Named regressions for verdicts and figures that were once wrong on some input: each case a
 //! fuzz run or a user found, as the command line answers it.
 
-use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn hipso(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_hipso"))
-        .args(args)
-        .output()
-        .expect("the hipso binary runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-/// Run a command on a configuration written to a temporary file.
-fn with_config(name: &str, text: &str, args: &[&str]) -> (i32, String, String) {
-    let dir = std::env::temp_dir().join(format!("hipso-verdicts-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(format!("{name}.toml"));
-    std::fs::write(&path, text).unwrap();
-    let p = path.to_string_lossy().into_owned();
-    let mut all = vec![args[0], "--config", &p];
-    all.extend_from_slice(&args[1..]);
-    hipso(&all)
-}
+mod support;
+use support::{hipso, with_config};
 
 fn json(out: &str) -> serde_json::Value {
     serde_json::from_str(out).unwrap_or_else(|e| panic!("{e}: {out}"))
@@ -57,7 +35,7 @@ fn a_stiff_saturated_loop_is_refused_up_front_naming_the_limit() {
         let mut args = cmd.to_vec();
         args.extend(["--gains", ACC_SLOW_GAINS]);
         let start = Instant::now();
-        let (code, _, err) = with_config("stiff", &text, &args);
+        let (code, _, err) = with_config(&text, &args);
         assert!(
             start.elapsed() < Duration::from_secs(5),
             "{cmd:?} took long"
@@ -73,11 +51,7 @@ fn a_stiff_saturated_loop_is_refused_up_front_naming_the_limit() {
 
 #[test]
 fn the_decay_requirement_does_not_turn_a_hurwitz_loop_marginal() {
-    let (code, out, err) = with_config(
-        "acc",
-        ACC,
-        &["evaluate", "--gains", ACC_SLOW_GAINS, "--json"],
-    );
+    let (code, out, err) = with_config(ACC, &["evaluate", "--gains", ACC_SLOW_GAINS, "--json"]);
     assert_eq!(code, 0, "{err}");
     let v = json(&out);
     assert_eq!(v["robust_stable"], true, "{v}");
@@ -88,14 +62,9 @@ fn the_decay_requirement_does_not_turn_a_hurwitz_loop_marginal() {
     assert_eq!(v["nominal"]["stable"], true);
     assert_eq!(v["nominal"]["undecided"], false);
     // The certificate agrees, and so does every Monte Carlo run.
-    let (_, out, _) = with_config(
-        "acc",
-        ACC,
-        &["certify", "--gains", ACC_SLOW_GAINS, "--json"],
-    );
+    let (_, out, _) = with_config(ACC, &["certify", "--gains", ACC_SLOW_GAINS, "--json"]);
     assert_eq!(json(&out)["verdict"], "certified");
     let (_, out, _) = with_config(
-        "acc",
         ACC,
         &[
             "montecarlo",
@@ -115,7 +84,7 @@ fn the_decay_requirement_does_not_turn_a_hurwitz_loop_marginal() {
 
 #[test]
 fn the_decay_requirement_is_reported_as_met_for_the_design() {
-    let (code, out, err) = with_config("acc", ACC, &["design", "--json"]);
+    let (code, out, err) = with_config(ACC, &["design", "--json"]);
     assert_eq!(code, 0, "{err}");
     let v = json(&out);
     assert_eq!(v["robust_stable"], true);
@@ -129,7 +98,7 @@ fn an_ill_conditioned_loop_gets_no_false_unstable() {
     // test and numpy call it Hurwitz (slowest pole −1.1e-19), while the eigenvalue solver put a
     // nominal pole at +15.1.
     let text = "[reference]\nd = [9223372036854775807, 1]\nx0 = [0.0, 1.0]\n";
-    let (code, out, err) = with_config("big-d", text, &["evaluate", "--json"]);
+    let (code, out, err) = with_config(text, &["evaluate", "--json"]);
     assert_eq!(code, 0, "{err}");
     let v = json(&out);
     assert_eq!(v["robust_stable"], true, "{v}");
@@ -139,22 +108,22 @@ fn an_ill_conditioned_loop_gets_no_false_unstable() {
     assert!(v["unresolved_points"].as_u64().unwrap() > 0);
     assert_eq!(v["nominal"]["stable"], true);
     assert_eq!(v["nominal"]["poles_resolved"], false);
-    let (_, out, _) = with_config("big-d", text, &["montecarlo", "--runs", "30", "--json"]);
+    let (_, out, _) = with_config(text, &["montecarlo", "--runs", "30", "--json"]);
     let v = json(&out);
     assert_eq!(v["unstable_runs"], 0, "{v}");
     for r in v["per_run"].as_array().unwrap() {
         assert!(r["max_real_part"].as_f64().unwrap() < 0.0, "{r}");
     }
-    let (_, out, _) = with_config("big-d", text, &["certify", "--json"]);
+    let (_, out, _) = with_config(text, &["certify", "--json"]);
     assert_eq!(json(&out)["verdict"], "certified");
     // The worst-case search maximised the solver's spurious +929 and called the loop unstable.
-    let (code, out, err) = with_config("big-d", text, &["worstcase", "--json"]);
+    let (code, out, err) = with_config(text, &["worstcase", "--json"]);
     assert_eq!(code, 0, "{err}");
     let v = json(&out);
     assert_eq!(v["unstable_at_q"], false, "{v}");
     assert!(v["value"].as_f64().unwrap() < 0.0, "{v}");
     // So did the margins' worst case over Q ("closed loop UNSTABLE … max Re = 2.5e2").
-    let (code, out, err) = with_config("big-d", text, &["margins", "--polish", "5", "--json"]);
+    let (code, out, err) = with_config(text, &["margins", "--polish", "5", "--json"]);
     assert_eq!(code, 0, "{err}");
     let v = json(&out);
     assert_eq!(v["nominal"]["stable"], true, "{v}");
@@ -170,11 +139,7 @@ fn a_huge_range_gives_no_positive_real_part_that_no_test_supports() {
     // Km up to 1e300: the eigenvalues said 3.5e62 at a point an exact test calls Hurwitz. No
     // test decides such a point here, so it is undecided (0, not stable), never positive.
     let text = MAGLEV.replace("Km = [5.87772e-5, 7.18388e-5]", "Km = [5.9e-5, 1e300]");
-    let (code, out, err) = with_config(
-        "maglev-1e300",
-        &text,
-        &["evaluate", "--gains", MAGLEV_GAINS, "--json"],
-    );
+    let (code, out, err) = with_config(&text, &["evaluate", "--gains", MAGLEV_GAINS, "--json"]);
     assert_eq!(code, 0, "{err}");
     let v = json(&out);
     assert!(v["max_real_part"].as_f64().unwrap() <= 0.0, "{v}");
@@ -188,20 +153,12 @@ fn the_worst_point_lies_inside_q_on_a_range_to_1e308() {
             "Km = [5.87772e-5, 7.18388e-5]",
             &format!("Km = [5.9e-5, {hi}]"),
         );
-        let (code, out, err) = with_config(
-            "maglev-1e308",
-            &text,
-            &["evaluate", "--gains", MAGLEV_GAINS, "--json"],
-        );
+        let (code, out, err) = with_config(&text, &["evaluate", "--gains", MAGLEV_GAINS, "--json"]);
         assert_eq!(code, 0, "{hi}: {err}");
         let v = json(&out);
         let km = v["worst_q"]["Km"].as_f64().unwrap_or_else(|| panic!("{v}"));
         assert!(km.is_finite() && (5.9e-5..=f64::MAX).contains(&km), "{km}");
-        let (_, text_out, _) = with_config(
-            "maglev-1e308",
-            &text,
-            &["evaluate", "--gains", MAGLEV_GAINS],
-        );
+        let (_, text_out, _) = with_config(&text, &["evaluate", "--gains", MAGLEV_GAINS]);
         assert!(!text_out.contains("Km=inf"), "{text_out}");
     }
 }
@@ -225,7 +182,7 @@ fn a_long_value_is_cut_in_the_message() {
     let big = "9".repeat(300);
     for entry in [format!("\"x*{big}\""), format!("\"unknown_{big}\"")] {
         let text = MAGLEV.replacen("[0, 1, 0],", &format!("[0, 1, {entry}],"), 1);
-        let (code, _, err) = with_config("long", &text, &["evaluate", "--gains", MAGLEV_GAINS]);
+        let (code, _, err) = with_config(&text, &["evaluate", "--gains", MAGLEV_GAINS]);
         assert_eq!(code, 2, "{err}");
         let line = one_line_error(&err);
         assert!(
@@ -243,7 +200,7 @@ fn a_vanishing_leading_denominator_coefficient_is_named_as_such() {
         "Jm = { value = 3.2284e-6, unit = \"kg m^2\", domain = \"positive\"",
         "Jm = { value = 0.0, unit = \"kg m^2\", domain = \"non-negative\"",
     );
-    let (code, _, err) = with_config("servo-j0", &text, &["evaluate", "--gains", "1,2,3,4"]);
+    let (code, _, err) = with_config(&text, &["evaluate", "--gains", "1,2,3,4"]);
     assert_eq!(code, 2, "{err}");
     let line = one_line_error(&err);
     assert!(
@@ -298,7 +255,6 @@ fn a_flag_value_is_blamed_on_the_flag_not_a_file_line() {
     }
     // A file's value still gets its line.
     let (code, _, err) = with_config(
-        "mc-big",
         "[montecarlo]\nruns = 100000\nhorizon = 1000\n",
         &["montecarlo"],
     );
@@ -354,13 +310,13 @@ fn a_diverged_run_is_not_called_unstable() {
 fn a_steady_state_error_below_resolution_is_printed_as_a_bound() {
     let gains =
         "-19.37094182390075,-0.04095002899560751,-0.0007087655823675167,-4.872699664913519e-10";
-    let (code, out, err) = with_config("servo", SERVO, &["evaluate", "--gains", gains]);
+    let (code, out, err) = with_config(SERVO, &["evaluate", "--gains", gains]);
     assert_eq!(code, 0, "{err}");
     assert!(
         out.contains("steady-state error  < 1e-10 rad (below the simulation's resolution"),
         "{out}"
     );
-    let (_, out, _) = with_config("servo", SERVO, &["evaluate", "--gains", gains, "--json"]);
+    let (_, out, _) = with_config(SERVO, &["evaluate", "--gains", gains, "--json"]);
     let v = json(&out);
     let e = v["nominal"]["steady_state_error"].as_f64().unwrap();
     let r = v["nominal"]["steady_state_error_resolution"]
