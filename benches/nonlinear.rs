@@ -3,11 +3,11 @@
 //! replaces.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use hipso::core::analysis::sim::{
-    initial_plant_state, simulate_nonlinear, simulate_nonlinear_rk4, spectral_radius,
-};
 use hipso::core::config::Config;
 use hipso::core::model::problem::Problem;
+use hipso::core::sim::{
+    initial_plant_state, simulate_nonlinear, simulate_nonlinear_rk4, spectral_radius,
+};
 use std::hint::black_box;
 
 const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];

@@ -6,9 +6,9 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use hipso::core::analysis::compare::{design_all, responses_at};
 use hipso::core::analysis::montecarlo::{MonteCarloSettings, run};
-use hipso::core::analysis::sim::{SimSettings, simulate};
 use hipso::core::config::Config;
 use hipso::core::model::problem::Problem;
+use hipso::core::sim::{SimSettings, simulate};
 use std::hint::black_box;
 
 const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];

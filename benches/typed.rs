@@ -5,11 +5,11 @@
 //! nonlinear simulation of the two hydraulic pendulums.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use hipso::core::analysis::sim::{SimSettings, simulate};
 use hipso::core::config::Config;
 use hipso::core::design::modes::{Hooks, Mode, design};
 use hipso::core::design::seeded::uses_algorithm1;
 use hipso::core::model::problem::Problem;
+use hipso::core::sim::{SimSettings, simulate};
 use hipso::core::verify::certify::{CertifySettings, certify};
 use std::hint::black_box;
 

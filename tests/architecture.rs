@@ -112,7 +112,7 @@ fn core_groups_named(code: &str) -> Vec<(usize, String)> {
                 .take_while(|c| c.is_alphanumeric() || *c == '_')
                 .collect();
             found.push((line_no + 1, name));
-            rest = &tail[..];
+            rest = tail;
         }
         // A grouped import: `use crate::core::{a, b}`.
         if let Some(at) = line.find("crate::core::{") {

@@ -14,12 +14,12 @@ use hipso::core::analysis::compare::{
     design_all, nominal_model, run_points, run_variation, simulate,
 };
 use hipso::core::analysis::montecarlo::{MonteCarloSettings, draw_points};
-use hipso::core::analysis::sim::{SimSettings, initial_plant_state, simulate_linear};
 use hipso::core::config::{Config, Sampling};
 use hipso::core::error::HipsoError;
 use hipso::core::model::plant::Limits;
 use hipso::core::model::problem::Problem;
 use hipso::core::numerics::riccati::{care_general, care_residual, dare, dare_residual, lqr};
+use hipso::core::sim::{SimSettings, initial_plant_state, simulate_linear};
 use nalgebra::DMatrix;
 
 fn problem() -> Problem {

@@ -2,12 +2,12 @@
 //! certified over its whole box, and its internal model drives the tracking error to zero;
 //! and the paper's plant refuses a step in the ways the conventions say.
 
-use hipso::core::analysis::sim::{SimSettings, simulate};
 use hipso::core::config::Config;
 use hipso::core::design::modes::{Design, Hooks, Mode, design};
 use hipso::core::design::seeded::uses_algorithm1;
 use hipso::core::error::HipsoError;
 use hipso::core::model::problem::Problem;
+use hipso::core::sim::{SimSettings, simulate};
 use hipso::core::verify::certify::{CertifySettings, Verdict};
 
 fn load(rel: &str) -> Problem {

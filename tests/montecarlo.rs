@@ -2,9 +2,9 @@
 
 use hipso::core::analysis::metrics::StepMetrics;
 use hipso::core::analysis::montecarlo::{self, MonteCarloSettings, write_csv};
-use hipso::core::analysis::sim::{SimSettings, simulate, simulate_nonlinear};
 use hipso::core::config::{Config, Sampling};
 use hipso::core::model::problem::Problem;
+use hipso::core::sim::{SimSettings, simulate, simulate_nonlinear};
 
 const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
 

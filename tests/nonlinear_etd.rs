@@ -4,12 +4,12 @@
 
 use hipso::core::analysis::metrics::StepMetrics;
 use hipso::core::analysis::montecarlo::{MonteCarloSettings, draw_points};
-use hipso::core::analysis::sim::{
+use hipso::core::config::{Config, Sampling};
+use hipso::core::model::problem::Problem;
+use hipso::core::sim::{
     SimSettings, Trajectory, initial_plant_state, simulate_nonlinear, simulate_nonlinear_rk4,
     spectral_radius,
 };
-use hipso::core::config::{Config, Sampling};
-use hipso::core::model::problem::Problem;
 
 const PAPER_GAINS: [f64; 6] = [0.0, 192.023, 20.6716, -23.60723, -12.2377, -2.3109e-6];
 const TOL: f64 = 1e-6;

@@ -3,13 +3,13 @@
 //! when a typed plant's box is widened past its stable range.
 
 use hipso::core::analysis::metrics::StepMetrics;
-use hipso::core::analysis::sim::{SimSettings, simulate};
 use hipso::core::config::Config;
 use hipso::core::error::HipsoError;
 use hipso::core::model::problem::{Problem, rng};
 use hipso::core::model::tracking::PAPER_GAINS;
 use hipso::core::numerics::expr::Expr;
 use hipso::core::numerics::interval::{Affine, Interval};
+use hipso::core::sim::{SimSettings, simulate};
 use hipso::core::verify::certify::{CertifySettings, Verdict, certify};
 use rand::RngExt;
 

@@ -18,7 +18,6 @@ use crate::core::analysis::explore::{
     BodeSnapshot, Plane, RobustnessSnapshot, StandardControllers, check_point,
 };
 use crate::core::analysis::montecarlo::MonteCarloSettings;
-use crate::core::analysis::sim::{SimSettings, Trajectory};
 use crate::core::analysis::stability_map::{MapSpace, MapSpec, StabilityMap};
 use crate::core::config::{Config, Sampling};
 use crate::core::design::modes::{Design, Mode};
@@ -26,6 +25,7 @@ use crate::core::design::pso::IterationRecord;
 use crate::core::design::regions::{CertifiedBox, RegionContext};
 use crate::core::model::problem::Problem;
 use crate::core::model::tracking::{PAPER_GAINS, Realization, convert_gains};
+use crate::core::sim::{SimSettings, Trajectory};
 use jobs::{Policy, Progress, Slot, Stale, Status};
 use std::sync::Arc;
 use worker::{AnimationRun, Body, Job, JobKind, Reply, Work, Worker};

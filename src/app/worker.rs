@@ -19,7 +19,6 @@ use crate::core::analysis::explore::{
     comparison_table, cost_surface, cost_surface_gains, ghosts_about, robustness_about,
 };
 use crate::core::analysis::montecarlo::MonteCarloSettings;
-use crate::core::analysis::sim::{SimSettings, Trajectory, simulate};
 use crate::core::analysis::stability_map::{MapSpec, StabilityMap, stability_map};
 use crate::core::design::modes::{Design, Hooks, Mode, design};
 use crate::core::design::pso::{ChannelObserver, IterationRecord};
@@ -29,6 +28,7 @@ use crate::core::design::regions::{
 use crate::core::design::seeded::uses_algorithm1;
 use crate::core::error::HipsoError;
 use crate::core::model::problem::Problem;
+use crate::core::sim::{SimSettings, Trajectory, simulate};
 use crate::core::verify::gainbox::GrowthSettings;
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, Sender, channel, sync_channel};

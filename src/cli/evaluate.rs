@@ -3,9 +3,9 @@
 use super::output::{emit, fmt_q, named, num, nums, outln, print_json};
 use super::{CliResult, Common, Gains, gains_or_paper, load_config, parse_gains, warn_problem};
 use crate::core::analysis::metrics::StepMetrics;
-use crate::core::analysis::sim::{SimSettings, simulate};
 use crate::core::design::modes::verify;
 use crate::core::model::problem::Problem;
+use crate::core::sim::{SimSettings, simulate};
 use crate::core::verify::certify::Certifier;
 use crate::core::verify::point::combine;
 use clap::Args;

@@ -20,11 +20,11 @@ use crate::core::analysis::montecarlo::{
     MonteCarloReport, MonteCarloSettings, RunResult, draw_points, draw_points_about,
     run_points_until,
 };
-use crate::core::analysis::sim::{SimSettings, Trajectory, simulate, spectral_radius};
 use crate::core::design::regions::RegionContext;
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::Domain;
 use crate::core::model::problem::Problem;
+use crate::core::sim::{SimSettings, Trajectory, simulate, spectral_radius};
 use rayon::prelude::*;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -22,7 +22,7 @@
 //! (8e-12 on the DC servo's unit step, whose exact error is about 1e-39), so such a value is
 //! printed as "< 1e-10·P" ([`StepMetrics::steady_state_resolved`]).
 
-use crate::core::analysis::sim::Trajectory;
+use crate::core::sim::Trajectory;
 use serde::Serialize;
 
 /// The smallest steady-state error, relative to the peak |y|, that a simulation resolves.

@@ -14,11 +14,11 @@
 //! - `Uniform`: q_i uniform in [lo, hi] (v ignored).
 
 use crate::core::analysis::metrics::{StepMetrics, average};
-use crate::core::analysis::sim::{Recording, SimSettings, Trajectory, simulate_recording};
 use crate::core::config::{Sampling, limits};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::Domain;
 use crate::core::model::problem::{self, Problem, stream};
+use crate::core::sim::{Recording, SimSettings, Trajectory, simulate_recording};
 use crate::core::verify::certify::Certifier;
 use crate::core::verify::point::combine;
 use rand::RngExt;

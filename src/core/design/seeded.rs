@@ -39,7 +39,6 @@
 //!
 //! [`Limits::input`]: crate::core::model::plant::Limits::input
 
-use crate::core::analysis::sim::propagate;
 use crate::core::config::{BoundsSpec, Realization};
 use crate::core::design::cost::CaseSet;
 use crate::core::design::regions;
@@ -50,6 +49,7 @@ use crate::core::model::tracking::{convert_gains, initial_state};
 use crate::core::numerics::linalg::balance_strided;
 use crate::core::numerics::poly;
 use crate::core::numerics::riccati::lqr;
+use crate::core::sim::propagate;
 use nalgebra::DMatrix;
 use serde::Serialize;
 

@@ -18,13 +18,13 @@
 //!   parameters (Section 6) and then tested unchanged at every draw.
 //! - **Exact simulation.** The plant is stiff (with the paper's gains a pressure pole sits near
 //!   −1.2e4 rad/s). Every run goes through the one simulator,
-//!   [`crate::core::analysis::sim::simulate_linear`]: a continuous loop [x, x_k, x_r] is
+//!   [`crate::core::sim::simulate_linear`]: a continuous loop [x, x_k, x_r] is
 //!   propagated with e^{M dt}; a sampled one with the exponential of the plant, reference and
 //!   held input [x, x_r, u]. No ODE steps.
 //! - **Stability of a run.** A run counts as unstable when its linear loop at that draw is not
 //!   asymptotically stable (continuous: an eigenvalue with Re ≥ 0; MPC: the loop of its
 //!   unconstrained law has |z| ≥ 1), or when the simulation diverges
-//!   ([`crate::core::analysis::sim::DIVERGENCE_BOUND`]).
+//!   ([`crate::core::sim::DIVERGENCE_BOUND`]).
 //! - **Why the integrators leak.** The linear plant has a transmission zero at s = 0 from the
 //!   spool x_v to φ: from eq. 23, x1'' − (J/(L m2)) φ'' = −g φ (J = I2 + L² m2), so ∫φ dt is a
 //!   combination of x1' and φ' and the pendulum cannot be held tilted (DC gain 0). An exact
@@ -46,20 +46,20 @@ pub use crate::core::config::compare::{
     CompareSettings, HinfSettings, LmiSettings, LmiVertices, MpcSettings, PiSettings,
 };
 
-pub use crate::core::analysis::sim::{Law, SampledLaw, SampledRun};
+pub use crate::core::sim::{Law, SampledLaw, SampledRun};
 
 use crate::core::analysis::metrics::{StepMetrics, average};
 use crate::core::analysis::montecarlo::{MonteCarloSettings, draw_points};
-use crate::core::analysis::sim::{
-    Recording, SimSettings, Trajectory, check_parameters, initial_plant_state,
-    simulate_linear_recording,
-};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::Limits;
 use crate::core::model::problem::Problem;
 use crate::core::model::state_space::{Label, StateSpace};
 use crate::core::model::tracking::{closed_loop, controller_inputs};
 use crate::core::numerics::linalg::eigenvalues;
+use crate::core::sim::{
+    Recording, SimSettings, Trajectory, check_parameters, initial_plant_state,
+    simulate_linear_recording,
+};
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

@@ -9,10 +9,10 @@
 //! the plant's input saturation where it has one, else twice the input scale.
 
 use crate::core::analysis::compare::CompareSettings;
-use crate::core::analysis::sim::propagate;
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::Problem;
 use crate::core::model::tracking::initial_state;
+use crate::core::sim::propagate;
 
 /// Largest |x_i| (plant states), |u|, |ε| and |∫ε| of the nominal linear loop with gains `f`,
 /// from the one propagator ([`propagate`]) at 3000 exact steps over the horizon.

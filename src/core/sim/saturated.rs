@@ -6,21 +6,21 @@
 //! [`StateSpace`] with outputs [y_r, ε, u], which feeds back the unclamped u = k·z),
 //! z' = M z + [b; 0; 0] (sat(u) − u). This is integrated by classical RK4 at an internal step
 //! h = min(dt, 0.5/ρ), ρ the spectral radius of M (as the nonlinear simulation of
-//! [`crate::core::analysis::sim`]), with outputs every dt; a loop that would take more than
+//! [`crate::core::sim`]), with outputs every dt; a loop that would take more than
 //! [`MAX_RK4_STEPS`] steps is refused before the first one, naming `plant.limits.input`. Signals, divergence and the state
 //! bound are handled as in the unsaturated simulation, through the same
-//! [`crate::core::analysis::sim::Recorder`]; `u` records the input the plant received.
+//! [`crate::core::sim::Recorder`]; `u` records the input the plant received.
 //!
 //! [`Limits::input`]: crate::core::model::plant::Limits::input
 
-use crate::core::analysis::sim::{
-    DIVERGENCE_BOUND, MAX_RK4_STEPS, Recorder, Trajectory, dot, sample_times, spectral_radius,
-};
 use crate::core::config::limits;
 use crate::core::error::Result;
 use crate::core::model::plant::{Limits, Signal};
 use crate::core::model::state_space::StateSpace;
 use crate::core::numerics::rk4::Rk4;
+use crate::core::sim::{
+    DIVERGENCE_BOUND, MAX_RK4_STEPS, Recorder, Trajectory, dot, sample_times, spectral_radius,
+};
 
 /// The tracking loop `system` (no input, outputs [y_r, ε, u], the plant's state first) of
 /// `plant`, from `z`, with the plant's input clamped by `limits`.

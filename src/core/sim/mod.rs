@@ -12,7 +12,7 @@
 //!   from the samples by the trapezoid rule.
 //! - **Input saturation** ([`Limits::input`]): the plant receives u clamped to [lo, hi], so a
 //!   continuous loop is piecewise linear and is integrated by RK4 instead
-//!   ([`crate::core::analysis::saturated`]); a sampled law's held input is clamped.
+//!   ([`crate::core::sim::saturated`]); a sampled law's held input is clamped.
 //! - **Nonlinear plant:** the plant's full state ([`NonlinearPlant`]) is simulated with the same
 //!   tracking controller (augmented realization): x_c' = A_D x_c + e_r ε, x_r' = A_r x_r,
 //!   u = f_x·x_lin + f_e·x_c, with x_lin = `to_linear(s)` and ε = c·x_lin − y_r. The pressure
@@ -37,6 +37,8 @@
 //! |φ| ≤ π/2: it has fallen over). The sample that first exceeds a bound is kept if it is
 //! finite. The comparison study (Section 6) runs its controllers on the linear model with no
 //! limits ([`Limits::default`]).
+
+pub mod saturated;
 
 use crate::core::config::limits;
 use crate::core::error::{HipsoError, Result};
@@ -420,7 +422,7 @@ pub fn simulate_linear_recording(
             let system = closed_loop(plant, controller)?.driven_by(&reference.model());
             let z0 = initial_state(&system, x0, reference);
             if limits.input.is_some() {
-                return crate::core::analysis::saturated::simulate_saturated(
+                return saturated::simulate_saturated(
                     &system, plant, z0, specs, limits, horizon, dt,
                 );
             }
