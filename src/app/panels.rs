@@ -483,7 +483,7 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
             ),
             (Some((c, _, _)), _) => format!(
                 "box {} % proven (scale {})",
-                format::number_sig(100.0 * c.grown.certificate.proven_fraction, 3),
+                format::number_sig(100.0 * c.grown.certificate.certified_fraction, 3),
                 format::number_sig(c.grown.scale, 3)
             ),
             (None, _) => "certified box: waiting for the design".to_string(),

@@ -200,7 +200,7 @@ fn bounds_name(problem: &Problem) -> String {
 fn certificate_json(c: &GainBoxCertificate) -> Value {
     json!({
         "verdict": c.verdict.as_str(),
-        "proven_fraction": num(c.proven_fraction),
+        "proven_fraction": num(c.certified_fraction),
         "boxes": c.boxes,
         "undecided_boxes": c.undecided_boxes,
         "counterexample": c.counterexample.as_ref().map(|x| json!({
@@ -285,7 +285,10 @@ fn run_certified(
             })).collect::<Vec<_>>(),
         });
         if !certified && let Value::Object(m) = &mut v {
-            m.insert("proven_fraction".into(), num(g.certificate.proven_fraction));
+            m.insert(
+                "proven_fraction".into(),
+                num(g.certificate.certified_fraction),
+            );
         }
         return print_json(&v);
     }
@@ -323,7 +326,7 @@ fn run_certified(
         println!(
             "  PARTIAL at s = {:.4e}: {:.4} of gains × Q proven, {} sub-boxes left undecided \
              (the budget ran out; raise --max-boxes)",
-            g.scale, g.certificate.proven_fraction, g.certificate.undecided_boxes
+            g.scale, g.certificate.certified_fraction, g.certificate.undecided_boxes
         );
     }
     println!("  volume {:.6e}", cb.volume);
@@ -347,7 +350,7 @@ fn run_certified(
             ),
             _ => println!(
                 "  beyond: s = {s:.4} is undecided ({:.4} proven in {} sub-boxes)",
-                c.proven_fraction, c.boxes
+                c.certified_fraction, c.boxes
             ),
         }
     }

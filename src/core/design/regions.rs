@@ -615,7 +615,7 @@ pub fn design_bounds(
             if !cb.is_certified() || cb.grown.scale == 0.0 {
                 return Err(HipsoError::NotStabilisable(format!(
                     "no box about the paper's design could be certified over Q ({:.4} of the smallest box tried proven)",
-                    cb.grown.certificate.proven_fraction
+                    cb.grown.certificate.certified_fraction
                 )));
             }
             let intervals = cb

@@ -64,10 +64,9 @@ use crate::core::model::state_space::StateSpace;
 use crate::core::model::tracking::tracking_controller;
 use crate::core::numerics::interval::{Affine, Enclosure, Interval, MAX_SYMBOLS};
 use crate::core::numerics::linalg::spectral_abscissa;
-use rayon::prelude::*;
+use crate::core::verify::search::{BoxProblem, Search, branch_and_bound};
 use serde::Serialize;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::sync::atomic::AtomicBool;
 
 /// Default budget of box evaluations.
 pub const DEFAULT_MAX_BOXES: usize = 20_000;
@@ -173,24 +172,9 @@ impl QBox {
     }
 }
 
-#[derive(Debug, Clone, Serialize)]
-pub struct Certificate {
-    pub verdict: Verdict,
-    /// Volume fraction of Q proven stable (exactly 1 when certified).
-    pub certified_fraction: f64,
-    /// Sub-boxes evaluated.
-    pub boxes: usize,
-    /// Sub-boxes proven stable.
-    pub certified_boxes: usize,
-    /// Sub-boxes neither proven nor refuted when the search stopped (empty unless undecided).
-    pub undecided: Vec<QBox>,
-    pub counterexample: Option<Counterexample>,
-    /// Deepest bisection level reached.
-    pub max_level: u32,
-    /// Points checked for a counterexample.
-    pub points_checked: usize,
-    pub elapsed_s: f64,
-}
+/// The certificate of one gain vector over Q: the branch and bound's result
+/// ([`crate::core::verify::search::Search`]) with its counterexample a point of Q.
+pub type Certificate = Search<Counterexample>;
 
 /// Polynomials of enclosures, lowest power first.
 type EPoly<T> = Vec<T>;
@@ -730,49 +714,23 @@ impl<'a> Certifier<'a> {
         })
     }
 
-    /// Branch and bound over Q (see the module doc).
+    /// Branch and bound over Q (see the module doc): the one driver,
+    /// [`crate::core::verify::search::branch_and_bound`], with the corners of Q checked first.
     pub fn certify(
         &self,
         f: &[f64],
         settings: &CertifySettings,
         cancel: Option<&AtomicBool>,
     ) -> Result<Certificate> {
-        let start = Instant::now();
         if settings.max_boxes == 0 {
             return Err(HipsoError::invalid("max_boxes", "must be at least 1"));
         }
         let g = self.prepare(f)?;
         let root = self.root_box();
         let d = root.lo.len();
-        let widths: Vec<f64> = root.lo.iter().zip(&root.hi).map(|(a, b)| b - a).collect();
-        let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
-        let mut cert = Certificate {
-            verdict: Verdict::Undecided,
-            certified_fraction: 0.0,
-            boxes: 0,
-            certified_boxes: 0,
-            undecided: Vec::new(),
-            counterexample: None,
-            max_level: 0,
-            points_checked: 0,
-            elapsed_s: 0.0,
-        };
-        let done = |mut c: Certificate, verdict: Verdict| {
-            c.verdict = verdict;
-            if verdict == Verdict::Certified {
-                c.certified_fraction = 1.0;
-            }
-            c.certified_fraction = c.certified_fraction.min(1.0);
-            c.elapsed_s = start.elapsed().as_secs_f64();
-            c
-        };
-
-        // A point whose eigenvalues say unstable but whose instability is not proven (marginal
-        // within rounding): it makes the verdict `undecided` unless the search proves Q stable.
-        let mut suspect: Option<Counterexample> = None;
         // The corners of Q first: where a sampled check would look too.
-        if d <= MAX_CORNER_DIM {
-            let corners: Vec<Vec<f64>> = (0..1usize << d)
+        let corners: Vec<Vec<f64>> = if d <= MAX_CORNER_DIM {
+            (0..1usize << d)
                 .map(|mask| {
                     (0..d)
                         .map(|k| {
@@ -784,92 +742,34 @@ impl<'a> Certifier<'a> {
                         })
                         .collect()
                 })
-                .collect();
-            cert.points_checked += corners.len();
-            let found: Vec<Option<Counterexample>> = corners
-                .par_iter()
-                .map(|q| self.check_point(&g, q))
-                .collect();
-            for c in found.into_iter().flatten() {
-                if c.proven {
-                    cert.counterexample = Some(c);
-                    return Ok(done(cert, Verdict::Unstable));
-                }
-                suspect.get_or_insert(c);
-            }
-        }
-
-        let mut pending = vec![root];
-        while !pending.is_empty() {
-            if cancelled() {
-                return Err(HipsoError::Cancelled);
-            }
-            let take = pending.len().min(settings.max_boxes - cert.boxes);
-            let rest = pending.split_off(take);
-            let results: Vec<(BoxEval, Option<Counterexample>)> = pending
-                .par_iter()
-                .map(|b| {
-                    if cancelled() {
-                        return (
-                            BoxEval {
-                                outcome: BoxOutcome::Undecided,
-                                sensitivity: Vec::new(),
-                            },
-                            None,
-                        );
-                    }
-                    let e = self.evaluate_box(&g, &b.lo, &b.hi);
-                    let cex = match e.outcome {
-                        BoxOutcome::Stable => None,
-                        _ => self.check_point(&g, &b.midpoint()),
-                    };
-                    (e, cex)
-                })
-                .collect();
-            if cancelled() {
-                return Err(HipsoError::Cancelled);
-            }
-            cert.boxes += take;
-            let mut next = Vec::new();
-            for (b, (e, cex)) in pending.into_iter().zip(results) {
-                cert.max_level = cert.max_level.max(b.level);
-                if e.outcome == BoxOutcome::Stable {
-                    cert.certified_boxes += 1;
-                    cert.certified_fraction += b.volume_fraction();
-                    continue;
-                }
-                cert.points_checked += 1;
-                match cex {
-                    Some(c) if c.proven => {
-                        cert.counterexample = Some(c);
-                        return Ok(done(cert, Verdict::Unstable));
-                    }
-                    Some(c) => {
-                        suspect.get_or_insert(c);
-                    }
-                    None => {}
-                }
-                match split(&b, &widths, &e.sensitivity) {
-                    Some((l, r)) => {
-                        next.push(l);
-                        next.push(r);
-                    }
-                    None => cert.undecided.push(b),
-                }
-            }
-            cert.undecided.extend(rest);
-            pending = next;
-            if cert.boxes >= settings.max_boxes {
-                cert.undecided.append(&mut pending);
-            }
-        }
-        let verdict = if cert.undecided.is_empty() {
-            Verdict::Certified
+                .collect()
         } else {
-            cert.counterexample = suspect;
-            Verdict::Undecided
+            Vec::new()
         };
-        Ok(done(cert, verdict))
+        let over_q = OverQ {
+            certifier: self,
+            gains: g,
+        };
+        branch_and_bound(&over_q, root, &corners, settings.max_boxes, cancel)
+    }
+}
+
+/// One gain vector over Q, as the branch and bound sees it.
+struct OverQ<'a, 'b> {
+    certifier: &'a Certifier<'b>,
+    gains: PreparedGains,
+}
+
+impl BoxProblem for OverQ<'_, '_> {
+    type Witness = Counterexample;
+    fn evaluate(&self, b: &QBox) -> BoxEval {
+        self.certifier.evaluate_box(&self.gains, &b.lo, &b.hi)
+    }
+    fn check(&self, x: &[f64]) -> Option<Counterexample> {
+        self.certifier.check_point(&self.gains, x)
+    }
+    fn proven(w: &Counterexample) -> bool {
+        w.proven
     }
 }
 

@@ -26,15 +26,15 @@
 //! counterexample, or undecided, with its proven fraction).
 
 use super::certify::{
-    BoxOutcome, Certifier, CertifySettings, Counterexample, MAX_CORNER_DIM, QBox, Verdict, judge,
-    loop_poly, split,
+    BoxEval, BoxOutcome, Certifier, CertifySettings, Counterexample, MAX_CORNER_DIM, QBox, Verdict,
+    judge, loop_poly,
 };
+use super::search::{BoxProblem, Search, branch_and_bound};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::tracking::tracking_controller;
 use crate::core::numerics::interval::{Affine, MAX_SYMBOLS};
-use rayon::prelude::*;
 use serde::Serialize;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// [h; f̃] = M [z; 1]: the homogeneous gains of a box coordinate z.
@@ -153,22 +153,11 @@ pub struct GainCounterexample {
 }
 
 /// The outcome of branch and bound over a box of gains × Q.
-#[derive(Debug, Clone, Serialize)]
-pub struct GainBoxCertificate {
-    /// `certified`: every gain vector of the box is Hurwitz for every q ∈ Q; `unstable`: a
-    /// counterexample; `undecided`: the budget ran out.
-    pub verdict: Verdict,
-    /// Volume fraction of the joint box proven stable (1 when certified).
-    pub proven_fraction: f64,
-    pub boxes: usize,
-    pub certified_boxes: usize,
-    /// Sub-boxes neither proven nor refuted when the budget ran out.
-    pub undecided_boxes: usize,
-    pub counterexample: Option<GainCounterexample>,
-    pub max_level: u32,
-    pub points_checked: usize,
-    pub elapsed_s: f64,
-}
+/// The certificate of a box of gains over Q: the branch and bound's result over gains × Q
+/// ([`crate::core::verify::search::Search`]), its counterexample a gain vector and a q.
+/// `certified`: every gain vector of the box is Hurwitz for every q ∈ Q; `unstable`: a proven
+/// counterexample; `undecided`: the budget ran out.
+pub type GainBoxCertificate = Search<GainCounterexample>;
 
 impl Certifier<'_> {
     /// Prove that every gain vector of the box `zbox` (coordinates of `map`) is Hurwitz for
@@ -180,7 +169,6 @@ impl Certifier<'_> {
         settings: &CertifySettings,
         cancel: Option<&AtomicBool>,
     ) -> Result<GainBoxCertificate> {
-        let start = Instant::now();
         let problem = self.problem();
         if map.gains_dim() != problem.gains_dim() {
             return Err(HipsoError::invalid(
@@ -239,41 +227,6 @@ impl Certifier<'_> {
         };
         let dims = root.lo.len();
         let widths: Vec<f64> = root.lo.iter().zip(&root.hi).map(|(a, b)| b - a).collect();
-        let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
-        let mut cert = GainBoxCertificate {
-            verdict: Verdict::Undecided,
-            proven_fraction: 0.0,
-            boxes: 0,
-            certified_boxes: 0,
-            undecided_boxes: 0,
-            counterexample: None,
-            max_level: 0,
-            points_checked: 0,
-            elapsed_s: 0.0,
-        };
-        let done = |mut c: GainBoxCertificate, verdict: Verdict| {
-            c.verdict = verdict;
-            if verdict == Verdict::Certified {
-                c.proven_fraction = 1.0;
-            }
-            c.proven_fraction = c.proven_fraction.min(1.0);
-            c.elapsed_s = start.elapsed().as_secs_f64();
-            c
-        };
-        let check = |x: &[f64]| -> Option<GainCounterexample> {
-            let z = &x[d..];
-            let f = map.gains(z)?;
-            let g = self.prepare(&f).ok()?;
-            let c: Counterexample = self.check_point(&g, &x[..d])?;
-            Some(GainCounterexample {
-                z: z.to_vec(),
-                gains: f,
-                q: c.q,
-                max_real_part: c.max_real_part,
-                proven: c.proven,
-            })
-        };
-
         // Corners of the joint box (over its non-degenerate dimensions), and its midpoint.
         let free: Vec<usize> = (0..dims).filter(|&k| widths[k] > 0.0).collect();
         let mut points = vec![root.midpoint()];
@@ -291,89 +244,61 @@ impl Certifier<'_> {
             points.push(root.lo.clone());
             points.push(root.hi.clone());
         }
-        cert.points_checked += points.len();
-        let found: Vec<Option<GainCounterexample>> = points.par_iter().map(|x| check(x)).collect();
-        if let Some(c) = found.into_iter().flatten().next() {
-            cert.counterexample = Some(c);
-            return Ok(done(cert, Verdict::Unstable));
-        }
-
-        let evaluate = |b: &QBox| {
-            let (q_lo, q_hi) = (&b.lo[..d], &b.hi[..d]);
-            let c = self.affine_params(q_lo, q_hi).and_then(|p| {
-                let model = problem.plant.descriptor_affine(&p)?;
-                let (lead, ft) = map.enclosure(&b.lo[d..], &b.hi[d..], d)?;
-                if lead.is_some_and(|h| !h.range().is_positive()) {
-                    return None;
-                }
-                let ctrl = tracking_controller(&problem.reference, problem.realization(), &ft);
-                loop_poly(&model, &ctrl, lead)
-            });
-            match c {
-                Some(c) => judge(&c, dims),
-                None => super::certify::BoxEval {
-                    outcome: BoxOutcome::Undecided,
-                    sensitivity: vec![0.0; dims],
-                },
-            }
+        let over = OverGainsAndQ {
+            certifier: self,
+            map,
+            d,
+            dims,
         };
+        branch_and_bound(&over, root, &points, settings.max_boxes, cancel)
+    }
+}
 
-        let mut pending = vec![root];
-        let mut undecided = 0usize;
-        while !pending.is_empty() {
-            if cancelled() {
-                return Err(HipsoError::Cancelled);
+/// A box of gains over Q, as the branch and bound sees it: coordinates [q (d); z].
+struct OverGainsAndQ<'a, 'b> {
+    certifier: &'a Certifier<'b>,
+    map: &'a GainMap,
+    d: usize,
+    dims: usize,
+}
+
+impl BoxProblem for OverGainsAndQ<'_, '_> {
+    type Witness = GainCounterexample;
+    fn evaluate(&self, b: &QBox) -> BoxEval {
+        let (d, problem) = (self.d, self.certifier.problem());
+        let (q_lo, q_hi) = (&b.lo[..d], &b.hi[..d]);
+        let c = self.certifier.affine_params(q_lo, q_hi).and_then(|p| {
+            let model = problem.plant.descriptor_affine(&p)?;
+            let (lead, ft) = self.map.enclosure(&b.lo[d..], &b.hi[d..], d)?;
+            if lead.is_some_and(|h| !h.range().is_positive()) {
+                return None;
             }
-            let take = pending.len().min(settings.max_boxes - cert.boxes);
-            let rest = pending.split_off(take);
-            undecided += rest.len();
-            let results: Vec<_> = pending
-                .par_iter()
-                .map(|b| {
-                    let e = evaluate(b);
-                    let cex = match e.outcome {
-                        BoxOutcome::Stable => None,
-                        _ => check(&b.midpoint()),
-                    };
-                    (e, cex)
-                })
-                .collect();
-            cert.boxes += take;
-            let mut next = Vec::new();
-            for (b, (e, cex)) in pending.into_iter().zip(results) {
-                cert.max_level = cert.max_level.max(b.level);
-                if e.outcome == BoxOutcome::Stable {
-                    cert.certified_boxes += 1;
-                    cert.proven_fraction += b.volume_fraction();
-                    continue;
-                }
-                cert.points_checked += 1;
-                if let Some(c) = cex {
-                    cert.counterexample = Some(c);
-                    cert.undecided_boxes = undecided + next.len();
-                    return Ok(done(cert, Verdict::Unstable));
-                }
-                match split(&b, &widths, &e.sensitivity) {
-                    Some((l, r)) => {
-                        next.push(l);
-                        next.push(r);
-                    }
-                    None => undecided += 1,
-                }
-            }
-            pending = next;
-            if cert.boxes >= settings.max_boxes {
-                undecided += pending.len();
-                pending.clear();
-            }
+            let ctrl = tracking_controller(&problem.reference, problem.realization(), &ft);
+            loop_poly(&model, &ctrl, lead)
+        });
+        match c {
+            Some(c) => judge(&c, self.dims),
+            None => BoxEval {
+                outcome: BoxOutcome::Undecided,
+                sensitivity: vec![0.0; self.dims],
+            },
         }
-        cert.undecided_boxes = undecided;
-        let verdict = if undecided == 0 {
-            Verdict::Certified
-        } else {
-            Verdict::Undecided
-        };
-        Ok(done(cert, verdict))
+    }
+    fn check(&self, x: &[f64]) -> Option<GainCounterexample> {
+        let z = &x[self.d..];
+        let f = self.map.gains(z)?;
+        let g = self.certifier.prepare(&f).ok()?;
+        let c: Counterexample = self.certifier.check_point(&g, &x[..self.d])?;
+        Some(GainCounterexample {
+            z: z.to_vec(),
+            gains: f,
+            q: c.q,
+            max_real_part: c.max_real_part,
+            proven: c.proven,
+        })
+    }
+    fn proven(w: &GainCounterexample) -> bool {
+        w.proven
     }
 }
 
@@ -489,7 +414,7 @@ pub fn grow_box(
         Verdict::Undecided => {
             return Err(HipsoError::NotStabilisable(format!(
                 "the seed gains could not be certified over Q in {} sub-boxes ({:.4} proven): no box to grow",
-                seed_cert.boxes, seed_cert.proven_fraction
+                seed_cert.boxes, seed_cert.certified_fraction
             )));
         }
     }
@@ -497,7 +422,7 @@ pub fn grow_box(
         probes.push(Probe {
             scale: s,
             verdict: c.verdict,
-            proven_fraction: c.proven_fraction,
+            proven_fraction: c.certified_fraction,
             boxes: c.boxes,
         })
     };
