@@ -339,3 +339,63 @@ fn margins_name_the_gain_crossover_as_such() {
     assert!(v["nominal"]["gain_crossover_frequency"].is_number(), "{v}");
     assert!(v["nominal"].get("phase_crossover_frequency").is_none());
 }
+
+/// A one-state typed plant whose A is `a` (a TOML value).
+fn one_state(a: &str) -> String {
+    format!(
+        "[plant]\nmodel = \"state-space\"\nA = [[{a}]]\nB = [1]\nC = [1]\n[plant.parameters]\nk = {{ value = -1.0 }}\n[reference]\nd = [0.0]\nx0 = [1.0]\n"
+    )
+}
+
+#[test]
+fn a_deeply_nested_expression_is_refused_not_a_stack_overflow() {
+    // 20 000 parentheses, 40 000 signs, 40 000 exponents: each aborted the process.
+    let deep = [
+        format!("\"{}k{}\"", "(".repeat(20_000), ")".repeat(20_000)),
+        format!("\"{}k\"", "-".repeat(40_000)),
+        format!("\"k{}\"", "^1".repeat(40_000)),
+    ];
+    for a in &deep {
+        let (code, _, err) = with_config(&one_state(a), &["evaluate", "--gains", "-1,-2"]);
+        assert_eq!(code, 2, "{err}");
+        let line = one_line_error(&err);
+        assert!(
+            line.contains("plant.A[0][0]") && line.contains("nested more than 200"),
+            "{line}"
+        );
+    }
+    // 200 levels are fine.
+    let ok = format!("\"{}k{}\"", "(".repeat(150), ")".repeat(150));
+    let (code, _, err) = with_config(&one_state(&ok), &["evaluate", "--gains", "-1,-2"]);
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn a_message_is_one_line_and_short_whatever_the_input() {
+    let cases = [
+        // A newline or a CR inside an expression.
+        one_state("\"\\n\""),
+        one_state("\"k\\r\\n+q\""),
+        // An exponent of 1e308.
+        one_state("\"k^(1e308)\""),
+    ];
+    for text in &cases {
+        let (code, _, err) = with_config(text, &["evaluate", "--gains", "-1,-2"]);
+        assert_eq!(code, 2, "{err}");
+        let line = one_line_error(&err);
+        assert!(line.len() < 300 && line.contains("plant.A[0][0]"), "{line}");
+    }
+    // A saturation bound of -1e308 and a 5000-character state name.
+    let limits = ACC.replace("input = 1.0", "input = -1e308");
+    let names = ACC.replacen(
+        "\"x1\", \"x2\"",
+        &format!("\"{}\", \"x2\"", "y".repeat(5000)),
+        1,
+    );
+    for text in [&limits, &names] {
+        let (code, _, err) = with_config(text, &["evaluate", "--gains", ACC_SLOW_GAINS]);
+        assert_eq!(code, 2, "{err}");
+        let line = one_line_error(&err);
+        assert!(line.len() < 300, "{} {line}", line.len());
+    }
+}

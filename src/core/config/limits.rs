@@ -100,9 +100,50 @@ pub fn short_text(s: &str) -> String {
     }
 }
 
+/// Names for a message (`a, b, c`): each cut to about 30 characters, and the list to about
+/// 200, the rest counted ("… and 12 more"), so that a hostile name never floods a message.
+pub fn short_list<S: AsRef<str>>(items: &[S]) -> String {
+    const ITEM: usize = 30;
+    const TOTAL: usize = 200;
+    let mut out = String::new();
+    for (i, item) in items.iter().enumerate() {
+        let one: String = item
+            .as_ref()
+            .chars()
+            .map(|c| if c.is_control() { ' ' } else { c })
+            .collect();
+        let one = if one.chars().count() <= ITEM {
+            one
+        } else {
+            let cut: String = one.chars().take(ITEM - 1).collect();
+            format!("{cut}…")
+        };
+        if i > 0 && out.chars().count() + one.chars().count() + 2 > TOTAL {
+            out.push_str(&format!(", … and {} more", items.len() - i));
+            break;
+        }
+        if i > 0 {
+            out.push_str(", ");
+        }
+        out.push_str(&one);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lists_are_short() {
+        assert_eq!(short_list(&["a", "b"]), "a, b");
+        let long = vec!["y".repeat(5000); 3];
+        assert!(short_list(&long).chars().count() < 120);
+        let many: Vec<String> = (0..1000).map(|i| format!("name{i}")).collect();
+        let s = short_list(&many);
+        assert!(s.chars().count() < 230 && s.ends_with("more"), "{s}");
+        assert_eq!(short_list(&["a\nb"]), "a b");
+    }
 
     #[test]
     fn numbers_and_text_are_short() {

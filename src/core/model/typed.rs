@@ -40,6 +40,7 @@
 //! plant's: each entry of E, F and g encloses the exact entry over the box.
 
 use crate::core::config::Config;
+use crate::core::config::limits::{short_list, short_num, short_text};
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::plant::{
     DescriptorModel, Domain, Limits, NonlinearPlant, ParamSpec, Plant, Signal, SignalSource,
@@ -151,7 +152,12 @@ impl Symbols {
             invalid(
                 field,
                 if text.chars().count() <= 60 {
-                    format!("column {} of \"{text}\": {}", e.column, e.message)
+                    format!(
+                        "column {} of \"{}\": {}",
+                        e.column,
+                        short_text(text),
+                        e.message
+                    )
                 } else {
                     // The message already echoes the culprit (cut short); a long expression
                     // is placed by its column alone.
@@ -223,7 +229,7 @@ fn check_keys(t: &toml::Table, known: &[&str], table: &str) -> Result<()> {
         if !known.contains(&k.as_str()) {
             return Err(invalid(
                 format!("{table}.{k}"),
-                format!("unknown key (known: {})", known.join(", ")),
+                format!("unknown key (known: {})", short_list(&known)),
             ));
         }
     }
@@ -276,8 +282,9 @@ impl TypedPlant {
                 return Err(invalid(
                     format!("plant.{k}"),
                     format!(
-                        "unknown key for model \"{model}\" (known: {})",
-                        known.join(", ")
+                        "unknown key for model \"{}\" (known: {})",
+                        short_text(model),
+                        short_list(&known)
                     ),
                 ));
             }
@@ -332,7 +339,8 @@ impl TypedPlant {
                             return Err(invalid(
                                 format!("{field}.domain"),
                                 format!(
-                                    "unknown domain \"{other}\" (known: positive, non-negative, real)"
+                                    "unknown domain \"{}\" (known: positive, non-negative, real)",
+                                    short_text(other)
                                 ),
                             ));
                         }
@@ -431,8 +439,9 @@ impl TypedPlant {
                         invalid(
                             field,
                             format!(
-                                "`{s}` is not a state (states: {}; or \"output\")",
-                                state_names.join(", ")
+                                "`{}` is not a state (states: {}; or \"output\")",
+                                short_text(s),
+                                short_list(&state_names)
                             ),
                         )
                     }),
@@ -533,7 +542,11 @@ impl TypedPlant {
                 if !(lo < 0.0 && hi > 0.0) {
                     return Err(invalid(
                         "plant.limits.input",
-                        format!("[{lo}, {hi}] must contain 0 inside (the operating point)"),
+                        format!(
+                            "[{}, {}] must contain 0 inside (the operating point)",
+                            short_num(lo),
+                            short_num(hi)
+                        ),
                     ));
                 }
                 out.limits.input = Some([lo, hi]);
@@ -691,7 +704,10 @@ impl TypedPlant {
                 other => {
                     return Err(invalid(
                         "plant.form",
-                        format!("unknown form \"{other}\" (known: controllable, observable)"),
+                        format!(
+                            "unknown form \"{}\" (known: controllable, observable)",
+                            short_text(other)
+                        ),
                     ));
                 }
             },
@@ -945,7 +961,11 @@ impl TypedPlant {
                 states.iter().position(|n| n == s).ok_or_else(|| {
                     invalid(
                         field,
-                        format!("`{s}` is not a nonlinear state ({})", states.join(", ")),
+                        format!(
+                            "`{}` is not a nonlinear state ({})",
+                            short_text(s),
+                            short_list(&states)
+                        ),
                     )
                 })
             })

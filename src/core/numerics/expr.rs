@@ -27,7 +27,7 @@
 //! symbols encloses its exact real value at every point they stand for. Numeric literals are
 //! the floats they parse to; the model is that of those floats.
 
-use crate::core::config::limits::short_text;
+use crate::core::config::limits::{short_list, short_text};
 use crate::core::numerics::interval::{Affine, Interval};
 use std::fmt;
 use std::ops::{Add, Div, Mul, Neg, Sub};
@@ -238,6 +238,7 @@ impl Expr {
             symbol,
             known,
             ops: Vec::new(),
+            depth: 0,
         };
         if tokens.is_empty() {
             return Err(ExprError {
@@ -494,7 +495,14 @@ struct Parser<'a> {
     symbol: &'a dyn Fn(&str) -> Option<usize>,
     known: &'a dyn Fn() -> Vec<String>,
     ops: Vec<Op>,
+    /// Levels of nesting (parentheses, signs, exponents) open now: the parser recurses on
+    /// each, so it refuses more than [`MAX_NESTING`] rather than overflow the stack.
+    depth: usize,
 }
+
+/// The deepest nesting an expression may have: far beyond any plant's, and a recursion depth
+/// that fits the smallest thread stack the crate runs on (rayon's 2 MiB).
+pub const MAX_NESTING: usize = 200;
 
 impl Parser<'_> {
     fn peek_sym(&self) -> Option<char> {
@@ -538,6 +546,18 @@ impl Parser<'_> {
     }
 
     fn unary(&mut self) -> Result<(), ExprError> {
+        if self.depth >= MAX_NESTING {
+            return Err(self.error(format!(
+                "nested more than {MAX_NESTING} levels deep (parentheses, signs or exponents)"
+            )));
+        }
+        self.depth += 1;
+        let r = self.unary_inner();
+        self.depth -= 1;
+        r
+    }
+
+    fn unary_inner(&mut self) -> Result<(), ExprError> {
         match self.peek_sym() {
             Some('-') => {
                 self.at += 1;
@@ -575,7 +595,8 @@ impl Parser<'_> {
                 return Err(ExprError {
                     column,
                     message: format!(
-                        "an exponent must be an integer in [-{MAX_POWER}, {MAX_POWER}], got {n} (use sqrt or exp for others)"
+                        "an exponent must be an integer in [-{MAX_POWER}, {MAX_POWER}], got {} (use sqrt or exp for others)",
+                        crate::core::config::limits::short_num(n)
                     ),
                 });
             }
@@ -610,7 +631,7 @@ impl Parser<'_> {
                             message: format!(
                                 "unknown function `{}` (known: {})",
                                 short_text(name),
-                                names.join(", ")
+                                short_list(&names)
                             ),
                         });
                     };
@@ -630,7 +651,7 @@ impl Parser<'_> {
                         message: format!(
                             "unknown symbol `{}` (known: {})",
                             short_text(name),
-                            (self.known)().join(", ")
+                            short_list(&(self.known)())
                         ),
                     });
                 }
