@@ -229,7 +229,7 @@ fn check_keys(t: &toml::Table, known: &[&str], table: &str) -> Result<()> {
         if !known.contains(&k.as_str()) {
             return Err(invalid(
                 format!("{table}.{k}"),
-                format!("unknown key (known: {})", short_list(&known)),
+                format!("unknown key (known: {})", short_list(known)),
             ));
         }
     }
