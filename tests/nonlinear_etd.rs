@@ -142,3 +142,29 @@ fn stiffest_and_least_stiff_corners_match_fine_rk4() {
         assert!(e.metrics <= TOL, "metric error {:e} at {q:?}", e.metrics);
     }
 }
+
+/// Far from the equilibrium (a pendulum started at 40°, nearly as far as it recovers from)
+/// and at a coarse output step (the app's animation samples at 1/60 s): the step is held to
+/// the one the tests above cover, so the answer does not depend on how often it is sampled.
+#[test]
+fn a_large_initial_angle_at_a_coarse_output_step_matches_fine_rk4() {
+    let pb = Problem::new(Config::paper()).unwrap();
+    let mc = MonteCarloSettings::from_config(&pb.config);
+    let q = pb.qbox.nominal_q();
+    let mut worst = 0.0f64;
+    for dt in [1e-4, 1e-3, 1.0 / 60.0] {
+        let sim = SimSettings {
+            horizon: 10.0,
+            dt,
+            initial_angle_rad: 40f64.to_radians(),
+            nonlinear: true,
+        };
+        let e = errors_at(&pb, &q, &PAPER_GAINS, &sim, mc.settling_band);
+        eprintln!(
+            "40°, dt = {dt}: output {:.2e}, metrics {:.2e}",
+            e.output, e.metrics
+        );
+        worst = worst.max(e.output).max(e.metrics);
+    }
+    assert!(worst <= TOL, "error {worst:e}");
+}

@@ -399,3 +399,23 @@ fn a_message_is_one_line_and_short_whatever_the_input() {
         assert!(line.len() < 300, "{} {line}", line.len());
     }
 }
+
+#[test]
+fn poles_on_the_imaginary_axis_are_not_counted_in_the_right_half_plane() {
+    // The ACC loop broken at the plant input: a rigid-body double integrator, an undamped
+    // flexible pair and the step's integrator, five poles on the jω axis and none right of it
+    // (it was said to have 3 there).
+    let gains = "-5.961440798187876,-8.57532457237595,-6.410595451487696,-4.468665543000672,-13.767606144219577";
+    let (code, out, err) = with_config(
+        ACC,
+        &["margins", "--gains", gains, "--polish", "5", "--json"],
+    );
+    assert_eq!(code, 0, "{err}");
+    let v = json(&out);
+    assert_eq!(v["nominal"]["open_loop_unstable_poles"], 0, "{v}");
+    assert_eq!(v["nominal"]["open_loop_imaginary_axis_poles"], 5, "{v}");
+    // The paper's loop keeps its one unstable pole (the pendulum's).
+    let (_, out, _) = hipso(&["margins", "--polish", "5", "--json"]);
+    let v = json(&out);
+    assert_eq!(v["nominal"]["open_loop_unstable_poles"], 1, "{v}");
+}

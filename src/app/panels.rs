@@ -768,7 +768,9 @@ pub fn poles_chart(app: &HipsoApp, aspect: f32) -> Option<ChartData> {
     let clip = |v: f32, lo: f32, hi: f32| v.clamp(lo - (hi - lo), hi + (hi - lo));
     let mut bad = 0;
     for run in &snap.report.runs {
-        let stable = RobustnessSnapshot::is_bounded(run);
+        // The poles are the linear loop's: coloured by its verdict. A draw that is Hurwitz
+        // but whose simulation diverged (saturation, stroke) is counted apart below.
+        let stable = run.stable;
         bad += usize::from(!stable);
         for &(re, im) in &run.poles {
             let color = if stable { [0.5, 0.8, 1.0, 0.6] } else { BAD };
@@ -787,15 +789,25 @@ pub fn poles_chart(app: &HipsoApp, aspect: f32) -> Option<ChartData> {
             Mark::Dot,
         ),
         LegendEntry::new(format!("{bad} unstable draws"), BAD, Mark::Dot),
-        LegendEntry::new(
-            format!(
-                "worst Re = {} 1/s",
-                format::number_sig(snap.max_real_part, 3)
-            ),
-            ACCENT,
-            Mark::Line,
-        ),
     ];
+    if snap.report.diverged_runs > 0 {
+        c.legend.push(LegendEntry::new(
+            format!(
+                "{} of the stable draws diverged in simulation",
+                snap.report.diverged_runs
+            ),
+            [0.5, 0.8, 1.0, 1.0],
+            Mark::Dot,
+        ));
+    }
+    c.legend.extend([LegendEntry::new(
+        format!(
+            "worst Re = {} 1/s",
+            format::number_sig(snap.max_real_part, 3)
+        ),
+        ACCENT,
+        Mark::Line,
+    )]);
     Some(c)
 }
 

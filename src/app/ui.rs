@@ -1305,17 +1305,28 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
                     ui.label(RichText::new(h).strong());
                 }
                 ui.end_row();
-                let mut row = |name: &str, v: Option<[f64; 5]>| {
-                    ui.label(name);
-                    for (j, (_, u, sig)) in cols.iter().enumerate() {
-                        ui.label(v.map_or("—".into(), |v| format::with_unit_sig(v[j], u, *sig)));
-                    }
-                    ui.end_row();
-                };
-                row("at q", s.metrics.nominal.as_ref().map(fields));
-                row("mean of draws", Some(fields(&s.report.average)));
-                row("least", Some(fields(&s.metrics.min)));
-                row("greatest", Some(fields(&s.metrics.max)));
+                let mut row =
+                    |name: &str, m: Option<&crate::core::analysis::metrics::StepMetrics>| {
+                        ui.label(name);
+                        for (j, (_, u, sig)) in cols.iter().enumerate() {
+                            ui.label(m.map_or("—".into(), |m| {
+                                // A steady-state error below the simulation's resolution is noise.
+                                if j == 0
+                                    && m.steady_state_error.is_finite()
+                                    && !m.steady_state_resolved()
+                                {
+                                    format!("< {:.0e} {u}", m.steady_state_resolution())
+                                } else {
+                                    format::with_unit_sig(fields(m)[j], u, *sig)
+                                }
+                            }));
+                        }
+                        ui.end_row();
+                    };
+                row("at q", s.metrics.nominal.as_ref());
+                row("mean of draws", Some(&s.report.average));
+                row("least", Some(&s.metrics.min));
+                row("greatest", Some(&s.metrics.max));
             });
         });
 }
@@ -1440,7 +1451,11 @@ fn margins_table(app: &HipsoApp, ui: &mut Ui) {
                 ui.end_row();
                 ui.label("delay margin");
                 let dm = |d: &crate::core::analysis::margins::DelayMargin| {
-                    format!("{} s\n{}", format::number_sig(d.seconds, 4), at(d.frequency))
+                    format!(
+                        "{} s\n{}",
+                        format::number_sig(d.seconds, 4),
+                        at(d.frequency)
+                    )
                 };
                 ui.label(m.delay_margin.as_ref().map_or_else(none, dm));
                 ui.label(w.delay.as_ref().map_or_else(none, dm));
@@ -1464,9 +1479,17 @@ fn margins_table(app: &HipsoApp, ui: &mut Ui) {
                 let all: Vec<String> = m
                     .gain_margins
                     .iter()
-                    .map(|g| format!("×{} at {}", format::number_sig(g.factor, 4), at(g.frequency)))
+                    .map(|g| {
+                        format!(
+                            "×{} at {}",
+                            format::number_sig(g.factor, 4),
+                            at(g.frequency)
+                        )
+                    })
                     .collect();
-                ui.add(egui::Label::new(format!("every −180° crossing: {}", all.join("; "))).wrap());
+                ui.add(
+                    egui::Label::new(format!("every −180° crossing: {}", all.join("; "))).wrap(),
+                );
             }
             if m.phase_margins.len() > 1 {
                 let all: Vec<String> = m
@@ -1480,14 +1503,22 @@ fn margins_table(app: &HipsoApp, ui: &mut Ui) {
                         )
                     })
                     .collect();
-                ui.add(
-                    egui::Label::new(format!("every crossover: {}", all.join("; "))).wrap(),
-                );
+                ui.add(egui::Label::new(format!("every crossover: {}", all.join("; "))).wrap());
             }
             ui.add(
                 egui::Label::new(format!(
-                    "{} open-loop poles in the right half plane; the lower gain margin is the factor the loop gain may shrink by",
-                    m.open_loop_unstable_poles
+                    "{} in the right half plane, {} on the jω axis{}",
+                    plural(
+                        m.open_loop_unstable_poles,
+                        "open-loop pole",
+                        "open-loop poles"
+                    ),
+                    m.open_loop_imaginary_axis_poles,
+                    if m.lower_gain_margin().is_some() {
+                        "; the lower gain margin is the factor the loop gain may shrink by"
+                    } else {
+                        ""
+                    }
                 ))
                 .wrap(),
             );
@@ -1680,4 +1711,9 @@ fn comparison_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                     }
                 });
         });
+}
+
+/// "1 pole", "2 poles".
+fn plural(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
 }

@@ -53,6 +53,7 @@ fn nominal_json(m: &Margins) -> Value {
         "stable": m.stable,
         "closed_loop_max_real_part": num(m.closed_loop_max_real_part),
         "open_loop_unstable_poles": m.open_loop_unstable_poles,
+        "open_loop_imaginary_axis_poles": m.open_loop_imaginary_axis_poles,
         "gain_margins": m.gain_margins.iter().map(gm_json).collect::<Vec<_>>(),
         "phase_margin_deg": m.phase_margin.map(|p| num(p.degrees)),
         "gain_crossover_frequency": m.phase_margin.map(|p| num(p.frequency)),
@@ -190,8 +191,9 @@ pub fn run(args: &MarginsArgs) -> CliResult<()> {
     } else {
         outln!(
             o,
-            "    open-loop poles with Re ≥ 0: {}; closed-loop max Re = {:.6e}",
+            "    open-loop poles with Re > 0: {}, on the jω axis: {}; closed-loop max Re = {:.6e}",
             nominal.open_loop_unstable_poles,
+            nominal.open_loop_imaginary_axis_poles,
             nominal.closed_loop_max_real_part
         );
         for g in &nominal.gain_margins {

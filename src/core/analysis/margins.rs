@@ -398,14 +398,21 @@ impl DiskMargin {
     }
 }
 
+/// |Re λ| / max(1, |λ|) below which an open-loop pole counts as on the jω axis.
+pub const IMAGINARY_AXIS_TOLERANCE: f64 = 1e-5;
+
 /// The margins of one loop.
 #[derive(Debug, Clone, Serialize)]
 pub struct Margins {
     /// True when every closed-loop pole has Re < 0; otherwise no margin is given.
     pub stable: bool,
     pub closed_loop_max_real_part: f64,
-    /// Poles of L with Re ≥ 0 (the Nyquist curve must encircle −1 that many times).
+    /// Poles of L in the open right half plane (the Nyquist curve must encircle −1 that many
+    /// times): Re above [`IMAGINARY_AXIS_TOLERANCE`] of the pole's size (non-finite ones too).
     pub open_loop_unstable_poles: usize,
+    /// Poles of L on the jω axis: integrators, undamped modes (|Re| within the tolerance; the
+    /// eigenvalues of a repeated pole at 0 scatter by about ε^(1/3) ≈ 6e-6).
+    pub open_loop_imaginary_axis_poles: usize,
     /// Every crossing of the negative real axis, by frequency.
     pub gain_margins: Vec<GainMargin>,
     /// Every gain crossover, by frequency.
@@ -550,14 +557,20 @@ pub fn margins(l: &dyn LoopTransfer, settings: &MarginSettings) -> Margins {
 fn margins_given(l: &dyn LoopTransfer, settings: &MarginSettings, max_re: f64) -> Margins {
     let closed = l.closed_loop_poles();
     let open = l.open_loop_poles();
+    let on_axis = |p: &(f64, f64)| p.0.abs() <= IMAGINARY_AXIS_TOLERANCE * p.0.hypot(p.1).max(1.0);
     let open_unstable = open
         .iter()
-        .filter(|p| p.0 >= 0.0 || !p.0.is_finite())
+        .filter(|p| !p.0.is_finite() || (p.0 > 0.0 && !on_axis(p)))
+        .count();
+    let open_axis = open
+        .iter()
+        .filter(|p| p.0.is_finite() && on_axis(p))
         .count();
     let mut out = Margins {
         stable: max_re < 0.0,
         closed_loop_max_real_part: max_re,
         open_loop_unstable_poles: open_unstable,
+        open_loop_imaginary_axis_poles: open_axis,
         gain_margins: Vec::new(),
         phase_margins: Vec::new(),
         phase_margin: None,

@@ -21,13 +21,19 @@
 //!   Hochbruck and Ostermann 2010) on the split z' = J (z − z*) + N, J the loop's Jacobian at
 //!   the equilibrium z* by central differences, at a fixed step set by J's modes (`etd_plan`:
 //!   h = 2 dt for the paper's loop at dt = 1 ms, the sample between from the scheme's
-//!   continuous extension; dt/m where slow modes need it). Only the rows the plant names as
-//!   nonlinear ([`NonlinearPlant::nonlinear_rows`]) carry N. The paper's draws are then
-//!   within 1e-8 of RK4 at 0.125/ρ (tests/nonlinear_etd.rs). Classical RK4 at
-//!   h = min(dt, 0.5/ρ) (ρ the spectral radius of the linear closed loop) remains the
-//!   fallback: for an output interval in which the input saturation clamps (N is not smooth
-//!   there) or the exponential step leaves the divergence bound (far from z* the split can go
-//!   unstable), an interval left over at the end, a loop whose linear closed loop is not
+//!   continuous extension; dt/m where slow modes need it; never above [`ETD_MAX_STEP`]).
+//!   Only the rows the plant names as nonlinear ([`NonlinearPlant::nonlinear_rows`]) carry
+//!   N. Far from z* the nonlinear part carries the stiff modes too (the load pressure times
+//!   a geometry that has moved), and the split's error no longer falls with h: every few
+//!   intervals the Jacobian of the nonlinear rows at the state is compared with the frozen
+//!   one, and where it has drifted by more than [`FROZEN_JACOBIAN_DRIFT`] over
+//!   [`ETD_MAX_STEP`] the interval is taken by RK4 (a pendulum started at 40° was 35 % off at
+//!   h = 2 ms without this, and the verdict at 60° depended on dt). The paper's draws, and
+//!   a start at 40° at output steps of 0.1 ms to 1/60 s, are then within 5e-8 of RK4 at
+//!   0.125/ρ (tests/nonlinear_etd.rs). Classical RK4 at h = min(dt, 0.5/ρ) (ρ the spectral
+//!   radius of the linear closed loop) remains the fallback: for an output interval in which
+//!   the split does not hold, the input saturation clamps (N is not smooth there) or the
+//!   exponential step leaves the divergence bound, an interval left over at the end, a loop whose linear closed loop is not
 //!   Hurwitz (its runs leave z*), and a loop whose Jacobian is not finite or whose input
 //!   saturates at z*. Outputs every dt.
 //!
@@ -782,6 +788,20 @@ fn nonlinear_run(
     // A step over two intervals leaves the state at the later sample `ahead` in `z_next`.
     let mut ahead: Option<usize> = None;
     let (mut z_mid, mut z_next) = (z.clone(), z.clone());
+    // The split is re-checked every `RECHECK` intervals while it holds (the Jacobian drifts
+    // on the slow time scale of the motion) and at every interval once it has failed.
+    const RECHECK: usize = 8;
+    let mut holds_until = 0usize;
+    let mut split_ok = |z: &[f64], frozen: &Frozen, k: usize| {
+        if k < holds_until {
+            return true;
+        }
+        let ok = sys.split_holds(z, frozen);
+        if ok {
+            holds_until = k + RECHECK;
+        }
+        ok
+    };
     for (k, &(t, interval)) in times.iter().enumerate() {
         if k > 0 {
             let mut rhs = |z: &[f64], dz: &mut [f64]| sys.plant_rhs(z, dz);
@@ -790,7 +810,8 @@ fn nonlinear_run(
                     z.copy_from_slice(&z_next);
                     true
                 }
-                (Some((e, EtdPlan::TwoIntervals)), _)
+                (Some((_, _, frozen)), _) if !split_ok(&z, frozen, k) => false,
+                (Some((e, EtdPlan::TwoIntervals, _)), _)
                     if interval == dt && times.get(k + 1).is_some_and(|s| s.1 == dt) =>
                 {
                     z_prev.copy_from_slice(&z);
@@ -805,7 +826,7 @@ fn nonlinear_run(
                     }
                     ok
                 }
-                (Some((e, EtdPlan::PerInterval(steps))), _) if interval == dt => {
+                (Some((e, EtdPlan::PerInterval(steps), _)), _) if interval == dt => {
                     z_prev.copy_from_slice(&z);
                     let mut smooth = true;
                     for _ in 0..*steps {
@@ -844,6 +865,19 @@ fn nonlinear_run(
     Ok(rec.finish(false))
 }
 
+/// The longest step of the exponential integrator [s]: the step its accuracy tests cover.
+pub const ETD_MAX_STEP: f64 = 2e-3;
+
+/// How far the Jacobian of the nonlinear rows may drift from the one frozen at z*, times the
+/// step, before a step is taken by RK4 instead ([`NlLoop::split_holds`]).
+pub const FROZEN_JACOBIAN_DRIFT: f64 = 5e-3;
+
+/// The Jacobian the exponential integrator was built on, and its nonlinear rows.
+struct Frozen {
+    j: SmallMat,
+    rows: Vec<usize>,
+}
+
 /// How the exponential integrator steps through the output intervals of length dt.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum EtdPlan {
@@ -871,12 +905,18 @@ impl EtdPlan {
 /// exactly. The plan is the longest such h among 2 dt, dt, dt/2, dt/3, … On the paper's Q
 /// it is h = 2 ms for dt = 1 ms, and the draws are within 1e-6 of RK4 at 0.125/ρ
 /// (`tests/nonlinear_etd.rs`, the stiffest corner of Q included).
+///
+/// The modes are those at the equilibrium; far from it (a pendulum started at 60°) the
+/// nonlinear part moves faster than they say, so h is also held to [`ETD_MAX_STEP`], the step
+/// the accuracy tests cover: a coarse output step (the app's 1/60 s) then takes several steps
+/// per interval instead of one long one that lets a falling pendulum recover.
 fn etd_plan(dt: f64, eigenvalues: &[(f64, f64)]) -> EtdPlan {
     let resolves = |h: f64| {
-        eigenvalues
-            .iter()
-            .map(|(re, im)| re.hypot(*im) * h)
-            .all(|x| x.is_finite() && (x >= 1.0 || x <= 0.2))
+        h <= ETD_MAX_STEP * (1.0 + 1e-12)
+            && eigenvalues
+                .iter()
+                .map(|(re, im)| re.hypot(*im) * h)
+                .all(|x| x.is_finite() && (x >= 1.0 || x <= 0.2))
     };
     if resolves(2.0 * dt) {
         return EtdPlan::TwoIntervals;
@@ -887,7 +927,10 @@ fn etd_plan(dt: f64, eigenvalues: &[(f64, f64)]) -> EtdPlan {
         .map(|(re, im)| re.hypot(*im))
         .filter(|m| m.is_finite() && m * dt < 1.0)
         .fold(0.0, f64::max);
-    let cap = ((slowest_rate * dt / 0.2) * (1.0 - 1e-12)).ceil().max(1.0) as usize;
+    let cap = ((slowest_rate * dt / 0.2) * (1.0 - 1e-12))
+        .ceil()
+        .max((dt / ETD_MAX_STEP * (1.0 - 1e-12)).ceil())
+        .max(1.0) as usize;
     (1..cap)
         .find(|&m| resolves(dt / m as f64))
         .map_or(EtdPlan::PerInterval(cap), EtdPlan::PerInterval)
@@ -991,7 +1034,7 @@ impl NlLoop<'_> {
     /// The exponential integrator ([`Etdrk4`]) about the equilibrium z* = (lift_linear(0), 0,
     /// 0) with its plan for the output interval `dt`, or None where the Jacobian is not finite
     /// or the input saturates at z* (the caller then integrates by RK4).
-    fn exponential(&self, z0: &[f64], dt: f64) -> Option<(Etdrk4, EtdPlan)> {
+    fn exponential(&self, z0: &[f64], dt: f64) -> Option<(Etdrk4, EtdPlan, Frozen)> {
         let mut z_eq = vec![0.0; z0.len()];
         self.nl
             .lift_linear(&vec![0.0; self.n], &mut z_eq[..self.ds]);
@@ -1015,7 +1058,39 @@ impl NlLoop<'_> {
             None => (0..self.ds).collect(),
         };
         let e = Etdrk4::new(&j, &z_eq, &f_eq, plan.step(dt), Some(&rows)).ok()?;
-        Some((e, plan))
+        let frozen = Frozen { j, rows };
+        Some((e, plan, frozen))
+    }
+
+    /// True when the split about z* still holds at z: the Jacobian of the nonlinear rows at z
+    /// (central differences) differs from the frozen one at z* by at most
+    /// [`FROZEN_JACOBIAN_DRIFT`] over [`ETD_MAX_STEP`] (Σ_c |ΔJ_rc|·h_max, every nonlinear row
+    /// r). The bound is on the drift itself, not on drift × the step: past the stiff modes'
+    /// time scale a shorter step does not make the split's error smaller.
+    /// Far from z* (a pendulum started at 40°) the nonlinear part carries the stiff modes
+    /// (the load pressure times a changing geometry), which the scheme does not resolve.
+    fn split_holds(&self, z: &[f64], frozen: &Frozen) -> bool {
+        let n = z.len();
+        let mut x = [0.0f64; MAX_DIM];
+        x[..n].copy_from_slice(z);
+        let (mut fp, mut fm) = ([0.0f64; MAX_DIM], [0.0f64; MAX_DIM]);
+        let mut drift = [0.0f64; MAX_DIM];
+        for c in 0..n {
+            let d = 1e-6 * z[c].abs().max(1.0);
+            x[c] = z[c] + d;
+            self.smooth_rhs(&x[..n], &mut fp[..n]);
+            x[c] = z[c] - d;
+            self.smooth_rhs(&x[..n], &mut fm[..n]);
+            x[c] = z[c];
+            let width = (z[c] + d) - (z[c] - d);
+            for &r in &frozen.rows {
+                drift[r] += ((fp[r] - fm[r]) / width - frozen.j.get(r, c)).abs();
+            }
+        }
+        frozen
+            .rows
+            .iter()
+            .all(|&r| drift[r].is_finite() && drift[r] * ETD_MAX_STEP <= FROZEN_JACOBIAN_DRIFT)
     }
 
     fn rk4_step(&self, z: &mut [f64], h: f64, w: &mut Rk4Work) {
