@@ -297,24 +297,8 @@ fn metric_spread(
     nominal: Option<&Trajectory>,
     band: f64,
 ) -> MetricSpread {
-    let fields = |m: &StepMetrics| {
-        [
-            m.steady_state_error,
-            m.time_to_peak,
-            m.settling_time,
-            m.rise_time,
-            m.ise,
-            m.peak,
-        ]
-    };
-    let of = |v: [f64; 6]| StepMetrics {
-        steady_state_error: v[0],
-        time_to_peak: v[1],
-        settling_time: v[2],
-        rise_time: v[3],
-        ise: v[4],
-        peak: v[5],
-    };
+    let fields = |m: &StepMetrics| m.to_array();
+    let of = StepMetrics::from_array;
     let all: Vec<[f64; 6]> = report
         .runs
         .iter()

@@ -52,6 +52,31 @@ impl StepMetrics {
         }
     }
 
+    /// The fields in a fixed order (steady-state error, time to peak, settling time, rise
+    /// time, ISE, peak), for sums and ranges over runs.
+    pub fn to_array(&self) -> [f64; 6] {
+        [
+            self.steady_state_error,
+            self.time_to_peak,
+            self.settling_time,
+            self.rise_time,
+            self.ise,
+            self.peak,
+        ]
+    }
+
+    /// The metrics from [`StepMetrics::to_array`]'s order.
+    pub fn from_array(v: [f64; 6]) -> Self {
+        StepMetrics {
+            steady_state_error: v[0],
+            time_to_peak: v[1],
+            settling_time: v[2],
+            rise_time: v[3],
+            ise: v[4],
+            peak: v[5],
+        }
+    }
+
     /// The steady-state error below which the figure is rounding noise: [`RESOLUTION`]·peak.
     pub fn steady_state_resolution(&self) -> f64 {
         RESOLUTION * self.peak
@@ -178,14 +203,7 @@ where
         match r {
             Some(m) => {
                 count += 1;
-                for (s, v) in sum.iter_mut().zip([
-                    m.steady_state_error,
-                    m.time_to_peak,
-                    m.settling_time,
-                    m.rise_time,
-                    m.ise,
-                    m.peak,
-                ]) {
+                for (s, v) in sum.iter_mut().zip(m.to_array()) {
                     *s += v;
                 }
             }
@@ -196,17 +214,7 @@ where
         return (StepMetrics::nan(), unstable);
     }
     let c = count as f64;
-    (
-        StepMetrics {
-            steady_state_error: sum[0] / c,
-            time_to_peak: sum[1] / c,
-            settling_time: sum[2] / c,
-            rise_time: sum[3] / c,
-            ise: sum[4] / c,
-            peak: sum[5] / c,
-        },
-        unstable,
-    )
+    (StepMetrics::from_array(sum.map(|s| s / c)), unstable)
 }
 
 #[cfg(test)]

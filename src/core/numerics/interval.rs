@@ -27,6 +27,7 @@
 //! [`Affine`] builds first-order affine arithmetic on top, so that quantities that depend on
 //! the same parameter keep that dependency to first order.
 
+use crate::core::numerics::expr::Scalar;
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
 /// A closed interval `[lo, hi]` with `lo ≤ hi`, possibly unbounded.
@@ -567,19 +568,13 @@ impl From<f64> for Affine {
 }
 
 /// What the certificate's polynomial algorithms need of a number type that encloses a set of
-/// reals: ring operations, division, and the set's range. Implemented by [`Interval`] and
-/// [`Affine`].
-pub trait Enclosure:
-    Copy
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
-    + Neg<Output = Self>
-    + Mul<f64, Output = Self>
-{
+/// reals: the arithmetic every expression is evaluated in ([`Scalar`], the one numeric trait),
+/// a product with a float, and the set's range. Implemented by [`Interval`] and [`Affine`].
+pub trait Enclosure: Scalar + Mul<f64, Output = Self> {
     /// The float `v` exactly.
-    fn constant(v: f64) -> Self;
+    fn constant(v: f64) -> Self {
+        Self::from_f64(v)
+    }
     /// Every value the quantity can take.
     fn range(&self) -> Interval;
     /// True when the quantity is exactly 0 (so a product with it can be skipped).
@@ -596,9 +591,6 @@ pub trait Enclosure:
 }
 
 impl Enclosure for Interval {
-    fn constant(v: f64) -> Self {
-        Interval::point(v)
-    }
     fn range(&self) -> Interval {
         *self
     }
@@ -608,9 +600,6 @@ impl Enclosure for Interval {
 }
 
 impl Enclosure for Affine {
-    fn constant(v: f64) -> Self {
-        Affine::constant(v)
-    }
     fn range(&self) -> Interval {
         Affine::range(self)
     }
