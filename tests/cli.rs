@@ -117,7 +117,14 @@ fn evaluate_json_has_the_documented_fields() {
         assert!(v["worst_q"][k].is_number(), "worst_q.{k}");
     }
     assert_eq!(v["nominal_poles"].as_array().unwrap().len(), 6);
+    assert_eq!(v["min_decay"], 0.0);
+    assert_eq!(v["decay_met"], true);
+    assert_eq!(v["unresolved_points"], 0);
+    assert_eq!(v["undecided_points"], 0);
+    assert_eq!(v["nominal"]["poles_resolved"], true);
     for k in [
+        "steady_state_error_resolution",
+        "peak_output",
         "ise",
         "time_to_peak",
         "rise_time",
