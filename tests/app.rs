@@ -261,7 +261,19 @@ fn design_and_config_files_round_trip() {
     let csv = dir.join("t.csv").to_string_lossy().into_owned();
     app.export_traces(&csv).unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
-    assert!(text.starts_with("run,t,phi,phi_dot,cart_position,cart_velocity,P_L,y_ref"));
+    // Units in the header, and each row's q, so that a run can be rebuilt from the file.
+    let header = text.lines().next().unwrap_or_default();
+    assert!(
+        header.starts_with("run,Kq [m^2/s],Cleak [m^5/(N s)],Kc [m^5/(N s)],beta [Pa],stable,diverged,t [s],phi [rad],"),
+        "{header}"
+    );
+    assert!(header.ends_with(",y_ref [rad]"), "{header}");
+    let first = text.lines().nth(1).unwrap_or_default();
+    assert_eq!(
+        first.split(',').count(),
+        header.split(',').count(),
+        "{first}"
+    );
     assert!(text.lines().count() > 100 * 900);
 }
 

@@ -159,7 +159,7 @@ fn montecarlo_csv_and_json() {
     assert_eq!(v["per_run"].as_array().unwrap().len(), 5);
     let text = std::fs::read_to_string(&csv).unwrap();
     assert_eq!(text.lines().count(), 6);
-    assert!(text.starts_with("run,Kq,Cleak,Kc,beta,stable"));
+    assert!(text.starts_with("run,Kq [m^2/s],Cleak [m^5/(N s)],Kc [m^5/(N s)],beta [Pa],stable"));
     // Writing into a missing directory is bad input, reported in one line.
     assert_bad_input(
         hipso(&[

@@ -189,7 +189,13 @@ fn monte_carlo_is_identical_for_any_thread_count() {
         assert_eq!(ca, cb);
         let csv = String::from_utf8(ca).unwrap();
         assert_eq!(csv.lines().count(), s.runs + 1);
-        assert!(csv.starts_with("run,Kq,Cleak,Kc,beta,stable,diverged,max_real_part,"));
+        assert!(
+            csv.starts_with(
+                "run,Kq [m^2/s],Cleak [m^5/(N s)],Kc [m^5/(N s)],beta [Pa],stable,diverged,max_real_part [1/s],steady_state_error [rad],"
+            ),
+            "{}",
+            csv.lines().next().unwrap_or_default()
+        );
     }
 }
 

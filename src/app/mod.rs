@@ -1659,17 +1659,32 @@ impl HipsoApp {
         let Some(s) = self.robustness.snapshot() else {
             return Err("no traces yet".into());
         };
-        let mut out = String::from("run,t");
+        use crate::core::analysis::montecarlo::with_unit;
+        // Each row carries its run's q, so that a run can be rebuilt from the file alone.
+        let mut out = String::from("run");
+        let r = &s.report;
+        for (i, name) in r.parameter_names.iter().enumerate() {
+            out.push(',');
+            out.push_str(&with_unit(name, r.parameter_units.get(i).map_or("", |u| u)));
+        }
+        out.push_str(",stable,diverged,");
+        out.push_str(&with_unit("t", "s"));
         let names = self.problem.plant.signals();
         for n in names {
             out.push(',');
-            out.push_str(&n.name);
+            out.push_str(&with_unit(&n.name, &n.unit));
         }
-        out.push_str(",y_ref\n");
+        out.push(',');
+        out.push_str(&with_unit("y_ref", &r.output_unit));
+        out.push('\n');
         for (k, run) in s.report.runs.iter().enumerate() {
             if let Some(t) = &run.trajectory {
+                let q: String = run.q.iter().map(|v| format!(",{v}")).collect();
                 for i in 0..t.t.len() {
-                    out.push_str(&format!("{k},{}", t.t[i]));
+                    out.push_str(&format!(
+                        "{k}{q},{},{},{}",
+                        run.stable, run.diverged, t.t[i]
+                    ));
                     for sig in &t.signals {
                         out.push_str(&format!(",{}", sig.get(i).copied().unwrap_or(f64::NAN)));
                     }

@@ -116,6 +116,10 @@ pub struct MonteCarloReport {
     pub settings: MonteCarloSettings,
     /// Names of the uncertain parameters, the order of each run's `q`.
     pub parameter_names: Vec<String>,
+    /// Their units, in the same order (empty where a parameter has none).
+    pub parameter_units: Vec<String>,
+    /// The unit of the plant's output, whose step metrics the runs carry.
+    pub output_unit: String,
     pub runs: Vec<RunResult>,
     /// Mean metrics over the runs with metrics (NaN when there are none).
     pub average: StepMetrics,
@@ -245,6 +249,13 @@ pub fn run_points_until(
     Ok(MonteCarloReport {
         settings: settings.clone(),
         parameter_names: problem.qbox.names().iter().map(|s| s.to_string()).collect(),
+        parameter_units: problem
+            .qbox
+            .params
+            .iter()
+            .map(|u| problem.plant.parameters()[u.index].unit.to_string())
+            .collect(),
+        output_unit: problem.output_unit().to_string(),
         runs,
         average: avg,
         unstable_runs,
@@ -300,24 +311,40 @@ fn run_one(
     })
 }
 
-/// One row per run: index, q by parameter name, stable, max_real_part and each metric (empty
-/// for an unstable run). Numbers in Rust's shortest round-trip form.
+/// `name [unit]`, or the name alone where there is no unit.
+pub fn with_unit(name: &str, unit: &str) -> String {
+    if unit.is_empty() {
+        name.to_string()
+    } else {
+        format!("{name} [{unit}]")
+    }
+}
+
+/// One row per run: index, q by parameter name, stable, diverged, max_real_part and each metric
+/// (empty for a run without metrics); each column's unit in the header. Numbers in Rust's
+/// shortest round-trip form.
 pub fn write_csv<W: Write>(report: &MonteCarloReport, mut w: W) -> std::io::Result<()> {
     let mut header = vec!["run".to_string()];
-    header.extend(report.parameter_names.iter().cloned());
-    header.extend(
-        [
-            "stable",
-            "diverged",
-            "max_real_part",
-            "steady_state_error",
-            "time_to_peak",
-            "settling_time",
-            "rise_time",
-            "ise",
-        ]
-        .map(String::from),
-    );
+    for (i, name) in report.parameter_names.iter().enumerate() {
+        let unit = report.parameter_units.get(i).map_or("", |u| u.as_str());
+        header.push(with_unit(name, unit));
+    }
+    let y = report.output_unit.as_str();
+    let ise_unit = if y.is_empty() {
+        "s".to_string()
+    } else {
+        format!("{y}^2 s")
+    };
+    header.extend([
+        "stable".to_string(),
+        "diverged".to_string(),
+        with_unit("max_real_part", "1/s"),
+        with_unit("steady_state_error", y),
+        with_unit("time_to_peak", "s"),
+        with_unit("settling_time", "s"),
+        with_unit("rise_time", "s"),
+        with_unit("ise", &ise_unit),
+    ]);
     writeln!(w, "{}", header.join(","))?;
     for (i, r) in report.runs.iter().enumerate() {
         let mut row = vec![i.to_string()];
