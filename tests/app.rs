@@ -280,8 +280,18 @@ fn design_and_config_files_round_trip() {
 #[test]
 fn another_parameter_can_be_made_uncertain() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+    app.apply(Command::SetQ {
+        index: 0,
+        value: 1.7,
+    });
     app.apply(Command::MakeUncertain("m2".into()));
     assert_eq!(app.q.len(), 5);
+    // The slider moved before (Kq) keeps its value; the new one starts at nominal.
+    let names = app.problem.qbox.names();
+    let at = |name: &str| names.iter().position(|n| *n == name).unwrap();
+    let (kq, m2) = (at("Kq"), at("m2"));
+    assert_eq!(app.q[kq], 1.7, "{:?}", app.q);
+    assert_eq!(app.q[m2], app.problem.qbox.nominal_q()[m2]);
     assert!(
         app.robustness
             .snapshot()
@@ -650,4 +660,23 @@ fn the_comparison_designs_follow_the_gains_where_their_scales_do() {
         "the two gains give the same designs: the test proves nothing"
     );
     assert_eq!(after, want, "the designs of the gains used first were kept");
+}
+
+#[test]
+fn a_cancelled_redesign_gives_the_earlier_designs_back() {
+    let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
+    wait_for(&mut app, |a| {
+        a.design.robust.is_some() && a.design.paper.is_some() && !a.design.job.busy()
+    });
+    app.apply(Command::Redesign);
+    app.apply(Command::CancelDesign);
+    // Its progress is gone at once, and both designs can still be used.
+    assert!(app.design.job.progress().is_none());
+    assert!(app.design.robust.is_some() && app.design.paper.is_some());
+    app.apply(Command::UseDesign(hipso::core::design::modes::Mode::Robust));
+    assert!(
+        app.gains_source.contains("robust-mode"),
+        "{}",
+        app.gains_source
+    );
 }

@@ -141,7 +141,8 @@ impl<T> Slot<T> {
 
     /// Progress of the job of `version`, kept while it is the running one.
     pub fn set_progress(&mut self, version: u64, progress: Progress) {
-        if self.running == Some(version) {
+        // A job told to stop still reports until it looks at its flag: its progress is over.
+        if self.running == Some(version) && !self.cancel.load(Ordering::Relaxed) {
             self.progress = Some(progress);
         }
     }
@@ -172,9 +173,11 @@ impl<T> Slot<T> {
     }
 
     /// Stop the running job (the user's cancel); its reply marks the slot stale with `reason`.
+    /// Its progress goes at once, not when the job next looks at its flag.
     pub fn cancel(&mut self) {
         self.cancel.store(true, Ordering::Relaxed);
         self.waiting = false;
+        self.progress = None;
     }
 
     /// Forget the result and any reason (a new configuration: nothing shown applies).
@@ -346,6 +349,24 @@ mod tests {
             s.status(),
             Status::Stale(Stale::Cancelled("by the user".into()))
         );
+    }
+
+    #[test]
+    fn a_cancel_clears_the_progress_at_once() {
+        let mut s: Slot<()> = Slot::new(Policy::Supersede);
+        let a = s.request().expect("runs");
+        let p = Progress {
+            done: 64,
+            total: 65,
+            what: "step".into(),
+        };
+        s.set_progress(a.version, p.clone());
+        assert_eq!(s.progress(), Some(&p));
+        s.cancel();
+        assert_eq!(s.progress(), None);
+        // The job reports once more before it sees its flag: ignored.
+        s.set_progress(a.version, p);
+        assert_eq!(s.progress(), None);
     }
 
     #[test]

@@ -191,7 +191,13 @@ pub struct DesignState {
     /// Why the robust-mode design failed (the paper pipeline still runs).
     pub robust_error: Option<String>,
     pub paper: Option<Arc<Design>>,
+    /// The designs a redesign of the same configuration replaced, given back if it is
+    /// cancelled (robust, paper).
+    replaced: Option<ModeDesigns>,
 }
+
+/// The robust-mode and paper-mode designs, either possibly absent.
+type ModeDesigns = (Option<Arc<Design>>, Option<Arc<Design>>);
 
 pub struct AnimationState {
     pub job: Slot<AnimationRun>,
@@ -435,6 +441,7 @@ impl HipsoApp {
                 robust: None,
                 robust_error: None,
                 paper: None,
+                replaced: None,
             },
             animation: AnimationState {
                 job: Slot::new(Policy::Coalesce),
@@ -572,6 +579,7 @@ impl HipsoApp {
         self.swarm.iteration = 0;
         self.swarm.heat_key = None;
         self.swarm.map_key = None;
+        self.design.replaced = None;
         self.design.robust = None;
         self.design.robust_error = None;
         self.design.paper = None;
@@ -1172,11 +1180,24 @@ impl HipsoApp {
             Command::LoadScenario(i) => self.load_scenario(i),
             Command::UsePaperGains => self.use_paper_gains(),
             Command::UseDesign(m) => self.use_design(m),
-            Command::Redesign => self.start_design(),
+            Command::Redesign => {
+                // The same configuration: its designs stay usable if this run is cancelled.
+                let replaced = (self.design.robust.clone(), self.design.paper.clone());
+                self.start_design();
+                self.design.replaced = Some(replaced);
+            }
             Command::CancelDesign => {
                 if self.design.job.busy() {
                     self.design.job.cancel();
-                    self.say("design cancelled");
+                    if let Some((robust, paper)) = self.design.replaced.take() {
+                        if self.design.robust.is_none() {
+                            self.design.robust = robust;
+                        }
+                        if self.design.paper.is_none() {
+                            self.design.paper = paper;
+                        }
+                    }
+                    self.say("design cancelled; the earlier designs stay usable");
                 }
             }
             Command::TogglePlay => self.set_playing(!self.animation.playing),
@@ -1445,11 +1466,32 @@ impl HipsoApp {
         let mut cfg = self.problem.config.clone();
         cfg.uncertainty
             .insert(name.to_string(), vec![0.8 * nom, 1.2 * nom]);
+        // The sliders stay where they are; the new one starts at its nominal value.
+        let before: Vec<(String, f64)> = self
+            .problem
+            .qbox
+            .names()
+            .iter()
+            .map(|n| n.to_string())
+            .zip(self.q.iter().copied())
+            .collect();
         match self.set_config(cfg) {
-            Ok(()) => self.say(format!(
-                "{name} is now uncertain, ±20 % about {}",
-                format::number(nom)
-            )),
+            Ok(()) => {
+                let mut moved = false;
+                for (k, u) in self.problem.qbox.params.iter().enumerate() {
+                    if let Some((_, v)) = before.iter().find(|(n, _)| *n == u.name) {
+                        moved |= self.q[k] != *v;
+                        self.q[k] = *v;
+                    }
+                }
+                if moved {
+                    self.q_changed();
+                }
+                self.say(format!(
+                    "{name} is now uncertain, ±20 % about {}; the other sliders kept their values",
+                    format::number(nom)
+                ))
+            }
             Err(e) => self.say(e.to_string()),
         }
     }
