@@ -792,10 +792,7 @@ pub fn poles_chart(app: &HipsoApp, aspect: f32) -> Option<ChartData> {
     ];
     if snap.report.diverged_runs > 0 {
         c.legend.push(LegendEntry::new(
-            format!(
-                "{} of the stable draws diverged in simulation",
-                snap.report.diverged_runs
-            ),
+            format!("{} diverged (stable poles)", snap.report.diverged_runs),
             [0.5, 0.8, 1.0, 1.0],
             Mark::Dot,
         ));
