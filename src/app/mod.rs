@@ -1577,6 +1577,11 @@ impl HipsoApp {
         }
     }
 
+    /// Whether the plant has printed gains of the loop's size (the paper's, for its plant).
+    pub fn has_paper_gains(&self) -> bool {
+        paper_gains_for(&self.problem).is_some()
+    }
+
     /// Use the paper's printed gains (Section 5), where the loop has their size.
     pub fn use_paper_gains(&mut self) {
         if let Some(f) = paper_gains_for(&self.problem) {

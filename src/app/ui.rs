@@ -589,8 +589,12 @@ fn controls(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     ui.label("use:");
     ui.horizontal_wrapped(|ui| {
         if ui
-            .button("paper's printed gains")
+            .add_enabled(
+                app.has_paper_gains(),
+                egui::Button::new("paper's printed gains"),
+            )
             .on_hover_text("the gains printed in the paper (Section 5)")
+            .on_disabled_hover_text("this plant has no printed gains of the loop's size")
             .clicked()
         {
             out.push(Command::UsePaperGains);
@@ -1295,6 +1299,7 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
         })
         .strong(),
     );
+    ui.spacing_mut().scroll = egui::style::ScrollStyle::solid();
     egui::ScrollArea::both()
         .id_salt("metrics-scroll")
         .auto_shrink([false, true])
@@ -1669,6 +1674,9 @@ fn comparison_view(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         t.runs
     ));
     let unit = app.problem.output_unit();
+    // A wide table's scroll bars are solid, not floating: a narrow window shows that the
+    // last columns are there.
+    ui.spacing_mut().scroll = egui::style::ScrollStyle::solid();
     egui::ScrollArea::both()
         .id_salt("compare-table-scroll")
         .auto_shrink([false, true])
