@@ -856,7 +856,7 @@ pub fn tracking_margins(
     l: &StateSpaceLoop,
     settings: &MarginSettings,
 ) -> Margins {
-    let routh = problem.cost_at(q).is_hurwitz(f);
+    let routh = problem.is_hurwitz_at(q, f);
     let point = combine(routh, &l.closed_loop_poles(), || {
         Certifier::point_coefficients(problem, f, q)
     });

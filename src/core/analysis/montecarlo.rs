@@ -272,7 +272,7 @@ fn run_one(
 ) -> Result<RunResult> {
     let p = problem.qbox.point(&q);
     let poles = problem.closed_loop(&p, f)?.poles();
-    let point = combine(problem.cost_at(&q).is_hurwitz(f), &poles, || {
+    let point = combine(problem.is_hurwitz_at(&q, f), &poles, || {
         Certifier::point_coefficients(problem, f, &q)
     });
     let (linear_stable, max_real_part) = (point.stable, point.max_real_part);

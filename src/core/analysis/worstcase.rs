@@ -108,7 +108,7 @@ impl Evaluator<'_> {
         let Ok(cl) = closed_loop(&model, &self.controller) else {
             return f64::INFINITY;
         };
-        let routh = self.problem.cost_at(q).is_hurwitz(&self.gains);
+        let routh = self.problem.is_hurwitz_at(q, &self.gains);
         combine(routh, &cl.poles(), || {
             Certifier::point_coefficients(self.problem, &self.gains, q)
         })

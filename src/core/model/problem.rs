@@ -226,6 +226,13 @@ impl Problem {
         self.plant.order() + self.reference.order()
     }
 
+    /// The float Routh test of the loop of gains `f` at box point `q`, whatever the decay
+    /// margin (what `IseCost::is_hurwitz` decides, without building a cost): the point
+    /// verdicts' first test.
+    pub fn is_hurwitz_at(&self, q: &[f64], f: &[f64]) -> bool {
+        crate::core::numerics::poly::is_hurwitz(&self.polys_at(q).char_poly(f))
+    }
+
     pub fn polys_at(&self, q: &[f64]) -> LoopPolys {
         let model = self.plant.linearize(&self.qbox.point(q));
         LoopPolys::new(&model, &self.reference, self.realization())

@@ -698,8 +698,7 @@ impl<'a> Certifier<'a> {
     pub fn check_point(&self, g: &PreparedGains, q: &[f64]) -> Option<Counterexample> {
         // A cheap f64 screen first (the loop polynomial of eq. 12 and its Routh test): only a
         // point that fails it is worth the rigorous test and the eigenvalues.
-        let screen = self.problem.polys_at(q).char_poly(&g.gains);
-        if crate::core::numerics::poly::is_hurwitz(&screen) {
+        if self.problem.is_hurwitz_at(q, &g.gains) {
             return None;
         }
         let routh = self.point_routh(g, q);
