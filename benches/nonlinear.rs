@@ -22,14 +22,23 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("nonlinear_run_30s");
     g.sample_size(10);
     g.bench_function("exponential", |b| {
-        b.iter(|| simulate_nonlinear(&pb, black_box(&p), &PAPER_GAINS, &x0, horizon, dt))
+        b.iter(|| {
+            simulate_nonlinear(
+                &pb,
+                black_box(&p),
+                &pb.tracking_controller(&PAPER_GAINS).unwrap(),
+                &x0,
+                horizon,
+                dt,
+            )
+        })
     });
     g.bench_function("rk4_0.5_over_rho", |b| {
         b.iter(|| {
             simulate_nonlinear_rk4(
                 &pb,
                 black_box(&p),
-                &PAPER_GAINS,
+                &pb.tracking_controller(&PAPER_GAINS).unwrap(),
                 &x0,
                 horizon,
                 dt,

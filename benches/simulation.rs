@@ -21,10 +21,19 @@ fn benches(c: &mut Criterion) {
         dt: 0.01,
         initial_angle_rad: 0.0,
         nonlinear: false,
+        plant_limits: true,
     };
     let mut g = c.benchmark_group("simulation");
     g.bench_function("linear_30s_dt_0.01", |b| {
-        b.iter(|| simulate(&p, black_box(&nominal), &PAPER_GAINS, &sim).expect("simulate"))
+        b.iter(|| {
+            simulate(
+                &p,
+                black_box(&nominal),
+                &p.tracking_controller(&PAPER_GAINS).unwrap(),
+                &sim,
+            )
+            .expect("simulate")
+        })
     });
     // The ACC benchmark's input saturates at |u| = 1 (RK4), with gains of its robust design.
     let sat = Problem::new(Config::from_file("assets/plants/acc-benchmark.toml").expect("acc"))
@@ -38,7 +47,15 @@ fn benches(c: &mut Criterion) {
     ];
     let acc_nominal = sat.qbox.nominal.clone();
     g.bench_function("saturated_acc_30s_dt_0.01", |b| {
-        b.iter(|| simulate(&sat, black_box(&acc_nominal), &acc_gains, &sim).expect("simulate"))
+        b.iter(|| {
+            simulate(
+                &sat,
+                black_box(&acc_nominal),
+                &sat.tracking_controller(&acc_gains).unwrap(),
+                &sim,
+            )
+            .expect("simulate")
+        })
     });
     let controllers = design_all(&p, &p.config.compare, &PAPER_GAINS).expect("designs");
     let q = p.qbox.nominal_q();

@@ -69,9 +69,13 @@ fn benches(c: &mut Criterion) {
             dt: 0.001,
             initial_angle_rad: 0.0,
             nonlinear: true,
+            plant_limits: true,
         };
         g.bench_function(*name, |b| {
-            b.iter(|| simulate(p, &p.qbox.nominal, black_box(&f), &s).expect("simulation"))
+            b.iter(|| {
+                simulate(p, &p.qbox.nominal, &p.tracking_controller(&f).unwrap(), &s)
+                    .expect("simulation")
+            })
         });
     }
     g.finish();

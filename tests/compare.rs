@@ -10,8 +10,8 @@ use hipso::core::analysis::compare::mpc::{Mpc, discretize};
 use hipso::core::analysis::compare::pi::{PiController, exact_ise};
 use hipso::core::analysis::compare::proposed::{PAPER_GAINS_PRINTED, Proposed};
 use hipso::core::analysis::compare::{
-    CompareSettings, Controller, ControllerKind, Law, SampledLaw, SampledRun, augment_integrator,
-    design_all, nominal_model, run_points, run_variation, simulate,
+    CompareSettings, Controller, ControllerKind, Design, Law, SampledLaw, SampledRun,
+    augment_integrator, design_all, nominal_model, run_points, run_variation, simulate,
 };
 use hipso::core::analysis::montecarlo::{MonteCarloSettings, draw_points};
 use hipso::core::config::{Config, Sampling};
@@ -248,6 +248,7 @@ fn every_design_is_stable_at_nominal() {
         dt: 0.01,
         initial_angle_rad: 0.0,
         nonlinear: false,
+        plant_limits: true,
     };
     let p = pb.qbox.nominal.clone();
     for c in &ctrls {
@@ -329,6 +330,7 @@ fn a_sampled_law_is_held_between_its_samples() {
         dt: 1e-4,
         initial_angle_rad: 0.01,
         nonlinear: false,
+        plant_limits: true,
     };
     let traj = simulate_linear(
         &pb,
@@ -381,6 +383,7 @@ fn exact_ise_agrees_with_the_sampled_one() {
         dt: 1e-3,
         initial_angle_rad: 0.0,
         nonlinear: false,
+        plant_limits: true,
     };
     let traj = simulate(&pb, &pb.qbox.nominal, &pi, &sim)
         .unwrap()
@@ -443,7 +446,7 @@ fn unstable_runs_are_counted_not_averaged() {
     let pb = problem();
     let mut s = paper_compare();
     s.mpc.input_limit = 1e-5;
-    let ctrls: Vec<Box<dyn Controller>> = vec![
+    let ctrls: Vec<Box<dyn Design>> = vec![
         Box::new(Proposed::new(&pb, &PAPER_GAINS_PRINTED).unwrap()),
         Box::new(Mpc::design(&pb, &s).unwrap()),
     ];

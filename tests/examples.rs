@@ -55,8 +55,9 @@ fn residual_error(p: &Problem, f: &[f64], window: f64) -> f64 {
         dt: 0.01,
         initial_angle_rad: 0.0,
         nonlinear: false,
+        plant_limits: true,
     };
-    let t = simulate(p, &p.qbox.nominal, f, &sim).unwrap();
+    let t = simulate(p, &p.qbox.nominal, &p.tracking_controller(f).unwrap(), &sim).unwrap();
     assert!(!t.diverged);
     let yr = t.y_ref.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     let end = t.t.last().copied().unwrap_or(0.0);

@@ -664,8 +664,12 @@ fn run_case(spec: &Spec) -> Result<Done, String> {
         dt: mc.dt.min(horizon),
         initial_angle_rad: mc.initial_angle_deg.to_radians(),
         nonlinear,
+        plant_limits: true,
     };
-    match simulate(&problem, &pn, &f, &sim) {
+    match problem
+        .tracking_controller(&f)
+        .and_then(|k| simulate(&problem, &pn, &k, &sim))
+    {
         Ok(traj) => {
             let metrics = if nominal.stable && !traj.diverged {
                 StepMetrics::from_trajectory(&traj, mc.settling_band)

@@ -35,10 +35,11 @@ fn nonlinear_model_agrees_with_linear_for_small_angles() {
         dt: 1e-2,
         initial_angle_rad: 0.5f64.to_radians(),
         nonlinear: false,
+        plant_limits: true,
     };
-    let lin = simulate(&pb, &p, &PAPER_GAINS, &s).unwrap();
+    let lin = simulate(&pb, &p, &pb.tracking_controller(&PAPER_GAINS).unwrap(), &s).unwrap();
     s.nonlinear = true;
-    let nl = simulate(&pb, &p, &PAPER_GAINS, &s).unwrap();
+    let nl = simulate(&pb, &p, &pb.tracking_controller(&PAPER_GAINS).unwrap(), &s).unwrap();
     assert!(!lin.diverged && !nl.diverged);
     assert_eq!(lin.len(), nl.len());
     assert_eq!(lin.len(), 2001);
@@ -89,10 +90,11 @@ fn nonlinear_model_converges_to_linear_at_small_amplitude() {
         dt: 1e-2,
         initial_angle_rad: 0.0,
         nonlinear: false,
+        plant_limits: true,
     };
-    let lin = simulate(&pb, &p, &PAPER_GAINS, &s).unwrap();
+    let lin = simulate(&pb, &p, &pb.tracking_controller(&PAPER_GAINS).unwrap(), &s).unwrap();
     s.nonlinear = true;
-    let nl = simulate(&pb, &p, &PAPER_GAINS, &s).unwrap();
+    let nl = simulate(&pb, &p, &pb.tracking_controller(&PAPER_GAINS).unwrap(), &s).unwrap();
     let (phi_l, phi_n) = (&lin.signals[0], &nl.signals[0]);
     let max_l = phi_l.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let max_d = phi_l
@@ -113,15 +115,22 @@ fn nonlinear_model_converges_to_linear_at_small_amplitude() {
 fn nonlinear_needs_a_nonlinear_model_and_valid_inputs() {
     let pb = problem();
     let p = nominal_p(&pb);
-    let err = simulate_nonlinear(&pb, &p, &PAPER_GAINS[..5], &[0.0; 4], 1.0, 0.1).unwrap_err();
+    assert!(
+        pb.tracking_controller(&PAPER_GAINS[..5])
+            .unwrap_err()
+            .is_bad_input()
+    );
+    let k = pb.tracking_controller(&PAPER_GAINS).unwrap();
+    let err = simulate_nonlinear(&pb, &p, &k, &[0.0; 3], 1.0, 0.1).unwrap_err();
     assert!(err.is_bad_input());
     let s = SimSettings {
         horizon: 1.0,
         dt: 0.0,
         initial_angle_rad: 0.0,
         nonlinear: false,
+        plant_limits: true,
     };
-    assert!(simulate(&pb, &p, &PAPER_GAINS, &s).is_err());
+    assert!(simulate(&pb, &p, &pb.tracking_controller(&PAPER_GAINS).unwrap(), &s).is_err());
 }
 
 #[test]
@@ -133,8 +142,9 @@ fn paper_design_metrics_at_nominal_match_table_2() {
         dt: 1e-3,
         initial_angle_rad: 0.0,
         nonlinear: false,
+        plant_limits: true,
     };
-    let tr = simulate(&pb, &p, &PAPER_GAINS, &s).unwrap();
+    let tr = simulate(&pb, &p, &pb.tracking_controller(&PAPER_GAINS).unwrap(), &s).unwrap();
     assert!(!tr.diverged);
     let m2 = StepMetrics::from_trajectory(&tr, 0.02).unwrap();
     let m1 = StepMetrics::from_trajectory(&tr, 0.01).unwrap();

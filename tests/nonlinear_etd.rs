@@ -55,8 +55,9 @@ fn errors_at(pb: &Problem, q: &[f64], f: &[f64], sim: &SimSettings, band: f64) -
     let p = pb.qbox.point(q);
     let x0 = initial_plant_state(&pb.plant.linearize(&p), sim.initial_angle_rad);
     let rho = spectral_radius(&pb.closed_loop(&p, f).unwrap());
-    let fast = simulate_nonlinear(pb, &p, f, &x0, sim.horizon, sim.dt).unwrap();
-    let fine = simulate_nonlinear_rk4(pb, &p, f, &x0, sim.horizon, sim.dt, 0.125 / rho).unwrap();
+    let k = pb.tracking_controller(f).unwrap();
+    let fast = simulate_nonlinear(pb, &p, &k, &x0, sim.horizon, sim.dt).unwrap();
+    let fine = simulate_nonlinear_rk4(pb, &p, &k, &x0, sim.horizon, sim.dt, 0.125 / rho).unwrap();
     compare(&fast, &fine, band)
 }
 
@@ -158,6 +159,7 @@ fn a_large_initial_angle_at_a_coarse_output_step_matches_fine_rk4() {
             dt,
             initial_angle_rad: 40f64.to_radians(),
             nonlinear: true,
+            plant_limits: true,
         };
         let e = errors_at(&pb, &q, &PAPER_GAINS, &sim, mc.settling_band);
         eprintln!(

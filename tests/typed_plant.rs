@@ -73,9 +73,10 @@ fn typed_hydraulic_pendulum_agrees_with_the_built_in_one() {
         dt: mc.dt,
         initial_angle_rad: 0.0,
         nonlinear: false,
+        plant_limits: true,
     };
     let metrics = |p: &Problem, x: &[f64], s: &SimSettings| {
-        let t = simulate(p, x, &f, s).unwrap();
+        let t = simulate(p, x, &p.tracking_controller(&f).unwrap(), s).unwrap();
         assert!(!t.diverged);
         StepMetrics::from_trajectory(&t, mc.settling_band).unwrap()
     };
@@ -481,21 +482,39 @@ realization = "augmented"
         dt: 0.01,
         initial_angle_rad: 0.0,
         nonlinear: false,
+        plant_limits: true,
     };
-    let t = simulate(&p, &p.qbox.nominal, &f, &sim).unwrap();
+    let t = simulate(
+        &p,
+        &p.qbox.nominal,
+        &p.tracking_controller(&f).unwrap(),
+        &sim,
+    )
+    .unwrap();
     assert!(!t.diverged);
     let peak = t.u.iter().fold(0.0f64, |a, u| a.max(u.abs()));
     assert!(peak <= 0.2 + 1e-12 && peak > 0.19, "peak |u| {peak}");
     assert!(t.error.last().unwrap().abs() < 1e-3);
     // The unsaturated loop needs more than 0.2, so saturation changed the run.
     let free = typed(&text.replace("input = 0.2\n", "")).unwrap();
-    let tf = simulate(&free, &free.qbox.nominal, &f, &sim).unwrap();
+    let tf = simulate(
+        &free,
+        &free.qbox.nominal,
+        &free.tracking_controller(&f).unwrap(),
+        &sim,
+    )
+    .unwrap();
     assert!(tf.u.iter().fold(0.0f64, |a, u| a.max(u.abs())) > 0.2);
     // A state bound the run leaves stops it.
     let tight = typed(&text.replace("max = 10.0", "max = 0.1")).unwrap();
     assert!(
-        simulate(&tight, &tight.qbox.nominal, &f, &sim)
-            .unwrap()
-            .diverged
+        simulate(
+            &tight,
+            &tight.qbox.nominal,
+            &tight.tracking_controller(&f).unwrap(),
+            &sim
+        )
+        .unwrap()
+        .diverged
     );
 }

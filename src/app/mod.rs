@@ -657,6 +657,7 @@ impl HipsoApp {
             dt: 1.0 / 60.0,
             initial_angle_rad: self.animation.initial_angle_deg.to_radians(),
             nonlinear: self.animation.nonlinear,
+            plant_limits: true,
         }
     }
 
@@ -744,6 +745,7 @@ impl HipsoApp {
             dt: 0.01,
             initial_angle_rad: 0.0,
             nonlinear: false,
+            plant_limits: true,
         };
         let work = Work::Compare {
             problem: self.problem.clone(),

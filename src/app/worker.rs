@@ -290,8 +290,10 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
             settings,
             ghosts,
         } => {
-            let r = simulate(&problem, &problem.qbox.point(&q), &gains, &settings).and_then(
-                |trajectory| {
+            let r = problem
+                .tracking_controller(&gains)
+                .and_then(|k| simulate(&problem, &problem.qbox.point(&q), &k, &settings))
+                .and_then(|trajectory| {
                     let ghosts = match &ghosts {
                         Some(draws) => {
                             let sim = SimSettings {
@@ -303,8 +305,7 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
                         None => Vec::new(),
                     };
                     Ok(AnimationRun { trajectory, ghosts })
-                },
-            );
+                });
             reply(outcome(r, |a| Body::Animation(Box::new(a))));
         }
         Work::Controllers { problem, gains } => {

@@ -11,7 +11,7 @@ use super::{
     progress_bar, set, warn_problem,
 };
 use crate::core::analysis::compare::{
-    CompareSettings, Controller, ControllerKind, ControllerSummary, DesignRecord, DesignValue,
+    CompareSettings, ControllerKind, ControllerSummary, Design, DesignRecord, DesignValue,
     VariationTable, design_available, run_study,
 };
 use crate::core::analysis::montecarlo::MonteCarloSettings;
@@ -72,13 +72,13 @@ fn design_json(d: &DesignRecord) -> Value {
 
 /// The `designs` object: one entry per controller, plus the Bryson scales they share.
 fn designs_json(
-    controllers: &[Box<dyn Controller>],
+    controllers: &[Box<dyn Design>],
     failed: &[(ControllerKind, HipsoError)],
     scales: &CompareSettings,
 ) -> Value {
     let mut m = serde_json::Map::new();
     for c in controllers {
-        m.insert(c.kind().id().into(), design_json(&c.design()));
+        m.insert(c.kind().id().into(), design_json(&c.record()));
     }
     for (kind, e) in failed {
         m.insert(kind.id().into(), json!({ "error": e.to_string() }));
@@ -111,7 +111,7 @@ fn list(v: &[f64]) -> String {
 
 /// The designs as text, a block per controller.
 fn designs_text(
-    controllers: &[Box<dyn Controller>],
+    controllers: &[Box<dyn Design>],
     failed: &[(ControllerKind, HipsoError)],
     scales: &CompareSettings,
     o: &mut String,
@@ -125,7 +125,7 @@ fn designs_text(
         exact(scales.integral_max)
     );
     for c in controllers {
-        let d = c.design();
+        let d = c.record();
         outln!(o);
         outln!(o, "{}: {}", c.kind().title(), d.law);
         for (name, v) in &d.values {

@@ -42,6 +42,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
         dt: mc.dt,
         initial_angle_rad: 0.0,
         nonlinear: false,
+        plant_limits: true,
     };
     // Step metrics of an unstable loop mean nothing: they are absent, with the reason.
     // The largest |u| of the nominal response (NaN where it is not simulated).
@@ -70,7 +71,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
             )),
         )
     } else {
-        let traj = simulate(&problem, &pn, &f, &sim)?;
+        let traj = simulate(&problem, &pn, &problem.tracking_controller(&f)?, &sim)?;
         peak_input = traj.u.iter().fold(0.0f64, |a, u| a.max(u.abs()));
         if traj.diverged {
             (None, Some("the simulated response diverged".to_string()))
@@ -83,7 +84,7 @@ pub fn run(args: &EvaluateArgs) -> CliResult<()> {
     };
     // The disturbance response at nominal q, where the plant has one and the loop is stable.
     let disturbance = if nominal.stable && !nominal.undecided {
-        simulate_disturbance(&problem, &pn, &f, &sim, problem.plant.limits())?
+        simulate_disturbance(&problem, &pn, &problem.tracking_controller(&f)?, &sim)?
             .map(|(d, traj)| (d.clone(), DisturbanceMetrics::of(&traj, d.band)))
     } else {
         None

@@ -8,7 +8,7 @@
 //! returning [`HipsoError::Cancelled`]: the app cancels a request that a newer one supersedes.
 
 use crate::core::analysis::compare::{
-    self, Controller, ControllerKind, ControllerRun, Law, VariationTable,
+    self, Controller, ControllerKind, ControllerRun, Design, Law, VariationTable,
 };
 use crate::core::analysis::margins::{
     DelayMargin, DiskMargin, FrequencyResponse, GainMargin, LoopBreak, LoopTransfer,
@@ -175,7 +175,8 @@ pub fn robustness_about(
     let qs = draw_points_about(problem, &s, center);
     let report = run_points_until(problem, f, qs, &s, None, cancel)?;
     check_cancel(cancel)?;
-    let nominal = simulate(problem, &problem.qbox.point(center), f, &s.sim())
+    let controller = problem.tracking_controller(f)?;
+    let nominal = simulate(problem, &problem.qbox.point(center), &controller, &s.sim())
         .ok()
         .filter(|t| !t.diverged);
     let spread = (0..problem.plant.signals().len())
@@ -353,12 +354,13 @@ pub fn ghosts_about(
     problem.check_gains(f)?;
     problem.check_points(&[center])?;
     let qs = draw_points_about(problem, &s, center);
+    let controller = problem.tracking_controller(f)?;
     // One parallel pass; each draw looks at the cancel flag before it starts.
     let out: Vec<Option<Trajectory>> = qs
         .par_iter()
         .map(|q| {
             check_cancel(cancel)?;
-            Ok(simulate(problem, &problem.qbox.point(q), f, sim).ok())
+            Ok(simulate(problem, &problem.qbox.point(q), &controller, sim).ok())
         })
         .collect::<Result<_>>()?;
     Ok(out.into_iter().flatten().collect())
@@ -367,26 +369,29 @@ pub fn ghosts_about(
 /// The four standard designs of the comparison study (PI, MPC, H∞, LMI), designed once per
 /// configuration at the nominal parameters; the proposed controller joins them per gains.
 pub struct StandardControllers {
-    pub controllers: Vec<Arc<dyn Controller>>,
+    pub controllers: Vec<Arc<dyn Design>>,
     /// The designs with no solution on this plant, and why (the study runs without them).
     pub missing: Vec<(ControllerKind, String)>,
 }
 
 /// A controller shared between jobs.
-struct Shared(Arc<dyn Controller>);
+struct Shared(Arc<dyn Design>);
 
 impl Controller for Shared {
+    fn law(&self) -> Law<'_> {
+        self.0.law()
+    }
+}
+
+impl Design for Shared {
     fn kind(&self) -> ControllerKind {
         self.0.kind()
     }
     fn summary(&self) -> String {
         self.0.summary()
     }
-    fn design(&self) -> compare::DesignRecord {
-        self.0.design()
-    }
-    fn law(&self) -> Law<'_> {
-        self.0.law()
+    fn record(&self) -> compare::DesignRecord {
+        self.0.record()
     }
 }
 
@@ -407,17 +412,13 @@ impl StandardControllers {
 
     /// The proposed controller with `gains`, then the shared designs, in
     /// [`ControllerKind::ALL`] order (a design with no solution on this plant is left out).
-    pub fn with_proposed(
-        &self,
-        problem: &Problem,
-        gains: &[f64],
-    ) -> Result<Vec<Box<dyn Controller>>> {
-        let mut out: Vec<Box<dyn Controller>> =
+    pub fn with_proposed(&self, problem: &Problem, gains: &[f64]) -> Result<Vec<Box<dyn Design>>> {
+        let mut out: Vec<Box<dyn Design>> =
             vec![Box::new(compare::proposed::Proposed::new(problem, gains)?)];
         out.extend(
             self.controllers
                 .iter()
-                .map(|c| Box::new(Shared(c.clone())) as Box<dyn Controller>),
+                .map(|c| Box::new(Shared(c.clone())) as Box<dyn Design>),
         );
         Ok(out)
     }
@@ -785,6 +786,7 @@ mod tests {
             dt: 1.0 / 60.0,
             initial_angle_rad: 0.0,
             nonlinear: true,
+            plant_limits: true,
         };
         let mut q = p.qbox.nominal_q();
         assert!(check_point(&p, &q, &PAPER, &sim).is_ok());

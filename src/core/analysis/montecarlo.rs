@@ -88,6 +88,7 @@ impl MonteCarloSettings {
             dt: self.dt,
             initial_angle_rad: self.initial_angle_deg.to_radians(),
             nonlinear: self.nonlinear,
+            plant_limits: true,
         }
     }
 }
@@ -337,7 +338,8 @@ fn run_one(
     } else {
         Recording::Metrics
     };
-    let traj = simulate_recording(problem, &p, f, sim, recording)?;
+    let controller = problem.tracking_controller(f)?;
+    let traj = simulate_recording(problem, &p, &controller, sim, recording)?;
     let metrics = if linear_stable && !traj.diverged {
         StepMetrics::from_trajectory(&traj, settings.settling_band)
     } else {
@@ -348,7 +350,7 @@ fn run_one(
             nonlinear: false,
             ..*sim
         };
-        simulate_disturbance(problem, &p, f, &lin, problem.plant.limits())?
+        simulate_disturbance(problem, &p, &controller, &lin)?
             .map(|(d, t)| DisturbanceMetrics::of(&t, d.band))
     } else {
         None

@@ -12,10 +12,9 @@
 
 use crate::core::config::limits::short_num;
 use crate::core::error::Result;
-use crate::core::model::plant::Limits;
 use crate::core::model::problem::Problem;
 use crate::core::sim::{
-    DisturbanceMetrics, Law, SimSettings, Trajectory, simulate_disturbance, simulate_linear,
+    DisturbanceMetrics, SimSettings, Trajectory, simulate, simulate_disturbance,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -95,6 +94,7 @@ impl Constraints {
             dt: mc.horizon / steps,
             initial_angle_rad: 0.0,
             nonlinear: false,
+            plant_limits: false,
         }
     }
 
@@ -104,19 +104,11 @@ impl Constraints {
         let fail = [f64::INFINITY; 4];
         let settings = Self::settings(problem);
         let p = problem.qbox.point(q);
-        let plant = problem.plant.linearize(&p);
         let Ok(controller) = problem.tracking_controller(f) else {
             return fail;
         };
-        let x0 = vec![0.0; plant.n_states];
-        let Ok(reference) = simulate_linear(
-            problem,
-            &plant,
-            Law::Continuous(&controller),
-            &x0,
-            &settings,
-            Limits::default(),
-        ) else {
+        // From rest (initial angle 0), on the linear loop without its limits.
+        let Ok(reference) = simulate(problem, &p, &controller, &settings) else {
             return fail;
         };
         if reference.diverged {
@@ -128,7 +120,7 @@ impl Constraints {
                 .map_or(0.0, |(name, _)| t.signal(name).map_or(f64::INFINITY, peak))
         };
         let mut out = [peak(&reference.u), 0.0, signal(&reference), 0.0];
-        match simulate_disturbance(problem, &p, f, &settings, Limits::default()) {
+        match simulate_disturbance(problem, &p, &controller, &settings) {
             Ok(Some((d, t))) => {
                 let m = DisturbanceMetrics::of(&t, d.band);
                 out[0] = out[0].max(m.peak_input);

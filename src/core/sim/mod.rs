@@ -223,6 +223,10 @@ pub struct SimSettings {
     pub initial_angle_rad: f64,
     /// Simulate the nonlinear model instead of the linear one.
     pub nonlinear: bool,
+    /// Apply the plant's [`Limits`] to the linear loop (input saturation, state bound); the
+    /// comparison study (Section 6) and the design's constraint checks run without them. The
+    /// nonlinear model always carries its own.
+    pub plant_limits: bool,
 }
 
 impl SimSettings {
@@ -261,23 +265,37 @@ fn check_time_grid(horizon: f64, dt: f64) -> Result<()> {
     )
 }
 
-/// Simulate the tracking controller of gains `f` per `settings`: linear or nonlinear, from the
-/// plant state whose output is the initial angle (see [`initial_plant_state`]), under the
-/// plant's limits.
+/// A controller the simulator runs: anything with a [`Law`]. The proposed design's tracking
+/// controller (a [`StateSpace`] of input w = [x; ε], [`Problem::tracking_controller`]) is one,
+/// as are the given and observer-based controllers and each design of the comparison study.
+pub trait Controller: Send + Sync {
+    fn law(&self) -> Law<'_>;
+}
+
+impl Controller for StateSpace {
+    fn law(&self) -> Law<'_> {
+        Law::Continuous(self)
+    }
+}
+
+/// The one way to simulate a loop: controller `ctrl` on the plant at parameters `p` per
+/// `settings` (linear or nonlinear, under the plant's limits or none), from the plant state
+/// whose output is the initial angle (see [`initial_plant_state`]), the controller at rest
+/// and the reference at its x_r(0).
 pub fn simulate(
     problem: &Problem,
     p: &[f64],
-    f: &[f64],
+    ctrl: &dyn Controller,
     settings: &SimSettings,
 ) -> Result<Trajectory> {
-    simulate_recording(problem, p, f, settings, Recording::Signals)
+    simulate_recording(problem, p, ctrl, settings, Recording::Signals)
 }
 
 /// [`simulate`], keeping what `recording` says.
 pub fn simulate_recording(
     problem: &Problem,
     p: &[f64],
-    f: &[f64],
+    ctrl: &dyn Controller,
     settings: &SimSettings,
     recording: Recording,
 ) -> Result<Trajectory> {
@@ -287,18 +305,35 @@ pub fn simulate_recording(
     let x0 = initial_plant_state(&plant, settings.initial_angle_rad);
     if settings.nonlinear {
         let (horizon, dt) = (settings.horizon, settings.dt);
-        nonlinear_run(problem, p, f, &x0, horizon, dt, None, recording)
+        let k = continuous_law(ctrl)?;
+        nonlinear_run(problem, p, k, &x0, horizon, dt, None, recording)
     } else {
-        let controller = problem.tracking_controller(f)?;
+        let limits = if settings.plant_limits {
+            problem.plant.limits()
+        } else {
+            Limits::default()
+        };
         simulate_linear_recording(
             problem,
             &plant,
-            Law::Continuous(&controller),
+            ctrl.law(),
             &x0,
             settings,
-            problem.plant.limits(),
+            limits,
             recording,
         )
+    }
+}
+
+/// The controller's continuous state space, or an error: the nonlinear plant is simulated
+/// with continuous laws only.
+fn continuous_law(ctrl: &dyn Controller) -> Result<&StateSpace> {
+    match ctrl.law() {
+        Law::Continuous(k) => Ok(k),
+        Law::Sampled(_) => Err(HipsoError::invalid(
+            "montecarlo.nonlinear",
+            "a sampled law is simulated on the linear plant only",
+        )),
     }
 }
 
@@ -479,19 +514,25 @@ fn run_loop(
     Ok(rec.finish(diverged))
 }
 
-/// The response of the loop of gains `f` at parameters `p` to the plant's disturbance
-/// (`[plant.disturbance]`), on the linear plant under `limits` (the plant's, or none), with the reference at rest
+/// The response of the loop of controller `ctrl` (a continuous law) at parameters `p` to the
+/// plant's disturbance (`[plant.disturbance]`), on the linear plant under the plant's limits
+/// where `settings` says so, with the reference at rest
 /// (y_r = 0, so ε = y): an impulse sets the plant state to magnitude · d at t = 0; a step
 /// is carried as one more plant state w (w' = 0, w(0) = magnitude) that the controller does not
 /// read. None when the plant has no disturbance.
 pub fn simulate_disturbance(
     problem: &Problem,
     p: &[f64],
-    f: &[f64],
+    ctrl: &dyn Controller,
     settings: &SimSettings,
-    limits: Limits,
 ) -> Result<Option<(Disturbance, Trajectory)>> {
     settings.validate()?;
+    let controller = continuous_law(ctrl)?;
+    let limits = if settings.plant_limits {
+        problem.plant.limits()
+    } else {
+        Limits::default()
+    };
     check_parameters(problem, p)?;
     let Some(dist) = problem.plant.disturbance(p) else {
         return Ok(None);
@@ -503,7 +544,6 @@ pub fn simulate_disturbance(
         ));
     }
     let plant = problem.plant.linearize(p);
-    let controller = problem.tracking_controller(f)?;
     let n = plant.n_states;
     let (plant_w, controller_w, x0) = match dist.signal {
         DisturbanceSignal::Impulse => (
@@ -515,7 +555,7 @@ pub fn simulate_disturbance(
                 .collect::<Vec<_>>(),
         ),
         DisturbanceSignal::Step => {
-            let (pw, kw) = with_disturbance_state(&plant, &controller, &dist.column);
+            let (pw, kw) = with_disturbance_state(&plant, controller, &dist.column);
             let mut x0 = vec![0.0; n + 1];
             x0[n] = dist.magnitude;
             (pw, kw, x0)
@@ -783,21 +823,22 @@ pub fn spectral_radius(system: &StateSpace) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The nonlinear plant with the tracking controller of gains `f` and the reference generator.
-/// `x0_plant` is the initial deviation in linear coordinates (mapped by `lift_linear`); the
-/// controller starts at rest and the reference at its x_r(0).
+/// The nonlinear plant under controller `ctrl` (a continuous law of input [x; ε]) and the
+/// reference generator. `x0_plant` is the initial deviation in linear coordinates (mapped by
+/// `lift_linear`); the controller starts at rest and the reference at its x_r(0).
 pub fn simulate_nonlinear(
     problem: &Problem,
     p: &[f64],
-    f: &[f64],
+    ctrl: &dyn Controller,
     x0_plant: &[f64],
     horizon: f64,
     dt: f64,
 ) -> Result<Trajectory> {
+    let k = continuous_law(ctrl)?;
     nonlinear_run(
         problem,
         p,
-        f,
+        k,
         x0_plant,
         horizon,
         dt,
@@ -811,7 +852,7 @@ pub fn simulate_nonlinear(
 pub fn simulate_nonlinear_rk4(
     problem: &Problem,
     p: &[f64],
-    f: &[f64],
+    ctrl: &dyn Controller,
     x0_plant: &[f64],
     horizon: f64,
     dt: f64,
@@ -820,10 +861,11 @@ pub fn simulate_nonlinear_rk4(
     if !(h > 0.0 && h.is_finite()) {
         return Err(HipsoError::invalid("h", "must be positive and finite"));
     }
+    let k = continuous_law(ctrl)?;
     nonlinear_run(
         problem,
         p,
-        f,
+        k,
         x0_plant,
         horizon,
         dt,
@@ -837,7 +879,7 @@ pub fn simulate_nonlinear_rk4(
 fn nonlinear_run(
     problem: &Problem,
     p: &[f64],
-    f: &[f64],
+    controller: &StateSpace,
     x0_plant: &[f64],
     horizon: f64,
     dt: f64,
@@ -845,7 +887,9 @@ fn nonlinear_run(
     recording: Recording,
 ) -> Result<Trajectory> {
     check_parameters(problem, p)?;
-    let linear = problem.tracking_loop(p, f)?;
+    let model = problem.plant.linearize(p);
+    let closed = closed_loop(&model, controller)?;
+    let linear = closed.driven_by(&problem.reference.model());
     check_initial_state(problem.plant.order(), x0_plant)?;
     check_time_grid(horizon, dt)?;
     let Some(nl) = problem.plant.nonlinear() else {
@@ -870,15 +914,13 @@ fn nonlinear_run(
         (horizon / h_max).ceil(),
         MAX_RK4_STEPS,
     )?;
-    let model = problem.plant.linearize(p);
-    let controller = problem.tracking_controller(f)?;
     let r = problem.reference.order();
     let sys = NlLoop {
         nl,
         limits: problem.plant.limits(),
         p,
         c: model.c_row(0),
-        k: &controller,
+        k: controller,
         a_ref: problem.reference.matrix(),
         ds: nl.dim(),
         n: model.n_states,
@@ -897,9 +939,7 @@ fn nonlinear_run(
     let mut sig = vec![0.0; specs.len()];
     // The split about z* is trusted only where the linear loop attracts to z*: a run of an
     // unstable loop leaves its neighbourhood (the pendulum falls over), and RK4 follows it.
-    let attracting = spectral_abscissa(&eigenvalues(
-        &problem.closed_loop(p, f)?.a_small().to_dmatrix(),
-    )) < 0.0;
+    let attracting = spectral_abscissa(&eigenvalues(&closed.a_small().to_dmatrix())) < 0.0;
     let etd = match rk4_only {
         None if attracting => sys.exponential(&z, dt),
         _ => None,

@@ -17,8 +17,8 @@
 //! - All of it in the coordinates of [`super::Scaling`], gains unscaled at the end.
 
 use super::{
-    CompareSettings, Controller, ControllerKind, Law, augment_integrator, integral_state_feedback,
-    nominal_model,
+    CompareSettings, Controller, ControllerKind, Design, Law, augment_integrator,
+    integral_state_feedback, nominal_model,
 };
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::Problem;
@@ -219,11 +219,11 @@ impl HinfController {
     }
 }
 
-impl Controller for HinfController {
+impl Design for HinfController {
     fn kind(&self) -> ControllerKind {
         ControllerKind::Hinf
     }
-    fn design(&self) -> super::DesignRecord {
+    fn record(&self) -> super::DesignRecord {
         super::DesignRecord::new(
             ControllerKind::Hinf,
             "u = K [x; xi], xi' = -leak xi + e: the H-infinity state feedback of the channel y_r -> [Q^1/2 x_a; R^1/2 u] (Bryson weights), from the Riccati equation at gamma",
@@ -234,6 +234,9 @@ impl Controller for HinfController {
         .scalar("gamma", self.gamma)
         .scalar("achieved_hinf_norm", self.achieved)
     }
+}
+
+impl Controller for HinfController {
     fn law(&self) -> Law<'_> {
         Law::Continuous(&self.ss)
     }

@@ -27,7 +27,7 @@
 //! eigenvalues of every block ([`LmiController::min_block_eigenvalue`]).
 
 use super::{
-    CompareSettings, Controller, ControllerKind, Law, LmiVertices, augment_integrator,
+    CompareSettings, Controller, ControllerKind, Design, Law, LmiVertices, augment_integrator,
     integral_state_feedback,
 };
 use crate::core::error::{HipsoError, Result};
@@ -296,11 +296,11 @@ impl LmiController {
     }
 }
 
-impl Controller for LmiController {
+impl Design for LmiController {
     fn kind(&self) -> ControllerKind {
         ControllerKind::Lmi
     }
-    fn design(&self) -> super::DesignRecord {
+    fn record(&self) -> super::DesignRecord {
         super::DesignRecord::new(
             ControllerKind::Lmi,
             "u = K [x; xi], xi' = -leak xi + e; K = Y X^-1 from: minimise kappa subject to the decay-rate and disk-region LMIs at every vertex model, with ||K|| bounded through kappa",
@@ -316,6 +316,9 @@ impl Controller for LmiController {
             format!("{:?}, {} vertex model(s)", self.vertices, self.problem.vertices.len()),
         )
     }
+}
+
+impl Controller for LmiController {
     fn law(&self) -> Law<'_> {
         Law::Continuous(&self.ss)
     }

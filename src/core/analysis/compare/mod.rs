@@ -46,20 +46,17 @@ pub use crate::core::config::compare::{
     CompareSettings, HinfSettings, LmiSettings, LmiVertices, MpcSettings, PiSettings,
 };
 
-pub use crate::core::sim::{Law, SampledLaw, SampledRun};
+pub use crate::core::sim::{Controller, Law, SampledLaw, SampledRun};
 
 use crate::core::analysis::metrics::{StepMetrics, average};
 use crate::core::analysis::montecarlo::{MonteCarloSettings, draw_points};
 use crate::core::error::{HipsoError, Result};
-use crate::core::model::plant::Limits;
+
 use crate::core::model::problem::Problem;
 use crate::core::model::state_space::{Label, StateSpace};
 use crate::core::model::tracking::{closed_loop, controller_inputs};
 use crate::core::numerics::linalg::eigenvalues;
-use crate::core::sim::{
-    Recording, SimSettings, Trajectory, check_parameters, initial_plant_state,
-    simulate_linear_recording,
-};
+use crate::core::sim::{Recording, SimSettings, Trajectory, check_parameters};
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -123,17 +120,16 @@ pub fn integral_state_feedback(kx: &[f64], k_xi: f64, k_e: f64, leak: f64) -> St
     )
 }
 
-/// One design of the study.
-pub trait Controller: Send + Sync {
+/// One design of the study: a [`Controller`] the simulator runs, with its kind and record.
+pub trait Design: Controller {
     fn kind(&self) -> ControllerKind;
     /// Every number needed to rebuild the design with another tool: the one description of
-    /// the design, which [`Controller::summary`] reads out.
-    fn design(&self) -> DesignRecord;
+    /// the design, which [`Design::summary`] reads out.
+    fn record(&self) -> DesignRecord;
     /// Structure, criterion and the design's key numbers on one line: its record.
     fn summary(&self) -> String {
-        self.design().one_line()
+        self.record().one_line()
     }
-    fn law(&self) -> Law<'_>;
 }
 
 /// A design as a reader rebuilds it elsewhere (`hipso compare --designs`): the law in words
@@ -320,7 +316,7 @@ pub fn design_all(
     problem: &Problem,
     settings: &CompareSettings,
     proposed_gains: &[f64],
-) -> Result<Vec<Box<dyn Controller>>> {
+) -> Result<Vec<Box<dyn Design>>> {
     let (designed, failed) = design_available(problem, settings, proposed_gains)?;
     match failed.into_iter().next() {
         Some((_, e)) => Err(e),
@@ -337,15 +333,15 @@ pub fn design_available(
     problem: &Problem,
     settings: &CompareSettings,
     proposed_gains: &[f64],
-) -> Result<(Vec<Box<dyn Controller>>, Vec<(ControllerKind, HipsoError)>)> {
+) -> Result<(Vec<Box<dyn Design>>, Vec<(ControllerKind, HipsoError)>)> {
     problem.state_feedback_only("the comparison study")?;
     settings.validate()?;
     let sized = settings.sized_to(problem, proposed_gains)?;
     let settings = &sized;
-    let mut designed: Vec<Box<dyn Controller>> =
+    let mut designed: Vec<Box<dyn Design>> =
         vec![Box::new(proposed::Proposed::new(problem, proposed_gains)?)];
     let mut failed = Vec::new();
-    let attempts: [(ControllerKind, Result<Box<dyn Controller>>); 4] = [
+    let attempts: [(ControllerKind, Result<Box<dyn Design>>); 4] = [
         (
             ControllerKind::Pi,
             pi::PiController::design(problem, settings).map(|c| Box::new(c) as _),
@@ -384,13 +380,14 @@ pub struct ControllerRun {
     pub stable: bool,
 }
 
-/// Simulate controller `ctrl` on the linear plant at parameters `p` (a full parameter
-/// vector) from the initial angle of `sim`, the controller at rest and the reference at its
-/// x_r(0).
+/// Simulate design `ctrl` on the linear plant at parameters `p` (a full parameter vector) by
+/// [`crate::core::sim::simulate`], from the initial angle of `sim`, with no limits
+/// (Section 6 runs every controller on the linear model with no saturation or state bound),
+/// and judge it by the loop's growth rate as well as the run.
 pub fn simulate(
     problem: &Problem,
     p: &[f64],
-    ctrl: &dyn Controller,
+    ctrl: &dyn Design,
     sim: &SimSettings,
 ) -> Result<ControllerRun> {
     simulate_recording(problem, p, ctrl, sim, Recording::Signals)
@@ -400,7 +397,7 @@ pub fn simulate(
 pub fn simulate_recording(
     problem: &Problem,
     p: &[f64],
-    ctrl: &dyn Controller,
+    ctrl: &dyn Design,
     sim: &SimSettings,
     recording: Recording,
 ) -> Result<ControllerRun> {
@@ -412,13 +409,12 @@ pub fn simulate_recording(
         ));
     }
     check_parameters(problem, p)?;
-    let model = problem.plant.linearize(p);
-    let x0 = initial_plant_state(&model, sim.initial_angle_rad);
-    let law = ctrl.law();
-    let max_growth = growth_rate(&model, law)?;
-    // Section 6 runs every controller on the linear model with no saturation or state bound.
-    let trajectory =
-        simulate_linear_recording(problem, &model, law, &x0, sim, Limits::default(), recording)?;
+    let max_growth = growth_rate(&problem.plant.linearize(p), ctrl.law())?;
+    let settings = SimSettings {
+        plant_limits: false,
+        ..*sim
+    };
+    let trajectory = crate::core::sim::simulate_recording(problem, p, ctrl, &settings, recording)?;
     Ok(ControllerRun {
         stable: max_growth < 0.0 && !trajectory.diverged,
         max_growth,
@@ -486,7 +482,7 @@ pub struct RunOutcome {
 
 fn run_one(
     problem: &Problem,
-    ctrl: &dyn Controller,
+    ctrl: &dyn Design,
     q: &[f64],
     mc: &MonteCarloSettings,
 ) -> Result<RunOutcome> {
@@ -523,7 +519,7 @@ fn run_one(
 /// parallel and collects in order, so the result does not depend on the thread count.
 pub fn run_points(
     problem: &Problem,
-    controllers: &[Box<dyn Controller>],
+    controllers: &[Box<dyn Design>],
     qs: &[Vec<f64>],
     mc: &MonteCarloSettings,
     progress: Option<&(dyn Fn(usize) + Sync)>,
@@ -556,7 +552,7 @@ pub fn run_points(
 /// drawn once and given to every controller.
 pub fn run_variation(
     problem: &Problem,
-    controllers: &[Box<dyn Controller>],
+    controllers: &[Box<dyn Design>],
     mc: &MonteCarloSettings,
     progress: Option<&(dyn Fn(usize) + Sync)>,
 ) -> Result<VariationTable> {
@@ -569,7 +565,7 @@ pub fn run_variation(
 /// The table of one variation from each controller's outcomes (in `controllers`' order):
 /// the averages over its stable runs and the count of unstable ones.
 pub fn summarise(
-    controllers: &[Box<dyn Controller>],
+    controllers: &[Box<dyn Design>],
     outcomes: &[Vec<RunOutcome>],
     variation: f64,
     runs: usize,
@@ -598,7 +594,7 @@ pub fn summarise(
 /// The whole study: one table per variation of `variations`, `mc` giving the rest.
 pub fn run_study(
     problem: &Problem,
-    controllers: &[Box<dyn Controller>],
+    controllers: &[Box<dyn Design>],
     mc: &MonteCarloSettings,
     variations: &[f64],
     progress: Option<&(dyn Fn(usize) + Sync)>,
@@ -616,7 +612,7 @@ pub fn run_study(
 /// The five responses at one point q of the box (for the GUI's comparison panel).
 pub fn responses_at(
     problem: &Problem,
-    controllers: &[Box<dyn Controller>],
+    controllers: &[Box<dyn Design>],
     q: &[f64],
     sim: &SimSettings,
 ) -> Result<Vec<(ControllerKind, ControllerRun)>> {

@@ -21,7 +21,8 @@
 //!   from the previous sample's active set shifted one step (usually one linear solve).
 
 use super::{
-    CompareSettings, Controller, ControllerKind, Law, MpcSettings, SampledLaw, SampledRun, Scaling,
+    CompareSettings, Controller, ControllerKind, Design, Law, MpcSettings, SampledLaw, SampledRun,
+    Scaling,
 };
 use crate::core::error::{HipsoError, Result};
 use crate::core::model::problem::Problem;
@@ -278,11 +279,11 @@ impl SampledRun for MpcRun<'_> {
     }
 }
 
-impl Controller for Mpc {
+impl Design for Mpc {
     fn kind(&self) -> ControllerKind {
         ControllerKind::Mpc
     }
-    fn design(&self) -> super::DesignRecord {
+    fn record(&self) -> super::DesignRecord {
         super::DesignRecord::new(
             ControllerKind::Mpc,
             "condensed linear MPC with reference preview on the ZOH plant: minimise sum q_e e_k^2 + x_k' Q_x x_k + r u_k^2 over N samples plus the terminal cost z_N' P z_N (z = [x; x_r], P from the DARE, scaled coordinates z / z_scale), subject to |u_k| <= input_limit; u is the first input of the QP's solution",
@@ -298,6 +299,9 @@ impl Controller for Mpc {
         .vector("unconstrained_gain_x", &self.kx)
         .vector("unconstrained_gain_x_r", &self.kr)
     }
+}
+
+impl Controller for Mpc {
     fn law(&self) -> Law<'_> {
         Law::Sampled(self)
     }

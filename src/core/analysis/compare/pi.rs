@@ -18,7 +18,7 @@
 //!   Nelder–Mead over (k_p, k_i) from k_p = k_i = 0.
 
 use super::{
-    CompareSettings, Controller, ControllerKind, Law, Scaling, integral_state_feedback,
+    CompareSettings, Controller, ControllerKind, Design, Law, Scaling, integral_state_feedback,
     nominal_model,
 };
 use crate::core::error::{HipsoError, Result};
@@ -191,11 +191,11 @@ impl PiController {
     }
 }
 
-impl Controller for PiController {
+impl Design for PiController {
     fn kind(&self) -> ControllerKind {
         ControllerKind::Pi
     }
-    fn design(&self) -> super::DesignRecord {
+    fn record(&self) -> super::DesignRecord {
         super::DesignRecord::new(
             ControllerKind::Pi,
             "u = K_in x + kp e + ki xi, xi' = -leak xi + e; K_in the LQR gain for Q = diag(1/state_max^2), R = 1/input_max^2; kp, ki minimise the nominal ISE subject to the damping constraint",
@@ -206,6 +206,9 @@ impl Controller for PiController {
         .scalar("leak", self.leak)
         .scalar("nominal_ise", self.ise)
     }
+}
+
+impl Controller for PiController {
     fn law(&self) -> Law<'_> {
         Law::Continuous(&self.ss)
     }

@@ -3,7 +3,7 @@
 //! gains in the problem's realization (the paper's printed gains by default, see NOTES.md).
 //! Nothing is redesigned here: the comparison tests the engine's design as it is.
 
-use super::{Controller, ControllerKind, Law};
+use super::{Controller, ControllerKind, Design, Law};
 use crate::core::error::Result;
 use crate::core::model::problem::Problem;
 use crate::core::model::state_space::StateSpace;
@@ -28,17 +28,20 @@ impl Proposed {
     }
 }
 
-impl Controller for Proposed {
+impl Design for Proposed {
     fn kind(&self) -> ControllerKind {
         ControllerKind::Proposed
     }
-    fn design(&self) -> super::DesignRecord {
+    fn record(&self) -> super::DesignRecord {
         super::DesignRecord::new(
             ControllerKind::Proposed,
             "internal-model tracking controller (Sections 3-5): u = f [x_c; x], x_c' = A_c x_c + b_c e",
         )
         .vector("gains_f", &self.gains)
     }
+}
+
+impl Controller for Proposed {
     fn law(&self) -> Law<'_> {
         Law::Continuous(&self.ss)
     }
