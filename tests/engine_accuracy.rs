@@ -145,7 +145,7 @@ fn w_star_matches_the_papers_definition() {
 fn exact_ise_matches_fine_simulation_on_the_papers_design() {
     let p = problem();
     for q in [
-        p.qbox.nominal_q(),
+        p.qbox.nominal_q().into_vec(),
         p.grid()[0].clone(),
         p.grid()[80].clone(),
     ] {

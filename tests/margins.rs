@@ -241,7 +241,7 @@ fn one_plus_l_vanishes_at_the_closed_loop_poles() {
     let p = paper();
     let f = PAPER_GAINS.to_vec();
     for q in [
-        p.qbox.nominal_q(),
+        p.qbox.nominal_q().into_vec(),
         p.grid()[40].clone(),
         p.grid()[80].clone(),
     ] {

@@ -12,7 +12,7 @@ fn problem() -> Problem {
     Problem::new(Config::paper()).unwrap()
 }
 
-fn nominal_p(pb: &Problem) -> Vec<f64> {
+fn nominal_p(pb: &Problem) -> hipso::core::model::coords::Params {
     pb.qbox.point(&pb.qbox.nominal_q())
 }
 

@@ -5,6 +5,7 @@
 use hipso::core::analysis::metrics::StepMetrics;
 use hipso::core::config::Config;
 use hipso::core::error::HipsoError;
+use hipso::core::model::coords::Params;
 use hipso::core::model::problem::{Problem, rng};
 use hipso::core::model::tracking::PAPER_GAINS;
 use hipso::core::numerics::expr::Expr;
@@ -57,7 +58,7 @@ fn typed_hydraulic_pendulum_agrees_with_the_built_in_one() {
     // Nominal poles, the exact ISE and the step metrics.
     let qn = built.qbox.nominal_q();
     let (pb, pt) = (built.qbox.point(&qn), typed.qbox.point(&qn));
-    let poles = |p: &Problem, x: &[f64]| {
+    let poles = |p: &Problem, x: &Params| {
         let mut v = p.closed_loop(x, &f).unwrap().poles();
         v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
         v
@@ -75,7 +76,7 @@ fn typed_hydraulic_pendulum_agrees_with_the_built_in_one() {
         nonlinear: false,
         plant_limits: true,
     };
-    let metrics = |p: &Problem, x: &[f64], s: &SimSettings| {
+    let metrics = |p: &Problem, x: &Params, s: &SimSettings| {
         let t = simulate(p, x, &p.tracking_controller(&f).unwrap(), s).unwrap();
         assert!(!t.diverged);
         StepMetrics::from_trajectory(&t, mc.settling_band).unwrap()
@@ -104,8 +105,8 @@ fn typed_hydraulic_pendulum_agrees_with_the_built_in_one() {
             .collect();
         let u = (2.0 * r.random::<f64>() - 1.0) * 1e-3;
         let (mut db, mut dt) = ([0.0; 5], [0.0; 5]);
-        nb.rhs(&pb, &s, u, &mut db);
-        nt.rhs(&pt, &s, u, &mut dt);
+        nb.rhs(pb.as_slice(), &s, u, &mut db);
+        nt.rhs(pt.as_slice(), &s, u, &mut dt);
         for k in 0..5 {
             assert!(
                 (db[k] - dt[k]).abs() <= 1e-12 * (1.0 + db[k].abs()),

@@ -422,7 +422,7 @@ impl HipsoApp {
         let problem = Arc::new(Problem::new(config)?);
         let gains = paper_gains_for(&problem).unwrap_or_default();
         let gains_source = initial_source(&problem, &gains);
-        let q = problem.qbox.nominal_q();
+        let q = problem.qbox.nominal_q().into_vec();
         let sliders = problem
             .qbox
             .params
@@ -1185,7 +1185,7 @@ impl HipsoApp {
             Command::SetView(v) => self.view = v,
             Command::SetQ { index, value } => self.set_q(index, value),
             Command::Nominal => {
-                self.q = self.problem.qbox.nominal_q();
+                self.q = self.problem.qbox.nominal_q().into_vec();
                 self.q_changed();
             }
             Command::SetVariation(v) => {
@@ -1554,7 +1554,7 @@ impl HipsoApp {
     /// Swap in another configuration (loaded, or with one more uncertain parameter).
     pub fn set_config(&mut self, config: Config) -> crate::core::error::Result<()> {
         let problem = Arc::new(Problem::new(config)?);
-        self.q = problem.qbox.nominal_q();
+        self.q = problem.qbox.nominal_q().into_vec();
         self.sliders = problem
             .qbox
             .params

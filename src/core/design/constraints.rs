@@ -137,7 +137,7 @@ impl Constraints {
     /// Each constraint's worst value over the points `qs` (nominal q alone under
     /// `at = "nominal"`).
     pub fn evaluate(&self, problem: &Problem, f: &[f64], qs: &[Vec<f64>]) -> Vec<ConstraintValue> {
-        let nominal = [problem.qbox.nominal_q()];
+        let nominal = [problem.qbox.nominal_q().into_vec()];
         let qs: &[Vec<f64>] = if self.nominal_only { &nominal } else { qs };
         let values: Vec<[f64; 4]> = qs.par_iter().map(|q| self.at(problem, f, q)).collect();
         let limits = [

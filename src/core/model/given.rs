@@ -17,6 +17,7 @@
 use crate::core::config::Config;
 use crate::core::config::limits::short_num;
 use crate::core::error::{HipsoError, Result};
+use crate::core::model::coords::Params;
 use crate::core::model::plant::Plant;
 use crate::core::model::state_space::{Label, StateSpace};
 use crate::core::model::tracking::controller_inputs;
@@ -54,7 +55,7 @@ fn invalid(field: &str, reason: impl Into<String>) -> HipsoError {
 impl GivenController {
     /// The controller of `[controller]` for `plant`, its expressions evaluated at `nominal`
     /// (the full parameter vector). Errors name the key and the entry.
-    pub fn from_config(config: &Config, plant: &dyn Plant, nominal: &[f64]) -> Result<Self> {
+    pub fn from_config(config: &Config, plant: &dyn Plant, nominal: &Params) -> Result<Self> {
         let section = &config.controller;
         let symbols = Symbols {
             names: plant
@@ -65,7 +66,7 @@ impl GivenController {
         };
         let value = |v: &toml::Value, field: String| -> Result<f64> {
             let e: Expr = symbols.entry(v, &format!("controller.{field}"))?;
-            let x = e.eval_f64(nominal);
+            let x = e.eval_f64(nominal.as_slice());
             if x.is_finite() {
                 Ok(x)
             } else {
@@ -178,7 +179,7 @@ fn realise(num: &[f64], den: &[f64]) -> Result<StateSpace> {
 fn state_space(
     section: &crate::core::config::ControllerSection,
     plant: &dyn Plant,
-    nominal: &[f64],
+    nominal: &Params,
     value: &dyn Fn(&toml::Value, String) -> Result<f64>,
 ) -> Result<StateSpace> {
     let (Some(a), Some(b), Some(c), Some(d), Some(inputs)) = (
@@ -272,7 +273,7 @@ fn state_space(
 }
 
 /// The names of the plant's linear states.
-fn plant_state_names(plant: &dyn Plant, nominal: &[f64]) -> Vec<String> {
+fn plant_state_names(plant: &dyn Plant, nominal: &Params) -> Vec<String> {
     plant
         .linearize(nominal)
         .states
@@ -283,7 +284,7 @@ fn plant_state_names(plant: &dyn Plant, nominal: &[f64]) -> Vec<String> {
 
 /// `model` rewired to the loop's input w = [x (n); ε]: a state input to its column of x, the
 /// error to ε with its sign changed (e = −ε).
-fn loop_form(model: &StateSpace, plant: &dyn Plant, nominal: &[f64]) -> Result<StateSpace> {
+fn loop_form(model: &StateSpace, plant: &dyn Plant, nominal: &Params) -> Result<StateSpace> {
     let n = plant.order();
     let m = model.n_states;
     let states = plant_state_names(plant, nominal);

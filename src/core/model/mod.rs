@@ -2,6 +2,7 @@
 //! (eqs. 2–12), a plant written in the configuration ([`typed`]), and the
 //! [`problem::Problem`] that binds a configuration to them.
 
+pub mod coords;
 pub mod given;
 pub mod observer;
 pub mod plant;

@@ -5,6 +5,7 @@
 //! built-in plant is the paper's ([`HydraulicPendulum`]); any other is written in the
 //! configuration ([`crate::core::model::typed::TypedPlant`]).
 
+use crate::core::model::coords::Params;
 use crate::core::model::state_space::{Label, StateSpace};
 use crate::core::numerics::interval::Affine;
 use std::borrow::Cow;
@@ -144,7 +145,7 @@ pub trait Plant: Send + Sync {
     fn order(&self) -> usize;
     /// The linear model about the operating point at parameters `p`: one input u, one output
     /// y, D = 0, states labelled.
-    fn linearize(&self, p: &[f64]) -> StateSpace;
+    fn linearize(&self, p: &Params) -> StateSpace;
     /// The linear model of [`Plant::linearize`] in descriptor form, over a box of parameters
     /// given as affine forms (a noise symbol for each uncertain parameter, constants otherwise):
     /// every entry encloses the exact entry at every parameter vector of the box. `None` when
@@ -156,7 +157,7 @@ pub trait Plant: Send + Sync {
     /// Why the linear model is singular at `p`, where the plant can tell (a descriptor E that
     /// is not invertible, a transfer function whose leading denominator coefficient is 0):
     /// the reason an overflow message gives. None otherwise.
-    fn singularity(&self, p: &[f64]) -> Option<String> {
+    fn singularity(&self, p: &Params) -> Option<String> {
         let _ = p;
         None
     }
@@ -178,14 +179,14 @@ pub trait Plant: Send + Sync {
         None
     }
     /// The disturbance of `[plant.disturbance]` at parameters `p`, if the plant has one.
-    fn disturbance(&self, p: &[f64]) -> Option<Disturbance> {
+    fn disturbance(&self, p: &Params) -> Option<Disturbance> {
         let _ = p;
         None
     }
     /// The plant's own T of Algorithm 1 for a reference of order `r`, (n + r + 1)² row-major
     /// with [1; f] = T [1; g], at the parameters `p` (`design.transform = "paper"`); `None`
     /// when it has none for that order.
-    fn design_transform(&self, p: &[f64], r: usize) -> Option<Vec<f64>> {
+    fn design_transform(&self, p: &Params, r: usize) -> Option<Vec<f64>> {
         let _ = (p, r);
         None
     }
@@ -362,7 +363,7 @@ impl Plant for HydraulicPendulum {
         4
     }
     /// Eq. 23 with the state x = [x1', φ, φ', P_L], u = x_v, y = φ.
-    fn linearize(&self, p: &[f64]) -> StateSpace {
+    fn linearize(&self, p: &Params) -> StateSpace {
         use idx::*;
         let (m1, m2, i2, l, g, b) = (p[M1], p[M2], p[I2], p[L], p[G], p[B]);
         let (ap, vt, kq, cleak, kc, beta) = (p[AP], p[VT], p[KQ], p[CLEAK], p[KC], p[BETA]);
@@ -472,7 +473,7 @@ impl Plant for HydraulicPendulum {
     /// Section 4.2's T (docs/conventions.md), for r = 2 only: f1 = g6, f2 = G(g5 − g4),
     /// f3 = H g5, f4 = −g3, f5 = −(g2 + g5), f6 = −g1, with G = g L m2/(I2 + L² m2) and
     /// H = L m2/(I2 + L² m2).
-    fn design_transform(&self, p: &[f64], r: usize) -> Option<Vec<f64>> {
+    fn design_transform(&self, p: &Params, r: usize) -> Option<Vec<f64>> {
         if r != 2 || p.len() != HYDRAULIC_PARAMS.len() {
             return None;
         }
@@ -577,7 +578,7 @@ mod tests {
             let einv = e.try_inverse().unwrap();
             let a = &einv * f;
             let b = &einv * g;
-            let lin = plant.linearize(&p);
+            let lin = plant.linearize(&Params::new(p.clone()));
             for i in 0..4 {
                 for k in 0..4 {
                     let x = lin.a(i, k);
@@ -596,7 +597,7 @@ mod tests {
         // Finite-difference Jacobian of the nonlinear model at upright equals A, b of eq. 23.
         let plant = HydraulicPendulum;
         let p = paper_p();
-        let lin = plant.linearize(&p);
+        let lin = plant.linearize(&Params::new(p.clone()));
         let nl = plant.nonlinear().unwrap();
         let mut s0 = [0.0; 5];
         nl.lift_linear(&[0.0; 4], &mut s0);

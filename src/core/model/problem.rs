@@ -5,6 +5,7 @@
 use crate::core::config::Structure;
 use crate::core::config::{Config, NamedTransform, Realization, TransformSpec, limits};
 use crate::core::error::{HipsoError, Result};
+use crate::core::model::coords::Params;
 use crate::core::model::given::GivenController;
 use crate::core::model::observer::{DEFAULT_OBSERVER_WEIGHT, Observer, controller_of_gains};
 use crate::core::model::plant::{Plant, Signal, SignalSource};
@@ -179,7 +180,7 @@ impl Problem {
     /// otherwise reach the eigenvalue solver and the simulator as inf and NaN). The message
     /// names the parameter whose value makes the difference.
     fn check_finite_model(&self) -> Result<()> {
-        let finite_at = |p: &[f64]| {
+        let finite_at = |p: &Params| {
             let m = self.plant.linearize(p);
             if !m.a.iter().chain(&m.b).chain(&m.c).all(|x| x.is_finite()) {
                 return false;
@@ -191,11 +192,7 @@ impl Problem {
         let nominal = &self.qbox.nominal;
         if !finite_at(nominal) {
             // The parameter that, set to 1, makes the model finite.
-            let culprit = (0..nominal.len()).find(|&k| {
-                let mut p = nominal.clone();
-                p[k] = 1.0;
-                finite_at(&p)
-            });
+            let culprit = (0..nominal.len()).find(|&k| finite_at(&nominal.with(k, 1.0)));
             let field = match culprit {
                 Some(k) if self.config.nominal.contains_key(specs[k].name.as_ref()) => {
                     format!("nominal.{}", specs[k].name)
@@ -340,7 +337,7 @@ impl Problem {
         self.qbox
             .params
             .iter()
-            .zip(&nominal_q)
+            .zip(nominal_q.iter())
             .filter(|(u, v)| !(u.lo..=u.hi).contains(*v))
             .map(|(u, v)| {
                 format!(
@@ -562,14 +559,14 @@ impl Problem {
     /// The loop of the plant at parameters `p` and the controller of gains `f`
     /// ([`closed_loop`], state [x, x_c], input y_r, outputs [ε, u]): its poles are the
     /// closed-loop poles. An error (not a panic) when `f` does not fit the loop.
-    pub fn closed_loop(&self, p: &[f64], f: &[f64]) -> Result<StateSpace> {
+    pub fn closed_loop(&self, p: &Params, f: &[f64]) -> Result<StateSpace> {
         self.check_gains(f)?;
         closed_loop(&self.plant.linearize(p), &self.tracking_controller(f)?)
     }
 
     /// The whole tracking loop at `p`: [`Problem::closed_loop`] driven by the reference
     /// generator, state [x (n), x_c (r), x_r (r)], no input, outputs [y_r, ε, u].
-    pub fn tracking_loop(&self, p: &[f64], f: &[f64]) -> Result<StateSpace> {
+    pub fn tracking_loop(&self, p: &Params, f: &[f64]) -> Result<StateSpace> {
         Ok(self.closed_loop(p, f)?.driven_by(&self.reference.model()))
     }
 }

@@ -42,6 +42,7 @@
 use crate::core::config::Config;
 use crate::core::config::limits::{short_list, short_num, short_text};
 use crate::core::error::{HipsoError, Result};
+use crate::core::model::coords::Params;
 use crate::core::model::plant::{
     DescriptorModel, Disturbance, DisturbanceSignal, Domain, Limits, NonlinearPlant, ParamSpec,
     Plant, Signal, SignalSource, StateBound,
@@ -1220,8 +1221,8 @@ impl Plant for TypedPlant {
     fn order(&self) -> usize {
         self.n
     }
-    fn linearize(&self, p: &[f64]) -> StateSpace {
-        self.linear_at(&self.slots(p))
+    fn linearize(&self, p: &Params) -> StateSpace {
+        self.linear_at(&self.slots(p.as_slice()))
     }
     /// E, F, g and c of the file, each entry evaluated over the affine parameters (E = I
     /// when the file gives none).
@@ -1258,10 +1259,10 @@ impl Plant for TypedPlant {
     fn measured(&self) -> Option<&[usize]> {
         self.measured.as_deref()
     }
-    fn disturbance(&self, p: &[f64]) -> Option<Disturbance> {
+    fn disturbance(&self, p: &Params) -> Option<Disturbance> {
         let d = self.disturbance.as_ref()?;
         Some(Disturbance {
-            column: self.disturbance_column(&d.column, &self.slots(p)),
+            column: self.disturbance_column(&d.column, &self.slots(p.as_slice())),
             signal: d.signal,
             magnitude: d.magnitude,
             band: d.band,
@@ -1270,9 +1271,9 @@ impl Plant for TypedPlant {
     fn default_gains(&self, _r: usize) -> Option<Vec<f64>> {
         self.gains.clone()
     }
-    fn singularity(&self, p: &[f64]) -> Option<String> {
+    fn singularity(&self, p: &Params) -> Option<String> {
         let e = self.e.as_ref()?;
-        let slots = self.slots(p);
+        let slots = self.slots(p.as_slice());
         let n = self.n;
         let m = nalgebra::DMatrix::from_fn(n, n, |i, j| e[i * n + j].eval_f64(&slots));
         let det = m.determinant();

@@ -5,6 +5,7 @@
 use crate::core::config::limits::short_num;
 use crate::core::config::{Config, finite, key_name};
 use crate::core::error::{HipsoError, Result};
+use crate::core::model::coords::{BoxPoint, Params};
 use crate::core::model::plant::{Domain, HydraulicPendulum, Plant};
 use crate::core::model::typed::{TypedPlant, is_typed, parameter_value};
 
@@ -40,30 +41,33 @@ impl UncertainParam {
 /// The uncertainty box Q over the parameters whose range is not a point.
 #[derive(Debug, Clone)]
 pub struct UncertainBox {
-    pub nominal: Vec<f64>,
+    /// The nominal full parameter vector.
+    pub nominal: Params,
     pub params: Vec<UncertainParam>,
 }
 
 impl UncertainBox {
     /// Corner `mask` of Q in box coordinates: bit k set takes parameter k's upper end.
-    pub fn corner(&self, mask: usize) -> Vec<f64> {
-        self.params
-            .iter()
-            .enumerate()
-            .map(|(k, u)| if mask >> k & 1 == 1 { u.hi } else { u.lo })
-            .collect()
+    pub fn corner(&self, mask: usize) -> BoxPoint {
+        BoxPoint::new(
+            self.params
+                .iter()
+                .enumerate()
+                .map(|(k, u)| if mask >> k & 1 == 1 { u.hi } else { u.lo })
+                .collect(),
+        )
     }
 
     pub fn dim(&self) -> usize {
         self.params.len()
     }
     /// The full parameter vector at box coordinates `q` (one value per uncertain parameter).
-    pub fn point(&self, q: &[f64]) -> Vec<f64> {
-        let mut p = self.nominal.clone();
+    pub fn point(&self, q: &[f64]) -> Params {
+        let mut p = self.nominal.clone().into_vec();
         for (u, &v) in self.params.iter().zip(q) {
             p[u.index] = v;
         }
-        p
+        Params::new(p)
     }
     /// The grid of `levels` values per parameter (lo..hi evenly; 1 level is the midpoint),
     /// first parameter slowest. levels = 3 over the paper's 4 parameters gives its 81 cases.
@@ -97,8 +101,8 @@ impl UncertainBox {
             .and_then(|d| levels.checked_pow(d))
     }
     /// Box coordinates of the nominal point.
-    pub fn nominal_q(&self) -> Vec<f64> {
-        self.params.iter().map(|u| self.nominal[u.index]).collect()
+    pub fn nominal_q(&self) -> BoxPoint {
+        BoxPoint::new(self.params.iter().map(|u| self.nominal[u.index]).collect())
     }
     pub fn names(&self) -> Vec<&str> {
         self.params.iter().map(|u| u.name.as_str()).collect()
@@ -162,7 +166,7 @@ impl UncertainBox {
     /// Q from the configuration, after checking every parameter key against the plant.
     pub fn from_config(config: &Config, plant: &dyn Plant) -> Result<Self> {
         validate_parameters(config, plant)?;
-        let nominal = nominal_vector(config, plant)?;
+        let nominal = Params::new(nominal_vector(config, plant)?);
         let mut params = Vec::new();
         for (i, spec) in plant.parameters().iter().enumerate() {
             if let Some(r) = config.uncertainty.get(spec.name.as_ref())

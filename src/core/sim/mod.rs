@@ -48,6 +48,7 @@ pub mod saturated;
 
 use crate::core::config::limits;
 use crate::core::error::{HipsoError, Result};
+use crate::core::model::coords::Params;
 use crate::core::model::plant::{
     Disturbance, DisturbanceSignal, Limits, NonlinearPlant, Signal, SignalSource,
 };
@@ -284,7 +285,7 @@ impl Controller for StateSpace {
 /// and the reference at its x_r(0).
 pub fn simulate(
     problem: &Problem,
-    p: &[f64],
+    p: &Params,
     ctrl: &dyn Controller,
     settings: &SimSettings,
 ) -> Result<Trajectory> {
@@ -294,7 +295,7 @@ pub fn simulate(
 /// [`simulate`], keeping what `recording` says.
 pub fn simulate_recording(
     problem: &Problem,
-    p: &[f64],
+    p: &Params,
     ctrl: &dyn Controller,
     settings: &SimSettings,
     recording: Recording,
@@ -366,7 +367,7 @@ pub fn sample_times(horizon: f64, dt: f64) -> Vec<(f64, f64)> {
 }
 
 /// Error unless `p` has one entry per plant parameter.
-pub fn check_parameters(problem: &Problem, p: &[f64]) -> Result<()> {
+pub fn check_parameters(problem: &Problem, p: &Params) -> Result<()> {
     if p.len() != problem.plant.parameters().len() {
         return Err(HipsoError::invalid(
             "p",
@@ -522,7 +523,7 @@ fn run_loop(
 /// read. None when the plant has no disturbance.
 pub fn simulate_disturbance(
     problem: &Problem,
-    p: &[f64],
+    p: &Params,
     ctrl: &dyn Controller,
     settings: &SimSettings,
 ) -> Result<Option<(Disturbance, Trajectory)>> {
@@ -828,7 +829,7 @@ pub fn spectral_radius(system: &StateSpace) -> f64 {
 /// `lift_linear`); the controller starts at rest and the reference at its x_r(0).
 pub fn simulate_nonlinear(
     problem: &Problem,
-    p: &[f64],
+    p: &Params,
     ctrl: &dyn Controller,
     x0_plant: &[f64],
     horizon: f64,
@@ -851,7 +852,7 @@ pub fn simulate_nonlinear(
 /// most 0.5/ρ): the reference the exponential integrator is checked against.
 pub fn simulate_nonlinear_rk4(
     problem: &Problem,
-    p: &[f64],
+    p: &Params,
     ctrl: &dyn Controller,
     x0_plant: &[f64],
     horizon: f64,
@@ -878,7 +879,7 @@ pub fn simulate_nonlinear_rk4(
 #[allow(clippy::too_many_arguments)]
 fn nonlinear_run(
     problem: &Problem,
-    p: &[f64],
+    p: &Params,
     controller: &StateSpace,
     x0_plant: &[f64],
     horizon: f64,
@@ -918,7 +919,7 @@ fn nonlinear_run(
     let sys = NlLoop {
         nl,
         limits: problem.plant.limits(),
-        p,
+        p: p.as_slice(),
         c: model.c_row(0),
         k: controller,
         a_ref: problem.reference.matrix(),

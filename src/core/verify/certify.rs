@@ -819,7 +819,7 @@ impl<'a> Certifier<'a> {
         // The corners of Q first: where a sampled check would look too.
         let corners: Vec<Vec<f64>> = if d <= MAX_CORNER_DIM {
             (0..1usize << d)
-                .map(|mask| self.problem.qbox.corner(mask))
+                .map(|mask| self.problem.qbox.corner(mask).into_vec())
                 .collect()
         } else {
             Vec::new()

@@ -52,6 +52,7 @@ use crate::core::analysis::metrics::{StepMetrics, average};
 use crate::core::analysis::montecarlo::{MonteCarloSettings, draw_points};
 use crate::core::error::{HipsoError, Result};
 
+use crate::core::model::coords::Params;
 use crate::core::model::problem::Problem;
 use crate::core::model::state_space::{Label, StateSpace};
 use crate::core::model::tracking::{closed_loop, controller_inputs};
@@ -386,7 +387,7 @@ pub struct ControllerRun {
 /// and judge it by the loop's growth rate as well as the run.
 pub fn simulate(
     problem: &Problem,
-    p: &[f64],
+    p: &Params,
     ctrl: &dyn Design,
     sim: &SimSettings,
 ) -> Result<ControllerRun> {
@@ -396,7 +397,7 @@ pub fn simulate(
 /// [`simulate`], keeping what `recording` says of each sample.
 pub fn simulate_recording(
     problem: &Problem,
-    p: &[f64],
+    p: &Params,
     ctrl: &dyn Design,
     sim: &SimSettings,
     recording: Recording,
