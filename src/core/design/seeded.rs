@@ -14,7 +14,10 @@
 //!   the internal model (x_c,k has the units of y·s^(r−k)), (x_c,k / (y0 T^(r−k)))², with y0
 //!   the reference's largest value and T a time scale, 10⁻³, 10⁻² or 10⁻¹ of the ISE horizon;
 //!   R = ρ for ρ = 10⁻¹² … 10¹² (Q and R are scaled together to balance the Hamiltonian, which
-//!   leaves the gain unchanged). That is 75 designs, each a few microseconds' work.
+//!   leaves the gain unchanged). That is 75 designs, each a few microseconds' work. Where
+//!   none of them has a stabilising solution (a mode on the imaginary axis unobservable from
+//!   y, as the cart position of the pendulum whose output is φ), the scan is repeated with
+//!   10⁻⁶, then 10⁻³, of the largest weight added on every balanced state.
 //! - *Choice.* Of the designs that are Hurwitz (with the margin) at every point of the check
 //!   set (grid plus samples) and, for a plant with an input saturation ([`Limits::input`]),
 //!   whose nominal linear response to the reference over `montecarlo.horizon` keeps u within
@@ -191,6 +194,40 @@ fn lqr_candidates(problem: &Problem) -> Result<Vec<LqrCandidate>> {
     };
     let y0 = reference_scale(problem, horizon);
     let mut out = Vec::new();
+    // The tracking weight alone first; where it has no stabilising solution at all (a mode on
+    // the imaginary axis unobservable from y, such as the cart position of the pendulum
+    // whose output is φ), the same scan with a regularising weight on every balanced state.
+    scan_weights(&mut out, [&abar, &bmat], &model, &d, [y0, horizon, su, anorm], 0.0, r);
+    if out.is_empty() {
+        for regularise in REGULARISING_WEIGHTS {
+            scan_weights(&mut out, [&abar, &bmat], &model, &d, [y0, horizon, su, anorm], regularise, r);
+        }
+    }
+    if out.is_empty() {
+        return Err(HipsoError::NotStabilisable(
+            "no LQR design exists at nominal q (the plant with the internal model is not stabilisable)".into(),
+        ));
+    }
+    Ok(out)
+}
+
+/// The regularising weights scanned, relative to the largest tracking weight, where the
+/// tracking weight alone has no stabilising solution.
+const REGULARISING_WEIGHTS: [f64; 4] = [1e-6, 1e-4, 1e-2, 1.0];
+
+/// The LQR designs of every time scale and R weight, with `regularise` · I added to the
+/// balanced tracking weight, pushed onto `out`.
+fn scan_weights(
+    out: &mut Vec<LqrCandidate>,
+    [abar, bmat]: [&DMatrix<f64>; 2],
+    model: &StateSpace,
+    d: &[f64],
+    [y0, horizon, su, anorm]: [f64; 4],
+    regularise: f64,
+    r: usize,
+) {
+    let n = model.n_states;
+    let m = n + r;
     for &ts in &TIME_SCALES {
         let t = ts * horizon;
         let mut qp = DMatrix::zeros(m, m);
@@ -208,13 +245,14 @@ fn lqr_candidates(problem: &Problem) -> Result<Vec<LqrCandidate>> {
             continue;
         }
         q /= qmax;
+        q += DMatrix::identity(m, m) * regularise;
         let qnorm = q.norm();
         for &w in &WEIGHTS {
             // (sQ, sR) has the same gain for any s > 0; s balances the Hamiltonian's blocks
             // (‖B‖²/(sR) = s‖Q‖), which the cheap-control end of the scan needs.
             let s = anorm / (w * qnorm).sqrt();
             let rw = DMatrix::from_element(1, 1, w * s);
-            let Ok((_, k)) = lqr(&abar, &bmat, &(&q * s), &rw) else {
+            let Ok((_, k)) = lqr(abar, bmat, &(&q * s), &rw) else {
                 continue;
             };
             // u = su K̄ z̄, z = D z̄: gain on z_i is su K̄_i / d_i.
@@ -231,12 +269,6 @@ fn lqr_candidates(problem: &Problem) -> Result<Vec<LqrCandidate>> {
             }
         }
     }
-    if out.is_empty() {
-        return Err(HipsoError::NotStabilisable(
-            "no LQR design exists at nominal q (the plant with the internal model is not stabilisable)".into(),
-        ));
-    }
-    Ok(out)
 }
 
 /// The floor of the box in the configured realization's gain coordinates: the printed
@@ -329,6 +361,7 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
             }
         };
         let cost = grid.mean_ise(&f);
+        if std::env::var("HIPSO_DEBUG_SEED").is_ok() { eprintln!("seed w={:?} ise={cost:e} robust={} f={:?}", w, checks.all_meet_decay(&f), f); }
         if !checks.all_meet_decay(&f) || !cost.is_finite() {
             continue;
         }

@@ -682,16 +682,30 @@ impl LoopPolys {
 }
 
 /// c_ε adj(sI − A) v and det(sI − A) of the loop `cl` ([`closed_loop`]: its first output
-/// is ε), computed on the balanced matrix (adj is similarity-covariant) so that the
-/// recursion's terms stay of one size.
+/// is ε).
+///
+/// The numerator is det(sI − A + v c) − det(sI − A) (the matrix determinant lemma), both
+/// characteristic polynomials by the backward-stable Hessenberg route of
+/// [`crate::core::numerics::linalg::char_poly`]: its error is a polynomial of the size of
+/// rounding in A(s)'s own coefficients, which changes B/A by about 1e-15. The
+/// Faddeev–LeVerrier recursion of [`numerator`] instead grows like A^k v and cancels: on an
+/// observer-based loop of degree 12 with poles from 0.1 to 1e4 rad/s it lost every digit of
+/// the low coefficients (an ISE of 6e16 for a true 0.18).
 fn error_numerator(cl: &StateSpace, v: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    use crate::core::numerics::linalg::char_poly;
     let dim = cl.n_states;
-    let mut am = cl.a_small();
-    let a_poly = crate::core::numerics::linalg::char_poly(&am);
-    let dscale = crate::core::numerics::linalg::balance(&mut am);
-    let v: Vec<f64> = (0..dim).map(|i| v[i] / dscale[i]).collect();
-    let c: Vec<f64> = (0..dim).map(|j| cl.c(0, j) * dscale[j]).collect();
-    (numerator(&am, &a_poly, &v, &c), a_poly)
+    let am = cl.a_small();
+    let a_poly = char_poly(&am);
+    let mut shifted = am;
+    for i in 0..dim {
+        for j in 0..dim {
+            shifted.set(i, j, am.get(i, j) - v[i] * cl.c(0, j));
+        }
+    }
+    let b_poly = char_poly(&shifted);
+    // Degree ≤ n − 1: the leading s^n cancels exactly.
+    let num = (1..=dim).map(|k| b_poly[k] - a_poly[k]).collect();
+    (num, a_poly)
 }
 
 fn trim_leading(p: &[f64], len: usize) -> Vec<f64> {
