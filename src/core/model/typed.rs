@@ -50,8 +50,14 @@ use crate::core::model::state_space::{Label, StateSpace};
 use crate::core::numerics::expr::{Expr, Scalar};
 use crate::core::numerics::interval::Affine;
 use crate::core::numerics::linalg::{MAX_DIM, SmallMat, solve};
+use format::{
+    Bool, Entry, List, MatrixRow, Num, Ordered, RawDisturbance, RawNonlinear, RawParam, RawPlant,
+    Row, Str, number_of,
+};
 use std::borrow::Cow;
 use toml::Value;
+
+mod format;
 
 /// Names of the built-in functions, which no symbol may take.
 const RESERVED: [&str; 5] = ["sqrt", "exp", "sin", "cos", "pi"];
@@ -189,81 +195,71 @@ impl Symbols {
 
     /// A number or an expression string.
     pub(super) fn entry(&self, v: &Value, field: &str) -> Result<Expr> {
-        match v {
-            Value::Integer(i) => Ok(Expr::constant(*i as f64)),
-            Value::Float(x) if x.is_finite() => Ok(Expr::constant(*x)),
-            Value::Float(x) => Err(invalid(field, format!("must be finite, got {x}"))),
-            Value::String(s) => self.parse(s, field),
-            _ => Err(invalid(field, "must be a number or an expression string")),
+        self.expr(&Entry::of(v).map_err(|why| invalid(field, why))?, field)
+    }
+
+    /// An entry of the file, its expression parsed.
+    fn expr(&self, x: &Entry, field: &str) -> Result<Expr> {
+        match x {
+            Entry::Number(x) => Ok(Expr::constant(*x)),
+            Entry::Text(s) => self.parse(s, field),
         }
+    }
+
+    /// The entries of a list, each parsed (`field[i]`).
+    fn exprs(&self, l: &[Entry], field: &str) -> Result<Vec<Expr>> {
+        l.iter()
+            .enumerate()
+            .map(|(i, x)| self.expr(x, &format!("{field}[{i}]")))
+            .collect()
     }
 }
 
 /// `[plant.disturbance]`: `input` (one entry per state: numbers or expressions, as `B`),
 /// `signal` ("impulse", the default, or "step"), `magnitude` (default 1) and `band` (the
 /// |y| the response must settle within; required).
-fn parse_disturbance(v: &Value, symbols: &Symbols, n: usize) -> Result<TypedDisturbance> {
-    let t = v
-        .as_table()
-        .ok_or_else(|| invalid("plant.disturbance", "must be a table"))?;
-    check_keys(
-        t,
-        &["input", "signal", "magnitude", "band"],
-        "plant.disturbance",
-    )?;
-    let input = t.get("input").ok_or_else(|| {
+fn parse_disturbance(t: &RawDisturbance, symbols: &Symbols, n: usize) -> Result<TypedDisturbance> {
+    let List(l) = t.input.as_ref().ok_or_else(|| {
         invalid(
             "plant.disturbance.input",
             "missing: the disturbance's column, one entry per state",
         )
     })?;
-    let l = list(input, "plant.disturbance.input")?;
     if l.len() != n {
         return Err(invalid(
             "plant.disturbance.input",
             format!("has {} entries, the plant has {n} states", l.len()),
         ));
     }
-    let column = l
-        .iter()
-        .enumerate()
-        .map(|(i, x)| symbols.entry(x, &format!("plant.disturbance.input[{i}]")))
-        .collect::<Result<_>>()?;
-    let signal = match t.get("signal") {
-        None => DisturbanceSignal::Impulse,
-        Some(s) => match string(s, "plant.disturbance.signal")? {
-            "impulse" => DisturbanceSignal::Impulse,
-            "step" => DisturbanceSignal::Step,
-            other => {
-                return Err(invalid(
-                    "plant.disturbance.signal",
-                    format!(
-                        "\"{}\" is neither \"impulse\" nor \"step\"",
-                        short_text(other)
-                    ),
-                ));
-            }
-        },
+    let column = symbols.exprs(l, "plant.disturbance.input")?;
+    let signal = match t.signal.as_ref().map(|s| s.0.as_str()) {
+        None | Some("impulse") => DisturbanceSignal::Impulse,
+        Some("step") => DisturbanceSignal::Step,
+        Some(other) => {
+            return Err(invalid(
+                "plant.disturbance.signal",
+                format!(
+                    "\"{}\" is neither \"impulse\" nor \"step\"",
+                    short_text(other)
+                ),
+            ));
+        }
     };
-    let magnitude = match t.get("magnitude") {
-        None => 1.0,
-        Some(m) => number(m, "plant.disturbance.magnitude")?,
-    };
-    let band = t.get("band").ok_or_else(|| {
+    let magnitude = t.magnitude.as_ref().map_or(1.0, |m| m.0);
+    let Num(band) = t.band.as_ref().ok_or_else(|| {
         invalid(
             "plant.disturbance.band",
             "missing: the |y| the response must settle within",
         )
     })?;
-    let band = number(band, "plant.disturbance.band")?;
-    if band <= 0.0 {
+    if *band <= 0.0 {
         return Err(invalid("plant.disturbance.band", "must be positive"));
     }
     Ok(TypedDisturbance {
         column,
         signal,
         magnitude,
-        band,
+        band: *band,
     })
 }
 
@@ -286,37 +282,8 @@ fn check_name(name: &str, field: &str) -> Result<()> {
     Ok(())
 }
 
-fn list<'a>(v: &'a Value, field: &str) -> Result<&'a Vec<Value>> {
-    v.as_array().ok_or_else(|| invalid(field, "must be a list"))
-}
-
-fn string<'a>(v: &'a Value, field: &str) -> Result<&'a str> {
-    v.as_str().ok_or_else(|| invalid(field, "must be a string"))
-}
-
 fn number(v: &Value, field: &str) -> Result<f64> {
-    let x = match v {
-        Value::Integer(i) => *i as f64,
-        Value::Float(x) => *x,
-        _ => return Err(invalid(field, "must be a number")),
-    };
-    if x.is_finite() {
-        Ok(x)
-    } else {
-        Err(invalid(field, format!("must be finite, got {x}")))
-    }
-}
-
-fn check_keys(t: &toml::Table, known: &[&str], table: &str) -> Result<()> {
-    for k in t.keys() {
-        if !known.contains(&k.as_str()) {
-            return Err(invalid(
-                format!("{table}.{k}"),
-                format!("unknown key (known: {})", short_list(known)),
-            ));
-        }
-    }
-    Ok(())
+    number_of(v).map_err(|why| invalid(field, why))
 }
 
 /// A parameter's nominal value in `[plant.parameters]` (a number, or a table's `value`).
@@ -347,20 +314,27 @@ fn eval_defs<T: Scalar>(defs: &[Expr], np: usize, slots: &mut [T]) {
     }
 }
 
+/// E, F, g and c of the file (E None for the identity) and the order n.
+type LinearExprs = (usize, Option<Vec<Expr>>, Vec<Expr>, Vec<Expr>, Vec<Expr>);
+
 impl TypedPlant {
     /// The plant of `[plant]`, checked: every key, name, shape and expression, and every
     /// entry finite at the nominal parameters (`[nominal]` over `[plant.parameters]`).
     pub fn from_config(config: &Config) -> Result<Self> {
-        let plant = &config.plant;
-        let model = plant.get("model").and_then(|v| v.as_str()).unwrap_or("");
+        let model = config
+            .plant
+            .get("model")
+            .and_then(|v| v.as_str())
+            .unwrap_or("");
         let tf = model == "transfer-function";
+        // The keys a model takes depend on `model`: checked first, then every value's type.
         let mut known: Vec<&str> = COMMON_KEYS.to_vec();
         known.extend(if tf {
             &TRANSFER_FUNCTION_KEYS[..]
         } else {
             &STATE_SPACE_KEYS[..]
         });
-        for k in plant.keys() {
+        for k in config.plant.keys() {
             if !known.contains(&k.as_str()) {
                 return Err(invalid(
                     format!("plant.{k}"),
@@ -372,21 +346,19 @@ impl TypedPlant {
                 ));
             }
         }
-        let name = match plant.get("name") {
-            Some(v) => string(v, "plant.name")?.to_string(),
+        let plant = format::read(&config.plant)?;
+        let name = match &plant.name {
+            Some(Str(s)) => s.clone(),
             None => model.to_string(),
         };
 
         // Parameters, in file order.
-        let Some(table) = plant.get("parameters") else {
+        let Some(Ordered(table)) = &plant.parameters else {
             return Err(invalid(
                 "plant.parameters",
                 "missing: a typed plant needs at least one parameter",
             ));
         };
-        let table = table
-            .as_table()
-            .ok_or_else(|| invalid("plant.parameters", "must be a table"))?;
         if table.is_empty() {
             return Err(invalid(
                 "plant.parameters",
@@ -404,17 +376,15 @@ impl TypedPlant {
                 domain: Domain::Real,
                 description: Cow::Borrowed(""),
             };
-            if let Value::Table(t) = v {
-                check_keys(t, &["value", "unit", "domain", "description"], &field)?;
-                if let Some(u) = t.get("unit") {
-                    spec.unit = Cow::Owned(string(u, &format!("{field}.unit"))?.to_string());
+            if let RawParam::Table(t) = v {
+                if let Some(Str(u)) = &t.unit {
+                    spec.unit = Cow::Owned(u.clone());
                 }
-                if let Some(d) = t.get("description") {
-                    spec.description =
-                        Cow::Owned(string(d, &format!("{field}.description"))?.to_string());
+                if let Some(Str(d)) = &t.description {
+                    spec.description = Cow::Owned(d.clone());
                 }
-                if let Some(d) = t.get("domain") {
-                    spec.domain = match string(d, &format!("{field}.domain"))? {
+                if let Some(Str(d)) = &t.domain {
+                    spec.domain = match d.as_str() {
                         "positive" => Domain::Positive,
                         "non-negative" => Domain::NonNegative,
                         "real" => Domain::Real,
@@ -430,9 +400,13 @@ impl TypedPlant {
                     };
                 }
             }
-            let value = match config.nominal.get(pname.as_str()) {
-                Some(x) => *x,
-                None => parameter_value(v, &field)?,
+            let value = match (config.nominal.get(pname.as_str()), v) {
+                (Some(x), _) => *x,
+                (None, RawParam::Value(x)) => number(x, &field)?,
+                (None, RawParam::Table(t)) => match &t.value {
+                    Some(x) => number(x, &format!("{field}.value"))?,
+                    None => return Err(invalid(field, "needs `value`")),
+                },
             };
             params.push(spec);
             nominal.push(value);
@@ -444,27 +418,22 @@ impl TypedPlant {
 
         // Definitions, in file order, each over the parameters and the ones before it.
         let mut defs = Vec::new();
-        if let Some(d) = plant.get("define") {
-            let d = d
-                .as_table()
-                .ok_or_else(|| invalid("plant.define", "must be a table"))?;
-            for (dname, v) in d {
-                let field = format!("plant.define.{dname}");
-                check_name(dname, &field)?;
-                if symbols.slot(dname).is_some() {
-                    return Err(invalid(&field, format!("`{dname}` is already a parameter")));
-                }
-                defs.push(symbols.entry(v, &field)?);
-                symbols.names.push(dname.clone());
+        for (dname, v) in plant.define.iter().flat_map(|d| &d.0) {
+            let field = format!("plant.define.{dname}");
+            check_name(dname, &field)?;
+            if symbols.slot(dname).is_some() {
+                return Err(invalid(&field, format!("`{dname}` is already a parameter")));
             }
+            defs.push(symbols.expr(v, &field)?);
+            symbols.names.push(dname.clone());
         }
         let nd = defs.len();
 
         // The linear model.
         let (n, e, f, g, c) = if tf {
-            Self::transfer_function(plant, &symbols)?
+            Self::transfer_function(&plant, &symbols)?
         } else {
-            Self::state_space(plant, &symbols)?
+            Self::state_space(&plant, &symbols)?
         };
         if n == 0 || n > MAX_DIM {
             return Err(invalid(
@@ -472,19 +441,15 @@ impl TypedPlant {
                 format!("the plant order must lie in 1..={MAX_DIM}, got {n}"),
             ));
         }
-        let state_names: Vec<String> = match plant.get("states") {
-            Some(v) => {
-                let l = list(v, "plant.states")?;
+        let state_names: Vec<String> = match &plant.states {
+            Some(List(l)) => {
                 if l.len() != n {
                     return Err(invalid(
                         "plant.states",
                         format!("has {} names, the plant order is {n}", l.len()),
                     ));
                 }
-                l.iter()
-                    .enumerate()
-                    .map(|(i, x)| string(x, &format!("plant.states[{i}]")).map(str::to_string))
-                    .collect::<Result<_>>()?
+                l.iter().map(|s| s.0.clone()).collect()
             }
             None => (1..=n).map(|i| format!("x{i}")).collect(),
         };
@@ -510,13 +475,13 @@ impl TypedPlant {
         };
         out.check_nominal(&nominal, tf)?;
 
-        let row_of = |v: &Value, field: &str| -> Result<SignalSource> {
+        let row_of = |v: &Row, field: &str| -> Result<SignalSource> {
             match v {
-                Value::Integer(i) if *i >= 0 && (*i as usize) < n => {
+                Row::Index(i) if *i >= 0 && (*i as usize) < n => {
                     Ok(SignalSource::State(*i as usize))
                 }
-                Value::String(s) if s == "output" => Ok(SignalSource::Output),
-                Value::String(s) => state_names
+                Row::Name(s) if s == "output" => Ok(SignalSource::Output),
+                Row::Name(s) => state_names
                     .iter()
                     .position(|x| x == s)
                     .map(SignalSource::State)
@@ -539,48 +504,33 @@ impl TypedPlant {
 
         // Signals.
         let mut signal_nl: Vec<Option<String>> = Vec::new();
-        match plant.get("signals") {
-            Some(v) => {
-                for (i, s) in list(v, "plant.signals")?.iter().enumerate() {
+        match &plant.signals {
+            Some(List(l)) => {
+                for (i, t) in l.iter().enumerate() {
                     let field = format!("plant.signals[{i}]");
-                    let t = s
-                        .as_table()
-                        .ok_or_else(|| invalid(&field, "must be a table { name, unit, row }"))?;
-                    check_keys(t, &["name", "unit", "row", "integral", "nonlinear"], &field)?;
-                    let sname = t
-                        .get("name")
-                        .ok_or_else(|| invalid(format!("{field}.name"), "missing"))?;
-                    let sname = string(sname, &format!("{field}.name"))?.to_string();
-                    let unit = match t.get("unit") {
-                        Some(u) => string(u, &format!("{field}.unit"))?.to_string(),
-                        None => String::new(),
+                    let Some(Str(sname)) = &t.name else {
+                        return Err(invalid(format!("{field}.name"), "missing"));
                     };
+                    let unit = t.unit.as_ref().map_or(String::new(), |u| u.0.clone());
                     let row = t
-                        .get("row")
+                        .row
+                        .as_ref()
                         .ok_or_else(|| invalid(format!("{field}.row"), "missing"))?;
                     let mut source = row_of(row, &format!("{field}.row"))?;
-                    if let Some(b) = t.get("integral") {
-                        let b = b.as_bool().ok_or_else(|| {
-                            invalid(format!("{field}.integral"), "must be true or false")
-                        })?;
-                        if b {
-                            source = match source {
-                                SignalSource::State(k) => SignalSource::Integral(k),
-                                _ => {
-                                    return Err(invalid(
-                                        format!("{field}.integral"),
-                                        "only a state's integral can be recorded",
-                                    ));
-                                }
-                            };
-                        }
+                    if let Some(Bool(true)) = t.integral {
+                        source = match source {
+                            SignalSource::State(k) => SignalSource::Integral(k),
+                            _ => {
+                                return Err(invalid(
+                                    format!("{field}.integral"),
+                                    "only a state's integral can be recorded",
+                                ));
+                            }
+                        };
                     }
-                    signal_nl.push(match t.get("nonlinear") {
-                        Some(x) => Some(string(x, &format!("{field}.nonlinear"))?.to_string()),
-                        None => None,
-                    });
+                    signal_nl.push(t.nonlinear.as_ref().map(|s| s.0.clone()));
                     out.signals.push(Signal {
-                        name: Cow::Owned(sname),
+                        name: Cow::Owned(sname.clone()),
                         unit: Cow::Owned(unit),
                         source,
                     });
@@ -605,12 +555,8 @@ impl TypedPlant {
         }
 
         // Limits.
-        if let Some(v) = plant.get("limits") {
-            let t = v
-                .as_table()
-                .ok_or_else(|| invalid("plant.limits", "must be a table"))?;
-            check_keys(t, &["input", "state"], "plant.limits")?;
-            if let Some(u) = t.get("input") {
+        if let Some(t) = &plant.limits {
+            if let Some(u) = &t.input {
                 let [lo, hi] = match u {
                     Value::Array(a) if a.len() == 2 => [
                         number(&a[0], "plant.limits.input[0]")?,
@@ -636,21 +582,17 @@ impl TypedPlant {
                 }
                 out.limits.input = Some([lo, hi]);
             }
-            if let Some(s) = t.get("state") {
-                let st = s
-                    .as_table()
-                    .ok_or_else(|| invalid("plant.limits.state", "must be { row, max }"))?;
-                check_keys(st, &["row", "max"], "plant.limits.state")?;
+            if let Some(st) = &t.state {
                 let row = st
-                    .get("row")
+                    .row
+                    .as_ref()
                     .ok_or_else(|| invalid("plant.limits.state.row", "missing"))?;
                 let SignalSource::State(index) = row_of(row, "plant.limits.state.row")? else {
                     return Err(invalid("plant.limits.state.row", "must name a state"));
                 };
-                let max = st
-                    .get("max")
-                    .ok_or_else(|| invalid("plant.limits.state.max", "missing"))?;
-                let max = number(max, "plant.limits.state.max")?;
+                let Some(Num(max)) = st.max else {
+                    return Err(invalid("plant.limits.state.max", "missing"));
+                };
                 if max <= 0.0 {
                     return Err(invalid("plant.limits.state.max", "must be positive"));
                 }
@@ -658,8 +600,7 @@ impl TypedPlant {
             }
         }
 
-        if let Some(v) = plant.get("measured") {
-            let l = list(v, "plant.measured")?;
+        if let Some(List(l)) = &plant.measured {
             if l.is_empty() {
                 return Err(invalid(
                     "plant.measured",
@@ -683,22 +624,16 @@ impl TypedPlant {
             out.measured = Some(idx);
         }
 
-        if let Some(v) = plant.get("disturbance") {
-            out.disturbance = Some(parse_disturbance(v, &symbols, out.n)?);
+        if let Some(d) = &plant.disturbance {
+            out.disturbance = Some(parse_disturbance(d, &symbols, out.n)?);
         }
 
-        if let Some(v) = plant.get("gains") {
-            let l = list(v, "plant.gains")?;
-            out.gains = Some(
-                l.iter()
-                    .enumerate()
-                    .map(|(i, x)| number(x, &format!("plant.gains[{i}]")))
-                    .collect::<Result<_>>()?,
-            );
+        if let Some(List(l)) = &plant.gains {
+            out.gains = Some(l.iter().map(|x| x.0).collect());
         }
 
-        if let Some(v) = plant.get("nonlinear") {
-            out.nonlinear = Some(out.parse_nonlinear(v, &symbols, np, nd, &nominal, &signal_nl)?);
+        if let Some(t) = &plant.nonlinear {
+            out.nonlinear = Some(out.parse_nonlinear(t, &symbols, np, nd, &nominal, &signal_nl)?);
         } else if let Some(i) = signal_nl.iter().position(Option::is_some) {
             return Err(invalid(
                 format!("plant.signals[{i}].nonlinear"),
@@ -708,20 +643,9 @@ impl TypedPlant {
         Ok(out)
     }
 
-    #[allow(clippy::type_complexity)]
-    fn state_space(
-        plant: &std::collections::BTreeMap<String, Value>,
-        symbols: &Symbols,
-    ) -> Result<(usize, Option<Vec<Expr>>, Vec<Expr>, Vec<Expr>, Vec<Expr>)> {
-        let get = |k: &str| {
-            plant
-                .get(k)
-                .ok_or_else(|| invalid(format!("plant.{k}"), "missing"))
-        };
-        let matrix = |key: &str, v: &Value, n: Option<usize>| -> Result<Vec<Expr>> {
+    fn state_space(plant: &RawPlant, symbols: &Symbols) -> Result<LinearExprs> {
+        let matrix = |key: &str, rows: &[MatrixRow], n: usize| -> Result<Vec<Expr>> {
             let field = format!("plant.{key}");
-            let rows = list(v, &field)?;
-            let n = n.unwrap_or(rows.len());
             if rows.len() != n {
                 return Err(invalid(
                     &field,
@@ -732,64 +656,55 @@ impl TypedPlant {
                 ));
             }
             let mut out = Vec::with_capacity(n * n);
-            for (i, row) in rows.iter().enumerate() {
+            for (i, MatrixRow(row)) in rows.iter().enumerate() {
                 let rf = format!("{field}[{i}]");
-                let row = row
-                    .as_array()
-                    .ok_or_else(|| invalid(&rf, "must be a row (a list of entries)"))?;
                 if row.len() != n {
                     return Err(invalid(
                         &rf,
                         format!("has {} entries, {key} must be {n}x{n}", row.len()),
                     ));
                 }
-                for (j, x) in row.iter().enumerate() {
-                    out.push(symbols.entry(x, &format!("{field}[{i}][{j}]"))?);
-                }
+                out.extend(symbols.exprs(row, &rf)?);
             }
             Ok(out)
         };
-        let f = matrix("A", get("A")?, None)?;
-        let n = list(get("A")?, "plant.A")?.len();
-        let vector = |key: &str| -> Result<Vec<Expr>> {
+        let Some(List(a)) = &plant.a else {
+            return Err(invalid("plant.A", "missing"));
+        };
+        let n = a.len();
+        let f = matrix("A", a, n)?;
+        let vector = |key: &str, v: &Option<List<Entry>>| -> Result<Vec<Expr>> {
             let field = format!("plant.{key}");
-            let l = list(get(key)?, &field)?;
+            let Some(List(l)) = v else {
+                return Err(invalid(field, "missing"));
+            };
             if l.len() != n {
                 return Err(invalid(
                     &field,
                     format!("has {} entries, A is {n}x{n}", l.len()),
                 ));
             }
-            l.iter()
-                .enumerate()
-                .map(|(i, x)| symbols.entry(x, &format!("{field}[{i}]")))
-                .collect()
+            symbols.exprs(l, &field)
         };
-        let g = vector("B")?;
-        let c = vector("C")?;
-        let e = match plant.get("E") {
-            Some(v) => Some(matrix("E", v, Some(n))?),
+        let g = vector("B", &plant.b)?;
+        let c = vector("C", &plant.c)?;
+        let e = match &plant.e {
+            Some(List(rows)) => Some(matrix("E", rows, n)?),
             None => None,
         };
         Ok((n, e, f, g, c))
     }
 
-    #[allow(clippy::type_complexity)]
-    fn transfer_function(
-        plant: &std::collections::BTreeMap<String, Value>,
-        symbols: &Symbols,
-    ) -> Result<(usize, Option<Vec<Expr>>, Vec<Expr>, Vec<Expr>, Vec<Expr>)> {
-        let coeffs = |key: &str| -> Result<Vec<Expr>> {
+    fn transfer_function(plant: &RawPlant, symbols: &Symbols) -> Result<LinearExprs> {
+        let coeffs = |key: &str, v: &Option<List<Entry>>| -> Result<Vec<Expr>> {
             let field = format!("plant.{key}");
-            let v = plant.get(key).ok_or_else(|| invalid(&field, "missing"))?;
-            let l = list(v, &field)?;
-            l.iter()
-                .enumerate()
-                .map(|(i, x)| symbols.entry(x, &format!("{field}[{i}]")))
-                .collect()
+            let Some(List(l)) = v else {
+                return Err(invalid(field, "missing"));
+            };
+            symbols.exprs(l, &field)
         };
-        let den = coeffs("den")?;
-        let mut num = coeffs("num")?;
+        let den = coeffs("den", &plant.den)?;
+        let mut num = coeffs("num", &plant.num)?;
         if den.len() < 2 {
             return Err(invalid(
                 "plant.den",
@@ -810,21 +725,18 @@ impl TypedPlant {
                 ),
             ));
         }
-        let form = match plant.get("form") {
-            None => TransferFunction::Controllable,
-            Some(v) => match string(v, "plant.form")? {
-                "controllable" => TransferFunction::Controllable,
-                "observable" => TransferFunction::Observable,
-                other => {
-                    return Err(invalid(
-                        "plant.form",
-                        format!(
-                            "unknown form \"{}\" (known: controllable, observable)",
-                            short_text(other)
-                        ),
-                    ));
-                }
-            },
+        let form = match plant.form.as_ref().map(|s| s.0.as_str()) {
+            None | Some("controllable") => TransferFunction::Controllable,
+            Some("observable") => TransferFunction::Observable,
+            Some(other) => {
+                return Err(invalid(
+                    "plant.form",
+                    format!(
+                        "unknown form \"{}\" (known: controllable, observable)",
+                        short_text(other)
+                    ),
+                ));
+            }
         };
         let zero = Expr::constant(0.0);
         let one = Expr::constant(1.0);
@@ -935,38 +847,24 @@ impl TypedPlant {
 
     fn parse_nonlinear(
         &self,
-        v: &Value,
+        t: &RawNonlinear,
         symbols: &Symbols,
         np: usize,
         nd: usize,
         nominal: &[f64],
         signal_nl: &[Option<String>],
     ) -> Result<TypedNonlinear> {
-        let t = v
-            .as_table()
-            .ok_or_else(|| invalid("plant.nonlinear", "must be a table"))?;
-        check_keys(
-            t,
-            &[
-                "states",
-                "derivatives",
-                "equilibrium",
-                "linear",
-                "input",
-                "define",
-            ],
-            "plant.nonlinear",
-        )?;
-        let get = |k: &str| {
-            t.get(k)
-                .ok_or_else(|| invalid(format!("plant.nonlinear.{k}"), "missing"))
-        };
-        let states: Vec<String> = list(get("states")?, "plant.nonlinear.states")?
+        fn get<'a, T>(v: &'a Option<List<T>>, k: &str) -> Result<&'a [T]> {
+            match v {
+                Some(List(l)) => Ok(l),
+                None => Err(invalid(format!("plant.nonlinear.{k}"), "missing")),
+            }
+        }
+        let states: Vec<String> = get(&t.states, "states")?
             .iter()
             .enumerate()
-            .map(|(i, x)| {
+            .map(|(i, Str(s))| {
                 let field = format!("plant.nonlinear.states[{i}]");
-                let s = string(x, &field)?;
                 check_name(s, &field)?;
                 if symbols.slot(s).is_some() || s == "u" {
                     return Err(invalid(
@@ -974,7 +872,7 @@ impl TypedPlant {
                         format!("`{s}` is already a parameter, a definition or the input u"),
                     ));
                 }
-                Ok(s.to_string())
+                Ok(s.clone())
             })
             .collect::<Result<_>>()?;
         let ns = states.len();
@@ -996,66 +894,52 @@ impl TypedPlant {
         full.names.extend(states.iter().cloned());
         full.names.push("u".into());
         let mut nl_defs = Vec::new();
-        if let Some(d) = t.get("define") {
-            let d = d
-                .as_table()
-                .ok_or_else(|| invalid("plant.nonlinear.define", "must be a table"))?;
-            for (dname, v) in d {
-                let field = format!("plant.nonlinear.define.{dname}");
-                check_name(dname, &field)?;
-                if full.slot(dname).is_some() {
-                    return Err(invalid(&field, format!("`{dname}` is already a symbol")));
-                }
-                nl_defs.push(full.entry(v, &field)?);
-                full.names.push(dname.clone());
+        for (dname, v) in t.define.iter().flat_map(|d| &d.0) {
+            let field = format!("plant.nonlinear.define.{dname}");
+            check_name(dname, &field)?;
+            if full.slot(dname).is_some() {
+                return Err(invalid(&field, format!("`{dname}` is already a symbol")));
             }
+            nl_defs.push(full.expr(v, &field)?);
+            full.names.push(dname.clone());
         }
-        let rhs_list = list(get("derivatives")?, "plant.nonlinear.derivatives")?;
+        let rhs_list = get(&t.derivatives, "derivatives")?;
         if rhs_list.len() != ns {
             return Err(invalid(
                 "plant.nonlinear.derivatives",
                 format!("has {} entries, there are {ns} states", rhs_list.len()),
             ));
         }
-        let rhs: Vec<Expr> = rhs_list
-            .iter()
-            .enumerate()
-            .map(|(i, x)| full.entry(x, &format!("plant.nonlinear.derivatives[{i}]")))
-            .collect::<Result<_>>()?;
+        let rhs = full.exprs(rhs_list, "plant.nonlinear.derivatives")?;
         // Equilibrium and input: over the parameters and definitions, at nominal.
         let mut slots = vec![0.0; np + nd];
         slots[..np].copy_from_slice(nominal);
         eval_defs(&self.defs, np, &mut slots);
-        let eq_list = list(get("equilibrium")?, "plant.nonlinear.equilibrium")?;
+        let at_nominal = |x: &Entry, field: &str| -> Result<f64> {
+            let v = symbols.expr(x, field)?.eval_f64(&slots);
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(invalid(field, format!("is {v} at the nominal parameters")))
+            }
+        };
+        let eq_list = get(&t.equilibrium, "equilibrium")?;
         if eq_list.len() != ns {
             return Err(invalid(
                 "plant.nonlinear.equilibrium",
                 format!("has {} entries, there are {ns} states", eq_list.len()),
             ));
         }
-        let mut equilibrium = Vec::with_capacity(ns);
-        for (i, x) in eq_list.iter().enumerate() {
-            let field = format!("plant.nonlinear.equilibrium[{i}]");
-            let v = symbols.entry(x, &field)?.eval_f64(&slots);
-            if !v.is_finite() {
-                return Err(invalid(field, format!("is {v} at the nominal parameters")));
-            }
-            equilibrium.push(v);
-        }
-        let input = match t.get("input") {
-            Some(x) => {
-                let v = symbols.entry(x, "plant.nonlinear.input")?.eval_f64(&slots);
-                if !v.is_finite() {
-                    return Err(invalid(
-                        "plant.nonlinear.input",
-                        format!("is {v} at the nominal parameters"),
-                    ));
-                }
-                v
-            }
+        let equilibrium = eq_list
+            .iter()
+            .enumerate()
+            .map(|(i, x)| at_nominal(x, &format!("plant.nonlinear.equilibrium[{i}]")))
+            .collect::<Result<Vec<f64>>>()?;
+        let input = match &t.input {
+            Some(x) => at_nominal(x, "plant.nonlinear.input")?,
             None => 0.0,
         };
-        let lin_list = list(get("linear")?, "plant.nonlinear.linear")?;
+        let lin_list = get(&t.linear, "linear")?;
         if lin_list.len() != self.n {
             return Err(invalid(
                 "plant.nonlinear.linear",
@@ -1069,12 +953,10 @@ impl TypedPlant {
         let linear: Vec<usize> = lin_list
             .iter()
             .enumerate()
-            .map(|(i, x)| {
-                let field = format!("plant.nonlinear.linear[{i}]");
-                let s = string(x, &field)?;
+            .map(|(i, Str(s))| {
                 states.iter().position(|n| n == s).ok_or_else(|| {
                     invalid(
-                        field,
+                        format!("plant.nonlinear.linear[{i}]"),
                         format!(
                             "`{}` is not a nonlinear state ({})",
                             short_text(s),
@@ -1361,6 +1243,139 @@ impl NonlinearPlant for TypedNonlinear {
                 // Rejected when the plant is read.
                 (None, SignalSource::Integral(_)) => f64::NAN,
             };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SPRING: &str = r#"
+[plant]
+model = "state-space"
+A = [[0, 1], ["-k/m", "-c/m"]]
+B = [0, "1/m"]
+C = [1, 0]
+[plant.parameters]
+k = 2.0
+m = { value = 1.0, unit = "kg" }
+c = 0.5
+[reference]
+d = [0.0]
+x0 = [1.0]
+"#;
+
+    /// `SPRING` with `extra` added to `[plant]` (before its parameters).
+    fn read(extra: &str) -> Result<TypedPlant> {
+        let text = SPRING.replace("C = [1, 0]\n", &format!("C = [1, 0]\n{extra}\n"));
+        TypedPlant::from_config(&Config::from_toml_str(&text, "t")?)
+    }
+
+    fn refused(extra: &str) -> (String, String) {
+        match read(extra) {
+            Err(HipsoError::Invalid { field, reason }) => (field, reason),
+            Err(e) => panic!("{extra}: another error: {e}"),
+            Ok(_) => panic!("{extra}: accepted"),
+        }
+    }
+
+    #[test]
+    fn typed_values_of_the_wrong_shape_are_named_with_what_they_must_be() {
+        for (extra, field, reason) in [
+            ("name = 3", "plant.name", "must be a string"),
+            ("limits = [1]", "plant.limits", "must be a table"),
+            (
+                "limits = { state = [0, 1] }",
+                "plant.limits.state",
+                "must be { row, max }",
+            ),
+            (
+                "signals = [[\"y\"]]",
+                "plant.signals[0]",
+                "must be a table { name, unit, row }",
+            ),
+            (
+                "signals = [{ name = \"y\", row = 0, integral = 1 }]",
+                "plant.signals[0].integral",
+                "must be true or false",
+            ),
+            (
+                "E = [[1, 0], 3]",
+                "plant.E[1]",
+                "must be a row (a list of entries)",
+            ),
+            ("states = \"x\"", "plant.states", "must be a list"),
+            (
+                "disturbance = { input = [0, true], band = 0.1 }",
+                "plant.disturbance.input[1]",
+                "must be a number or an expression string",
+            ),
+            (
+                "gains = [1, inf]",
+                "plant.gains[1]",
+                "must be finite, got inf",
+            ),
+            (
+                "nonlinear = { define = 1 }",
+                "plant.nonlinear.define",
+                "must be a table",
+            ),
+        ] {
+            assert_eq!(refused(extra), (field.into(), reason.into()), "{extra}");
+        }
+    }
+
+    #[test]
+    fn unknown_keys_are_named_with_the_known_ones() {
+        let (field, reason) = refused("limits = { state = { row = 0, max = 1, maxx = 2 } }");
+        assert_eq!(field, "plant.limits.state.maxx");
+        assert_eq!(reason, "unknown key (known: row, max)");
+        let (field, reason) = refused("signals = [{ name = \"y\", row = 0, units = \"m\" }]");
+        assert_eq!(field, "plant.signals[0].units");
+        assert_eq!(
+            reason,
+            "unknown key (known: name, unit, row, integral, nonlinear)"
+        );
+        let (field, reason) = refused("num = [1]");
+        assert_eq!(field, "plant.num");
+        assert!(
+            reason.starts_with("unknown key for model \"state-space\" (known: model,"),
+            "{reason}"
+        );
+        let text = SPRING.replace("unit = \"kg\"", "unit = \"kg\", units = 1");
+        match TypedPlant::from_config(&Config::from_toml_str(&text, "t").unwrap()) {
+            Err(HipsoError::Invalid { field, reason }) => {
+                assert_eq!(field, "plant.parameters.m.units");
+                assert_eq!(
+                    reason,
+                    "unknown key (known: value, unit, domain, description)"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn nominal_overrides_a_parameter_value_that_is_not_a_number() {
+        let text = format!(
+            "{}\n[nominal]\nc = 0.25\n",
+            SPRING.replace("c = 0.5", "c = \"half\"")
+        );
+        let p = TypedPlant::from_config(&Config::from_toml_str(&text, "t").unwrap()).unwrap();
+        assert_eq!(
+            p.linearize(&[2.0, 1.0, 0.25]).a,
+            vec![0.0, 1.0, -2.0, -0.25]
+        );
+        let text = SPRING.replace("c = 0.5", "c = \"half\"");
+        match TypedPlant::from_config(&Config::from_toml_str(&text, "t").unwrap()) {
+            Err(HipsoError::Invalid { field, reason }) => {
+                assert_eq!(
+                    (field.as_str(), reason.as_str()),
+                    ("plant.parameters.c", "must be a number")
+                );
+            }
+            other => panic!("{other:?}"),
         }
     }
 }
