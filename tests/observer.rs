@@ -175,3 +175,125 @@ fn the_acc_benchmark_as_posed_is_designed_within_its_constraints_and_certified()
     );
     assert_eq!(err.trim().lines().count(), 1, "{err}");
 }
+
+/// The paper's gains with a cart-position gain of 2, for the pendulum with x1 added.
+const PENDULUM_GAINS: [f64; 7] = [0.0, 192.023, 2.0, 20.6716, -23.60723, -12.2377, -2.3109e-6];
+
+fn pendulum_observer() -> Problem {
+    Problem::new(Config::from_file("tests/data/pendulum-observer.toml").unwrap()).unwrap()
+}
+
+fn gains_flag() -> String {
+    let g: Vec<String> = PENDULUM_GAINS.iter().map(|x| format!("{x:e}")).collect();
+    format!("--gains={}", g.join(","))
+}
+
+#[test]
+fn an_observer_loops_verdicts_are_of_the_whole_loop_not_of_its_state_feedback() {
+    // Its state feedback alone is robustly stable over Q…
+    let cfg = std::fs::read_to_string("tests/data/pendulum-observer.toml").unwrap();
+    let full_state = cfg.replace("structure = \"observer\"", "structure = \"state-feedback\"");
+    let (code, out, err) = with_config(&full_state, &["evaluate", &gains_flag(), "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["robust_stable"], true, "{v}");
+    // …while the observer loop has a pole at +3.6e5 where beta is low: the point verdicts,
+    // the certificate and its counterexample are of plant + observer + internal model.
+    let flag = gains_flag();
+    let args = [
+        "--config",
+        "tests/data/pendulum-observer.toml",
+        flag.as_str(),
+        "--json",
+    ];
+    let e = support::hipso_json(&[&["evaluate"][..], &args].concat());
+    assert_eq!(e["robust_stable"], false, "{e}");
+    let c = support::hipso_json(&[&["certify"][..], &args].concat());
+    assert_eq!(c["verdict"], "unstable", "{c}");
+    assert_eq!(c["counterexample_proven"], true, "{c}");
+    assert!(
+        c["counterexample_max_real_part"].as_f64().unwrap() > 1e5,
+        "{c}"
+    );
+    // The same point by the simulator: the linear loop diverges at once.
+    let pb = pendulum_observer();
+    let q = [1.02, 0.0, 1.65e-11, 550e6];
+    let k = pb.tracking_controller(&PENDULUM_GAINS).unwrap();
+    let settings = hipso::core::sim::SimSettings {
+        horizon: 0.01,
+        dt: 1e-4,
+        initial_angle_rad: 0.01,
+        nonlinear: false,
+        plant_limits: false,
+    };
+    let t = hipso::core::sim::simulate(&pb, &pb.qbox.point(&q), &k, &settings).unwrap();
+    assert!(t.diverged);
+}
+
+#[test]
+fn an_observer_loop_of_degree_twelve_has_the_state_feedbacks_exact_ise_at_nominal() {
+    // Separation: from rest, the observer's error is never excited at nominal q, so the
+    // tracking error is that of the state feedback. The loop's poles span 0.1 to 1.2e4 rad/s;
+    // its error numerator must keep its low coefficients (it gave an ISE of 6e16).
+    let pb = pendulum_observer();
+    let cfg = pb.config.clone();
+    let mut full = cfg.clone();
+    full.controller.structure = hipso::core::config::Structure::StateFeedback;
+    let sf = Problem::new(full).unwrap();
+    let q = pb.qbox.nominal_q();
+    let observer = pb.cost_at(&q).ise(&PENDULUM_GAINS);
+    let state_feedback = sf.cost_at(&q).ise(&PENDULUM_GAINS);
+    assert!(
+        (observer - state_feedback).abs() <= 1e-6 * state_feedback,
+        "observer {observer:e}, state feedback {state_feedback:e}"
+    );
+    assert!(
+        (state_feedback - 0.18172465).abs() < 1e-6,
+        "{state_feedback}"
+    );
+}
+
+#[test]
+fn a_seed_of_the_users_centres_the_seeded_search_and_is_checked() {
+    let cfg = std::fs::read_to_string("tests/data/pendulum-observer.toml").unwrap();
+    let seeded = |seed: &str| {
+        cfg.replace(
+            "structure = \"observer\"",
+            &format!(
+                "structure = \"state-feedback\"\n[design]\ntransform = \"seeded\"\nseed_gains = {seed}"
+            ),
+        )
+    };
+    let (code, out, err) = with_config(
+        &seeded("[0.0, 192.023, 2.0, 20.6716, -23.60723, -12.2377, -2.3109e-6]"),
+        &["design", "--json"],
+    );
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let centre: Vec<f64> = v["box"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|iv| 0.5 * (iv[0].as_f64().unwrap() + iv[1].as_f64().unwrap()))
+        .collect();
+    for (c, s) in centre.iter().zip(PENDULUM_GAINS) {
+        assert!((c - s).abs() <= 1e-12 * s.abs().max(1e-9), "{centre:?}");
+    }
+    assert_eq!(v["robust_stable"], true, "{v}");
+    // The design improves on its seed (the paper's design, mean ISE 0.1817).
+    assert!(v["mean_ise"].as_f64().unwrap() < 0.18, "{v}");
+    // A seed of the wrong size, and one that does not stabilise the pendulum, are refused
+    // by name.
+    let (code, _, err) = with_config(&seeded("[1.0, 2.0]"), &["design"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("design.seed_gains") && err.contains("n + r = 7"),
+        "{err}"
+    );
+    let (code, _, err) = with_config(&seeded("[0, 0, 0, 0, 0, 0, 0]"), &["design"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("design.seed_gains") && err.contains("not robustly stable"),
+        "{err}"
+    );
+}

@@ -236,9 +236,8 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         Some(s) => {
             outln!(
                 o,
-                "  search: the gains in a box about an LQR seed (no T for this loop; T = {:e} s, R = {:e}; seed mean ISE {:.6e}, peak |u| {:.4e})",
-                s.weight[0],
-                s.weight[1],
+                "  search: the gains in a box about {} (no T for this loop; seed mean ISE {:.6e}, peak |u| {:.4e})",
+                s.seed_source(),
                 s.seed_mean_ise,
                 s.seed_peak_input
             );

@@ -168,15 +168,17 @@ fn seeded(problem: &Problem, checks: &CaseSet, json: bool) -> CliResult<()> {
         }));
     }
     println!(
-        "hipso regions — no T for Algorithm 1 on \"{}\" with r = {}: the design searches a box of gains about an LQR seed ({} realization, {} check points)",
+        "hipso regions — no T for Algorithm 1 on \"{}\" with r = {}: the design searches a box of gains about a seed ({} realization, {} check points)",
         problem.plant.name(),
         problem.reference.order(),
         problem.realization().as_str(),
         checks.len()
     );
     println!(
-        "  seed: T = {:e} s, R = {:e}; mean ISE over the grid {:.6e}, nominal peak |u| {:.4e}",
-        b.weight[0], b.weight[1], b.seed_mean_ise, b.seed_peak_input
+        "  seed: {}; mean ISE over the grid {:.6e}, nominal peak |u| {:.4e}",
+        b.seed_source(),
+        b.seed_mean_ise,
+        b.seed_peak_input
     );
     for (i, (iv, s)) in b.bounds.iter().zip(&b.seed).enumerate() {
         println!(

@@ -401,6 +401,11 @@ pub struct DesignSection {
     /// 0: the tracking ISE alone, the paper's).
     #[serde(default)]
     pub disturbance_weight: f64,
+    /// The seed of the seeded search (`design.transform = "seeded"`): n + r gains in the
+    /// configured realization, robustly stable on the check set, about which the box is
+    /// sized, in place of the LQR scan's seed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed_gains: Option<Vec<f64>>,
 }
 
 /// `[design.constraints]`: what every candidate must meet at every check point of Q, on the
@@ -568,6 +573,14 @@ impl Config {
         positive("app.cylinder_stroke", self.app.cylinder_stroke)?;
         self.controller.validate()?;
         non_negative("design.disturbance_weight", self.design.disturbance_weight)?;
+        if let Some(g) = &self.design.seed_gains
+            && let Some(k) = g.iter().position(|x| !x.is_finite())
+        {
+            return Err(HipsoError::invalid(
+                format!("design.seed_gains[{k}]"),
+                "must be finite",
+            ));
+        }
         if let Some(c) = &self.design.constraints {
             if let Some(v) = c.peak_input {
                 positive("design.constraints.peak_input", v)?;
@@ -953,7 +966,10 @@ const OPTIONAL_KEYS: [(&str, &[&str]); 2] = [
             "observer_weight",
         ],
     ),
-    ("design", &["constraints", "disturbance_weight"]),
+    (
+        "design",
+        &["constraints", "disturbance_weight", "seed_gains"],
+    ),
 ];
 
 fn check_known_keys(user: &toml::Table, base: &toml::Table) -> Result<()> {

@@ -72,9 +72,10 @@ const TIME_SCALES: [f64; 3] = [1e-3, 1e-2, 1e-1];
 /// The seeded box of gains.
 #[derive(Debug, Clone, Serialize)]
 pub struct GainBox {
-    /// The LQR seed, in the configured realization.
+    /// The seed (the LQR scan's, or `design.seed_gains`), in the configured realization.
     pub seed: Vec<f64>,
-    /// The weights of the seed: the internal model's time scale T [s] and R.
+    /// The weights of an LQR seed: the internal model's time scale T [s] and R (NaN for
+    /// `design.seed_gains`).
     pub weight: [f64; 2],
     /// The seed's mean ISE over the grid.
     pub seed_mean_ise: f64,
@@ -86,6 +87,20 @@ pub struct GainBox {
     pub alpha: f64,
     /// The sampled robustly stable fraction of the box.
     pub stable_fraction: f64,
+}
+
+impl GainBox {
+    /// Where the seed comes from, for reports.
+    pub fn seed_source(&self) -> String {
+        if self.weight.iter().any(|w| w.is_nan()) {
+            "the seed of design.seed_gains".to_string()
+        } else {
+            format!(
+                "an LQR seed (T = {:e} s, R = {:e})",
+                self.weight[0], self.weight[1]
+            )
+        }
+    }
 }
 
 /// True when the design runs Algorithm 1 (a T is configured, or the plant has its own T for
@@ -197,10 +212,26 @@ fn lqr_candidates(problem: &Problem) -> Result<Vec<LqrCandidate>> {
     // The tracking weight alone first; where it has no stabilising solution at all (a mode on
     // the imaginary axis unobservable from y, such as the cart position of the pendulum
     // whose output is φ), the same scan with a regularising weight on every balanced state.
-    scan_weights(&mut out, [&abar, &bmat], &model, &d, [y0, horizon, su, anorm], 0.0, r);
+    scan_weights(
+        &mut out,
+        [&abar, &bmat],
+        &model,
+        &d,
+        [y0, horizon, su, anorm],
+        0.0,
+        r,
+    );
     if out.is_empty() {
         for regularise in REGULARISING_WEIGHTS {
-            scan_weights(&mut out, [&abar, &bmat], &model, &d, [y0, horizon, su, anorm], regularise, r);
+            scan_weights(
+                &mut out,
+                [&abar, &bmat],
+                &model,
+                &d,
+                [y0, horizon, su, anorm],
+                regularise,
+                r,
+            );
         }
     }
     if out.is_empty() {
@@ -338,6 +369,9 @@ struct Seed {
 /// The seed and the box (see the module doc). `grid` is the part of `checks` the cost is
 /// averaged over.
 pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result<GainBox> {
+    if let Some(seed) = &problem.config.design.seed_gains {
+        return given_seed_box(problem, checks, grid, seed);
+    }
     let candidates = lqr_candidates(problem)?;
     let limit = problem
         .plant
@@ -361,7 +395,6 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
             }
         };
         let cost = grid.mean_ise(&f);
-        if std::env::var("HIPSO_DEBUG_SEED").is_ok() { eprintln!("seed w={:?} ise={cost:e} robust={} f={:?}", w, checks.all_meet_decay(&f), f); }
         if !checks.all_meet_decay(&f) || !cost.is_finite() {
             continue;
         }
@@ -411,13 +444,19 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
         .filter(|&i| stable[i].mean_ise <= ISE_KNEE * best_ise)
         .min_by(|&i, &j| stable[i].peak.total_cmp(&stable[j].peak))
         .unwrap_or(0);
+    let chosen = stable.swap_remove(at);
+    sized_box(problem, checks, chosen)
+}
+
+/// The box about `seed` (see the module doc), or the explicit `design.bounds`.
+fn sized_box(problem: &Problem, checks: &CaseSet, seed: Seed) -> Result<GainBox> {
     let Seed {
         weight,
         gains: seed,
         floor,
         peak: seed_peak_input,
         mean_ise: seed_mean_ise,
-    } = stable.swap_remove(at);
+    } = seed;
     let samples = problem.config.design.box_samples.clamp(1, 500);
     if let BoundsSpec::Explicit(b) = &problem.config.design.bounds {
         if b.len() != seed.len() {
@@ -473,4 +512,56 @@ pub fn seeded_box(problem: &Problem, checks: &CaseSet, grid: &CaseSet) -> Result
         alpha,
         stable_fraction: fraction,
     })
+}
+
+/// The box about the seed of `design.seed_gains`, after checking that it fits the loop and is
+/// robustly stable on the check set. Its floor is a thousandth of its least nonzero |gain|,
+/// for the gains it sets to zero.
+fn given_seed_box(
+    problem: &Problem,
+    checks: &CaseSet,
+    grid: &CaseSet,
+    seed: &[f64],
+) -> Result<GainBox> {
+    let key = "design.seed_gains";
+    if seed.len() != problem.gains_dim() {
+        return Err(HipsoError::invalid(
+            key,
+            format!(
+                "has {} gains, the loop takes n + r = {}",
+                seed.len(),
+                problem.gains_dim()
+            ),
+        ));
+    }
+    if !checks.all_meet_decay(seed) {
+        return Err(HipsoError::invalid(
+            key,
+            format!(
+                "is not robustly stable on the {} check points of Q (with the decay margin design.min_decay)",
+                checks.len()
+            ),
+        ));
+    }
+    let least = seed
+        .iter()
+        .map(|x| x.abs())
+        .filter(|&x| x > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let least = if least.is_finite() { least } else { 1.0 };
+    let floor = seed
+        .iter()
+        .map(|&x| if x == 0.0 { 1e-3 * least } else { 0.0 })
+        .collect();
+    sized_box(
+        problem,
+        checks,
+        Seed {
+            weight: [f64::NAN; 2],
+            gains: seed.to_vec(),
+            floor,
+            peak: peak_input(problem, seed),
+            mean_ise: grid.mean_ise(seed),
+        },
+    )
 }

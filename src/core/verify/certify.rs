@@ -658,11 +658,14 @@ impl<'a> Certifier<'a> {
         QBox { lo, hi, level: 0 }
     }
 
-    /// Check the gains (count, finiteness) and build the controller.
+    /// Check the gains (count, finiteness) and build the controller: the tracking controller
+    /// from the gains exactly as given; a given or observer-based controller as the loop runs
+    /// it, its float entries (the observer's are fixed at nominal q, not functions of q)
+    /// taken as exact constants, so that the whole loop's determinant is enclosed.
     pub fn prepare(&self, f: &[f64]) -> Result<PreparedGains> {
         self.problem.check_gains(f)?;
-        if let Some(g) = &self.problem.given {
-            let k = &g.loop_form;
+        if self.problem.given.is_some() || self.problem.observer.is_some() {
+            let k = self.problem.tracking_controller(f)?;
             let lift = |v: &[f64]| v.iter().map(|&x| Affine::constant(x)).collect::<Vec<_>>();
             return Ok(PreparedGains {
                 ctrl: StateSpace::new(
@@ -674,7 +677,7 @@ impl<'a> Certifier<'a> {
                     lift(&k.c),
                     lift(&k.d),
                 ),
-                gains: Vec::new(),
+                gains: f.to_vec(),
             });
         }
         Ok(PreparedGains {
