@@ -1365,7 +1365,7 @@ x0 = [1.0]
         );
         let p = TypedPlant::from_config(&Config::from_toml_str(&text, "t").unwrap()).unwrap();
         assert_eq!(
-            p.linearize(&[2.0, 1.0, 0.25]).a,
+            p.linearize(&Params::new(vec![2.0, 1.0, 0.25])).a,
             vec![0.0, 1.0, -2.0, -0.25]
         );
         let text = SPRING.replace("c = 0.5", "c = \"half\"");
