@@ -170,6 +170,14 @@ pub struct ControllerSection {
     /// against Q = I; smaller is a faster observer.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observer_weight: Option<f64>,
+    /// The Kalman design's process noise: one standard deviation per plant state, in the
+    /// state's unit (Q = diag σ²; default 1 for every state).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub process_noise: Option<Vec<f64>>,
+    /// Its measurement noise: one standard deviation per measured state, in its unit
+    /// (R = diag ν²; default R = observer_weight · I).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measurement_noise: Option<Vec<f64>>,
 }
 
 impl ControllerSection {
@@ -202,6 +210,33 @@ impl ControllerSection {
                     "only an observer-based controller takes it: set controller.structure = \"observer\"",
                 ));
             }
+        }
+        for (key, v) in [
+            ("process_noise", &self.process_noise),
+            ("measurement_noise", &self.measurement_noise),
+        ] {
+            let Some(v) = v else { continue };
+            if self.structure != Structure::Observer {
+                return Err(HipsoError::invalid(
+                    format!("controller.{key}"),
+                    "only an observer-based controller takes it: set controller.structure = \"observer\"",
+                ));
+            }
+            if let Some(k) = v
+                .iter()
+                .position(|&x| !(x > 0.0 && x.is_finite() && x <= 1e12))
+            {
+                return Err(HipsoError::invalid(
+                    format!("controller.{key}[{k}]"),
+                    "must be a standard deviation in (0, 1e12]",
+                ));
+            }
+        }
+        if self.measurement_noise.is_some() && self.observer_weight.is_some() {
+            return Err(HipsoError::invalid(
+                "controller.measurement_noise",
+                "replaces controller.observer_weight: set one of them",
+            ));
         }
         if self.structure != Structure::Given {
             if let Some(k) = tf_set.iter().chain(&ss_set).next() {
@@ -964,6 +999,8 @@ const OPTIONAL_KEYS: [(&str, &[&str]); 2] = [
             "D",
             "inputs",
             "observer_weight",
+            "process_noise",
+            "measurement_noise",
         ],
     ),
     (

@@ -9,8 +9,13 @@
 //! only through C_m: y_m = C_m x.
 //!
 //! The observer gain is the steady-state Kalman gain at nominal q, L = P C_mᵀ R⁻¹ with
-//! A0 P + P A0ᵀ − P C_mᵀ R⁻¹ C_m P + Q = 0, Q = I, R = ρ I (`controller.observer_weight`,
-//! default [`DEFAULT_OBSERVER_WEIGHT`]): the dual of the LQR of `numerics/riccati.rs`. It is
+//! A0 P + P A0ᵀ − P C_mᵀ R⁻¹ C_m P + Q = 0: Q = diag σ² (`controller.process_noise`, one
+//! standard deviation per state in its unit, default 1) and R = diag ν²
+//! (`controller.measurement_noise`) or ρ I (`controller.observer_weight`, default
+//! [`DEFAULT_OBSERVER_WEIGHT`]): the dual of the LQR of `numerics/riccati.rs`. The noise is in
+//! each state's own unit, so a plant whose states differ in scale needs it said: with Q = I
+//! the estimate of the paper's load pressure (of order 1e6 Pa) runs on the model alone, and
+//! its observer loop is unstable at 1 % off nominal β (`tests/data/pendulum-observer.toml`). It is
 //! fixed, not searched, so that the PSO searches the same n + r gains as the state feedback
 //! and the separation principle holds at nominal q: the loop's poles there are the state
 //! feedback's and the observer's (`tests/observer.rs`). Away from nominal the estimate is of
@@ -41,14 +46,15 @@ pub struct Observer {
 }
 
 impl Observer {
-    /// The Kalman observer of `nominal` (the plant at nominal q) for the states `measured`.
-    pub fn kalman(nominal: &StateSpace, measured: &[usize], weight: f64) -> Result<Self> {
+    /// The Kalman observer of `nominal` (the plant at nominal q) for the states `measured`,
+    /// with the process noise's variances `q` (one per state) and the measurements' `r`.
+    pub fn kalman(nominal: &StateSpace, measured: &[usize], q: &[f64], r: &[f64]) -> Result<Self> {
         let n = nominal.n_states;
         let p = measured.len();
         let a = DMatrix::from_fn(n, n, |i, j| nominal.a(i, j));
         let c = DMatrix::from_fn(p, n, |i, j| if measured[i] == j { 1.0 } else { 0.0 });
-        let q = DMatrix::identity(n, n);
-        let r = DMatrix::identity(p, p) * weight;
+        let q = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(q));
+        let r = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(r));
         // The dual LQR: K = −R⁻¹ C P for (Aᵀ, Cᵀ), so L = −Kᵀ = P Cᵀ R⁻¹.
         let (_, k) = lqr(&a.transpose(), &c.transpose(), &q, &r).map_err(|e| {
             HipsoError::invalid(

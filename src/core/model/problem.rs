@@ -106,14 +106,35 @@ impl Problem {
                 }
                 let all: Vec<usize> = (0..plant.order()).collect();
                 let measured = plant.measured().unwrap_or(&all);
-                let weight = config
-                    .controller
-                    .observer_weight
-                    .unwrap_or(DEFAULT_OBSERVER_WEIGHT);
+                let c = &config.controller;
+                let sized = |key: &str, v: &Option<Vec<f64>>, len: usize, what: &str| match v {
+                    Some(v) if v.len() != len => Err(HipsoError::invalid(
+                        format!("controller.{key}"),
+                        format!("has {} entries, expected {len} (one per {what})", v.len()),
+                    )),
+                    Some(v) => Ok(Some(v.iter().map(|s| s * s).collect::<Vec<f64>>())),
+                    None => Ok(None),
+                };
+                let q = sized(
+                    "process_noise",
+                    &c.process_noise,
+                    plant.order(),
+                    "plant state",
+                )?
+                .unwrap_or_else(|| vec![1.0; plant.order()]);
+                let weight = c.observer_weight.unwrap_or(DEFAULT_OBSERVER_WEIGHT);
+                let r = sized(
+                    "measurement_noise",
+                    &c.measurement_noise,
+                    measured.len(),
+                    "measured state",
+                )?
+                .unwrap_or_else(|| vec![weight; measured.len()]);
                 Some(Arc::new(Observer::kalman(
                     &plant.linearize(&qbox.nominal),
                     measured,
-                    weight,
+                    &q,
+                    &r,
                 )?))
             }
             _ => None,
