@@ -13,6 +13,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hipso::app::headless::Renderer;
+use hipso::app::jobs::JobKind;
 use hipso::app::{Command, Execution, HipsoApp, View};
 use hipso::core::config::Config;
 use std::collections::HashMap;
@@ -69,7 +70,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 /// Keep the heavy lane busy: the comparison table when it is not running, the certified map
 /// every eighth drag. Returns whether a table was started (the one before it had ended).
 fn keep_heavy_busy(app: &mut HipsoApp, k: usize) -> bool {
-    let start = !app.comparison.table.busy() && !app.comparison.table_wanted;
+    let start = !app.slot(JobKind::CompareTable).busy() && !app.comparison().table_wanted;
     if start {
         app.apply(Command::ComputeTable);
     }
@@ -97,24 +98,24 @@ fn drag(c: &mut Criterion) {
     let mut report = Vec::new();
     for (name, config, param) in cases {
         let mut app = HipsoApp::new(config, Execution::Background).expect("app");
-        app.show_timings = false;
+        app.set_show_timings(false);
         app.apply(Command::SetView(View::Robustness));
-        app.animation.playing = false;
+        app.apply(Command::SetPlaying(false));
         let index = app
-            .problem
+            .problem()
             .qbox
             .params
             .iter()
             .position(|u| u.name == param)
             .expect("the dragged parameter is uncertain");
         let (lo, hi) = {
-            let u = &app.problem.qbox.params[index];
+            let u = &app.problem().qbox.params[index];
             (u.lo, u.hi)
         };
         if name == "paper_q" {
-            wait(&mut app, |a| a.design.paper.is_some());
+            wait(&mut app, |a| a.design().paper.is_some());
         }
-        wait(&mut app, |a| a.robustness.snapshot().is_some());
+        wait(&mut app, |a| a.snapshot().is_some());
         r.frame_once(&mut app, SIZE, 0.0).expect("frame");
         let mut samples: Vec<f64> = Vec::new();
         let mut to_draws: Vec<f64> = Vec::new();
@@ -133,8 +134,8 @@ fn drag(c: &mut Criterion) {
                     let start = Instant::now();
                     app.apply(Command::SetQ { index, value });
                     app.request_heatmap();
-                    let v = app.robustness.job.version();
-                    while app.robustness.job.result_version() < v {
+                    let v = app.slot(JobKind::Robustness).version();
+                    while app.slot(JobKind::Robustness).result_version() < v {
                         std::thread::sleep(Duration::from_micros(200));
                         app.poll();
                     }

@@ -4,7 +4,7 @@
 //! the draws, the swarm plane gets its certified stability map, and an idle app asks for no
 //! frames.
 
-use hipso::app::jobs::{Stale, Status};
+use hipso::app::jobs::{Stale, Status, of};
 use hipso::app::worker::JobKind;
 use hipso::app::{Command, Execution, HipsoApp, View};
 use hipso::core::config::Config;
@@ -18,7 +18,7 @@ fn wait_for(app: &mut HipsoApp, done: impl Fn(&HipsoApp) -> bool) {
         assert!(
             start.elapsed() < Duration::from_secs(180),
             "background job did not arrive; messages: {:?}",
-            app.messages
+            app.messages()
         );
         std::thread::sleep(Duration::from_millis(10));
         app.poll();
@@ -29,30 +29,27 @@ fn wait_for(app: &mut HipsoApp, done: impl Fn(&HipsoApp) -> bool) {
 fn background_jobs_stream_back_to_the_ui() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
     wait_for(&mut app, |a| {
-        a.design.paper.is_some()
-            && a.robustness.snapshot().is_some()
-            && a.animation.trajectory().is_some()
+        a.design().paper.is_some() && a.snapshot().is_some() && a.trajectory().is_some()
     });
     // Every PSO iteration was streamed (initial swarm + 50 iterations).
-    assert_eq!(app.swarm.history.len(), 51);
-    let snap = app.robustness.snapshot().cloned().expect("snapshot");
+    assert_eq!(app.swarm().history.len(), 51);
+    let snap = app.snapshot().cloned().expect("snapshot");
     assert_eq!(snap.report.runs.len(), 100);
     assert!(snap.max_real_part < 0.0);
     assert!(snap.nominal.is_some(), "the response at q itself");
-    assert_eq!(snap.spread.len(), app.problem.plant.signals().len());
+    assert_eq!(snap.spread.len(), app.problem().plant.signals().len());
     // Moving a slider brings a new snapshot for the new q.
-    let before = app.robustness.job.version();
+    let before = app.slot(JobKind::Robustness).version();
     app.apply(Command::SetQ {
         index: 0,
         value: 1.7,
     });
     wait_for(&mut app, |a| {
-        a.robustness.job.result_version() > before
-            && a.robustness
-                .snapshot()
+        a.slot(JobKind::Robustness).result_version() > before
+            && a.snapshot()
                 .is_some_and(|s| s.report.runs[0].q[0] != snap.report.runs[0].q[0])
     });
-    wait_for(&mut app, |a| a.swarm.heat.result().is_some());
+    wait_for(&mut app, |a| a.result(of::HEATMAP).is_some());
 }
 
 #[test]
@@ -73,7 +70,7 @@ fn the_first_design_wakes_a_waker_installed_after_it_started() {
         // Poll only once woken, as the window does.
         let start = Instant::now();
         let mut seen = 0;
-        while app.design.robust.is_none() {
+        while app.design().robust.is_none() {
             assert!(
                 start.elapsed() < Duration::from_secs(60),
                 "no wake brought the design (waited {wait_ms} ms before the waker)"
@@ -100,47 +97,50 @@ fn the_latest_request_wins_under_a_drag() {
             value: 1.1 + 0.05 * k as f64,
         });
     }
-    let last = app.q[0];
-    wait_for(&mut app, |a| !a.robustness.job.busy());
-    assert_eq!(app.robustness.job.status(), Status::Current);
-    let snap = app.robustness.snapshot().expect("snapshot");
+    // Each value is checked on the worker; the last one asked for is the one taken.
+    wait_for(&mut app, |a| !a.slot(JobKind::PointCheck).busy());
+    let last = app.q()[0];
+    assert_eq!(last, 1.1 + 0.05 * 11.0);
+    wait_for(&mut app, |a| !a.slot(JobKind::Robustness).busy());
+    assert_eq!(app.status(JobKind::Robustness), Status::Current);
+    let snap = app.snapshot().expect("snapshot");
     assert!(
         snap.report.runs.iter().all(|r| r.q[0] == last),
         "the shown draws are for the last q"
     );
     assert_eq!(
-        app.robustness.job.result_version(),
-        app.robustness.job.version()
+        app.slot(JobKind::Robustness).result_version(),
+        app.slot(JobKind::Robustness).version()
     );
 }
 
 #[test]
 fn a_failing_job_marks_its_panels_stale_and_frees_its_slot() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-    assert!(app.robustness.snapshot().is_some());
-    let shown = app.robustness.job.result_version();
+    assert!(app.snapshot().is_some());
+    let shown = app.slot(JobKind::Robustness).result_version();
     // Gains of the wrong size make the draws fail.
-    app.gains = vec![1.0; 3];
-    app.request_robustness();
+    app.set_gains(vec![1.0; 3], "a test's wrong gains");
     match app.status(JobKind::Robustness) {
         Status::Stale(Stale::Failed(r)) => assert!(r.contains("gains"), "{r}"),
         s => panic!("expected a stale mark, got {s:?}"),
     }
     assert_eq!(
-        app.robustness.job.result_version(),
+        app.slot(JobKind::Robustness).result_version(),
         shown,
         "the old draws stay, marked stale"
     );
-    assert!(!app.robustness.job.busy());
+    assert!(!app.slot(JobKind::Robustness).busy());
+    // (The animation, asked for with the same gains, fails too and says so after it.)
     assert!(
-        app.messages
-            .last()
-            .is_some_and(|m| m.contains("robustness draws failed")),
+        app.messages()
+            .iter()
+            .any(|m| m.contains("robustness draws failed")),
         "{:?}",
-        app.messages
+        app.messages()
     );
     // Other slots are untouched by the failure.
-    assert_eq!(app.status(JobKind::Animation), Status::Current);
+    assert_eq!(app.status(JobKind::Design), Status::Current);
     // The comparison table fails on a bad variation, and its button is free again.
     app.apply(Command::UsePaperGains);
     app.apply(Command::SetView(View::Comparison));
@@ -150,49 +150,49 @@ fn a_failing_job_marks_its_panels_stale_and_frees_its_slot() {
         app.status(JobKind::CompareTable),
         Status::Stale(Stale::Failed(_))
     ));
-    assert!(!app.comparison.table.busy() && !app.comparison.table_wanted);
+    assert!(!app.slot(JobKind::CompareTable).busy() && !app.comparison().table_wanted);
     // The comparison's designs were made once and are reused by later requests.
-    let designs = app.comparison.controllers.result_version();
+    let designs = app.slot(JobKind::Controllers).result_version();
     app.apply(Command::SetQ {
         index: 0,
         value: 1.5,
     });
-    assert!(app.comparison.runs.result().is_some());
-    assert_eq!(app.comparison.controllers.result_version(), designs);
+    assert!(app.result(of::COMPARE).is_some());
+    assert_eq!(app.slot(JobKind::Controllers).result_version(), designs);
 }
 
 #[test]
 fn typed_values_are_taken_or_refused_never_clamped() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-    let kq = app.q[0];
+    let kq = app.q()[0];
     for (value, needle) in [(0.0, "above 0"), (-5.0, "above 0"), (f64::NAN, "above 0")] {
         app.apply(Command::SetQ { index: 0, value });
-        assert_eq!(app.q[0], kq, "refused {value} must leave q alone");
-        let said = app.messages.last().cloned().unwrap_or_default();
+        assert_eq!(app.q()[0], kq, "refused {value} must leave q alone");
+        let said = app.messages().last().cloned().unwrap_or_default();
         assert!(said.contains("refused") && said.contains(needle), "{said}");
     }
     // beta = 1e30 would make the nonlinear animation take forever: refused, with why.
-    let beta = app.q.len() - 1;
+    let beta = app.q().len() - 1;
     app.apply(Command::SetQ {
         index: beta,
         value: 1e30,
     });
-    let said = app.messages.last().cloned().unwrap_or_default();
+    let said = app.messages().last().cloned().unwrap_or_default();
     assert!(said.contains("refused") && said.contains("RK4"), "{said}");
     // A value past the slider that the model takes is taken, and the slider widens.
-    let hi = app.sliders[0].hi;
+    let hi = app.sliders()[0].hi;
     app.apply(Command::SetQ {
         index: 0,
         value: 2.0 * hi,
     });
-    assert_eq!(app.q[0], 2.0 * hi);
-    assert!(app.sliders[0].hi >= 2.0 * hi);
+    assert_eq!(app.q()[0], 2.0 * hi);
+    assert!(app.sliders()[0].hi >= 2.0 * hi);
     assert!(
-        app.messages
+        app.messages()
             .last()
             .is_some_and(|m| m.contains("slider now spans")),
         "{:?}",
-        app.messages.last()
+        app.messages().last()
     );
     // A small positive value widens a linear slider of a positive parameter downwards, and
     // the slider stays positive.
@@ -200,31 +200,31 @@ fn typed_values_are_taken_or_refused_never_clamped() {
         index: 0,
         value: 1e-3,
     });
-    assert_eq!(app.q[0], 1e-3);
+    assert_eq!(app.q()[0], 1e-3);
     assert!(
-        app.sliders[0].lo > 0.0 && app.sliders[0].lo <= 1e-3,
+        app.sliders()[0].lo > 0.0 && app.sliders()[0].lo <= 1e-3,
         "{:?}",
-        app.sliders[0]
+        app.sliders()[0]
     );
     // A spread past the draws' limit is refused here, not by a failing job.
     app.apply(Command::SetVariation(1e30));
-    assert_eq!(app.robustness.variation, 20.0);
+    assert_eq!(app.robustness().variation, 20.0);
     assert!(
-        app.messages
+        app.messages()
             .last()
             .is_some_and(|m| m.contains("± % = 1e30 refused")),
         "{:?}",
-        app.messages.last()
+        app.messages().last()
     );
     app.apply(Command::SetDraws(0.0));
-    assert_eq!(app.robustness.draws, 100);
+    assert_eq!(app.robustness().draws, 100);
     assert!(
-        app.messages
+        app.messages()
             .last()
             .is_some_and(|m| m.contains("N = 0 refused"))
     );
     app.apply(Command::SetSpeed(-1.0));
-    assert_eq!(app.animation.speed, 1.0);
+    assert_eq!(app.animation().speed, 1.0);
 }
 
 #[test]
@@ -232,20 +232,23 @@ fn design_and_config_files_round_trip() {
     let dir = std::env::temp_dir().join(format!("hipso-app-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-    app.view = View::Robustness;
+    app.apply(Command::SetView(View::Robustness));
     let design = dir.join("d.toml").to_string_lossy().into_owned();
     let config = dir.join("c.toml").to_string_lossy().into_owned();
-    app.gains[1] = 150.0;
+    let mut gains = app.gains().to_vec();
+    gains[1] = 150.0;
+    app.set_gains(gains, "a test's gains");
     app.save_design(&design).unwrap();
-    let mut cfg = app.problem.config.clone();
+    let mut cfg = app.problem().config.clone();
     cfg.pso.particles = 7;
-    app.set_config(cfg).unwrap();
+    app.set_config(cfg);
+    assert_eq!(app.config().pso.particles, 7);
     app.save_config(&config).unwrap();
     let mut other = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
     other.load_file(&design).unwrap();
-    assert_eq!(other.gains[1], 150.0);
+    assert_eq!(other.gains()[1], 150.0);
     other.load_file(&config).unwrap();
-    assert_eq!(other.problem.config.pso.particles, 7);
+    assert_eq!(other.problem().config.pso.particles, 7);
     assert!(other.load_file("/nonexistent/x.toml").is_err());
     assert!(other.load_file("").unwrap_err().contains("empty"));
     // An endless file is refused at the configuration's size limit, not read to the end.
@@ -285,16 +288,15 @@ fn another_parameter_can_be_made_uncertain() {
         value: 1.7,
     });
     app.apply(Command::MakeUncertain("m2".into()));
-    assert_eq!(app.q.len(), 5);
+    assert_eq!(app.q().len(), 5);
     // The slider moved before (Kq) keeps its value; the new one starts at nominal.
-    let names = app.problem.qbox.names();
+    let names = app.problem().qbox.names();
     let at = |name: &str| names.iter().position(|n| *n == name).unwrap();
     let (kq, m2) = (at("Kq"), at("m2"));
-    assert_eq!(app.q[kq], 1.7, "{:?}", app.q);
-    assert_eq!(app.q[m2], app.problem.qbox.nominal_q()[m2]);
+    assert_eq!(app.q()[kq], 1.7, "{:?}", app.q());
+    assert_eq!(app.q()[m2], app.problem().qbox.nominal_q()[m2]);
     assert!(
-        app.robustness
-            .snapshot()
+        app.snapshot()
             .is_some_and(|s| s.report.runs[0].q.len() == 5)
     );
 }
@@ -304,11 +306,9 @@ fn the_swarm_plane_gets_a_certified_stability_map() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
     app.apply(Command::SetView(View::Swarm));
     let map = app
-        .swarm
-        .map
-        .result()
+        .result(of::STABILITY_MAP)
         .cloned()
-        .unwrap_or_else(|| panic!("no stability map: {:?}", app.messages));
+        .unwrap_or_else(|| panic!("no stability map: {:?}", app.messages()));
     assert_eq!((map.nx, map.ny), (24, 24));
     assert_eq!(map.stride, 1, "the blocking map is complete");
     use hipso::core::analysis::stability_map::CellClass;
@@ -329,8 +329,8 @@ fn the_swarm_plane_gets_a_certified_stability_map() {
     );
     app.apply(Command::SetAxes(3, 4));
     assert_eq!(
-        app.swarm.map_key,
-        Some(((3, 4), app.swarm.iteration, app.config_version))
+        app.slot(JobKind::StabilityMap).key(),
+        Some(&[3, 4, app.swarm().iteration as u64, app.config_version()][..])
     );
 }
 
@@ -342,12 +342,15 @@ fn the_animation_plays_once_and_an_idle_app_wakes_nobody() {
     app.set_waker(Arc::new(move || {
         w.fetch_add(1, Ordering::Relaxed);
     }));
-    wait_for(&mut app, |a| a.design.paper.is_some() && !a.busy());
+    wait_for(&mut app, |a| a.design().paper.is_some() && !a.busy());
     assert!(app.wants_frames(), "the animation plays at start");
-    let end = app.animation.end();
+    let end = app.animation_end();
     app.advance(end + 1.0);
-    assert!(!app.animation.playing, "it stops at the end of its horizon");
-    assert_eq!(app.animation.time, end);
+    assert!(
+        !app.animation().playing,
+        "it stops at the end of its horizon"
+    );
+    assert_eq!(app.animation().time, end);
     assert!(!app.wants_frames(), "nothing plays: no frames wanted");
     // Idle: no job replies, so the window is never woken.
     let before = wakes.load(Ordering::Relaxed);
@@ -359,7 +362,7 @@ fn the_animation_plays_once_and_an_idle_app_wakes_nobody() {
     app.apply(Command::SetLooping(true));
     app.apply(Command::SetPlaying(true));
     app.advance(end + 0.5);
-    assert!(app.animation.playing && app.animation.time < end);
+    assert!(app.animation().playing && app.animation().time < end);
 }
 
 mod window {
@@ -382,18 +385,18 @@ mod window {
     #[test]
     fn a_typed_iteration_outside_the_record_is_refused_with_a_message() {
         let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-        let last = app.swarm.history.len() - 1;
+        let last = app.swarm().history.len() - 1;
         for v in [1e308, -5.0, f64::NAN, (last + 1) as f64] {
             app.apply(Command::SetIterationTyped(v));
-            let said = app.messages.last().cloned().unwrap_or_default();
+            let said = app.messages().last().cloned().unwrap_or_default();
             assert!(
                 said.starts_with("iteration = ") && said.contains("refused"),
                 "{v}: {said}"
             );
-            assert_eq!(app.swarm.iteration, last, "{v}");
+            assert_eq!(app.swarm().iteration, last, "{v}");
         }
         app.apply(Command::SetIterationTyped(3.0));
-        assert_eq!(app.swarm.iteration, 3);
+        assert_eq!(app.swarm().iteration, 3);
     }
 
     #[test]
@@ -402,7 +405,7 @@ mod window {
         let mut h = harness(app, egui::vec2(1280.0, 800.0));
         h.get_by_label("copy gains").click();
         h.run_steps(2);
-        let said = h.state().messages.last().cloned().unwrap_or_default();
+        let said = h.state().messages().last().cloned().unwrap_or_default();
         assert_eq!(said, "copied the 6 gains to the clipboard");
     }
 
@@ -411,8 +414,8 @@ mod window {
         use hipso::app::headless::{raw_input_with, setup_context};
         let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
         app.apply(Command::SetView(View::Swarm));
-        let last = app.swarm.history.len() - 1;
-        assert!(last >= 3 && app.swarm.iteration == last);
+        let last = app.swarm().history.len() - 1;
+        assert!(last >= 3 && app.swarm().iteration == last);
         let ctx = egui::Context::default();
         setup_context(&ctx);
         let press = egui::Event::Key {
@@ -428,7 +431,7 @@ mod window {
             app_ui(&mut app, ui)
         });
         out.textures_delta.clear();
-        assert_eq!(app.swarm.iteration, last - 3);
+        assert_eq!(app.swarm().iteration, last - 3);
     }
 
     #[test]
@@ -436,7 +439,9 @@ mod window {
         let dir = std::env::temp_dir().join(format!("hipso-keys-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-        app.file_path = dir.join("study.tom").to_string_lossy().into_owned();
+        app.apply(Command::SetFilePath(
+            dir.join("study.tom").to_string_lossy().into_owned(),
+        ));
         let mut h = harness(app, egui::vec2(1280.0, 800.0));
         let field = h.get_by_label("file:");
         field.focus();
@@ -446,24 +451,24 @@ mod window {
         h.run_steps(2);
         h.key_press_modifiers(Modifiers::COMMAND, Key::S);
         h.run_steps(2);
-        let said = h.state().messages.last().cloned().unwrap_or_default();
+        let said = h.state().messages().last().cloned().unwrap_or_default();
         assert!(said.starts_with("saved"), "Ctrl+S after Enter: {said}");
         assert!(dir.join("study.toml").exists() && dir.join("study-design.toml").exists());
         // F1 opens the help listing the shortcuts; Esc closes it.
         h.key_press(Key::F1);
         h.run_steps(2);
-        assert!(h.state().overlays.help);
+        assert!(h.state().overlays().help);
         assert!(h.query_by_label("Ctrl+S").is_some());
         h.key_press(Key::Escape);
         h.run_steps(2);
-        assert!(!h.state().overlays.help);
+        assert!(!h.state().overlays().help);
         // Esc also closes the message log.
         h.state_mut().apply(Command::ShowMessages(true));
         h.run_steps(2);
-        assert!(h.state().overlays.messages);
+        assert!(h.state().overlays().messages);
         h.key_press(Key::Escape);
         h.run_steps(2);
-        assert!(!h.state().overlays.messages);
+        assert!(!h.state().overlays().messages);
     }
 
     #[test]
@@ -490,7 +495,7 @@ mod window {
     #[test]
     fn a_typed_slider_value_is_taken_on_enter_not_per_keystroke() {
         let app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-        let kq = app.q[0];
+        let kq = app.q()[0];
         let mut h = harness(app, egui::vec2(1280.0, 800.0));
         // The first slider's number (Kq) enters text editing when clicked.
         h.query_all_by_role(egui::accesskit::Role::SpinButton)
@@ -505,21 +510,21 @@ mod window {
             h.event(egui::Event::Text(c.into()));
             h.run_steps(1);
         }
-        assert_eq!(h.state().q[0], kq, "{:?}", h.state().messages);
+        assert_eq!(h.state().q()[0], kq, "{:?}", h.state().messages());
         assert!(
-            !h.state().messages.iter().any(|m| m.contains("Kq")),
+            !h.state().messages().iter().any(|m| m.contains("Kq")),
             "{:?}",
-            h.state().messages
+            h.state().messages()
         );
         h.key_press(Key::Enter);
         h.run_steps(2);
-        assert_eq!(h.state().q[0], 1e-3, "{:?}", h.state().messages);
+        assert_eq!(h.state().q()[0], 1e-3, "{:?}", h.state().messages());
     }
 
     #[test]
     fn a_typed_nan_is_refused_by_its_name() {
         let app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-        let kq = app.q[0];
+        let kq = app.q()[0];
         let mut h = harness(app, egui::vec2(1280.0, 800.0));
         h.query_all_by_role(egui::accesskit::Role::SpinButton)
             .next()
@@ -533,14 +538,14 @@ mod window {
             h.run_steps(1);
         }
         assert!(
-            !h.state().messages.iter().any(|m| m.contains("Kq")),
+            !h.state().messages().iter().any(|m| m.contains("Kq")),
             "nothing is set before Enter: {:?}",
-            h.state().messages
+            h.state().messages()
         );
         h.key_press(Key::Enter);
         h.run_steps(2);
-        assert_eq!(h.state().q[0], kq);
-        let last = h.state().messages.last().cloned().unwrap_or_default();
+        assert_eq!(h.state().q()[0], kq);
+        let last = h.state().messages().last().cloned().unwrap_or_default();
         assert!(
             last.contains("NaN") && !last.contains("inf"),
             "the refusal names what was typed: {last}"
@@ -550,12 +555,12 @@ mod window {
     #[test]
     fn the_screenshot_button_asks_for_a_png_beside_the_file() {
         let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-        app.file_path = "runs/a.toml".into();
+        app.apply(Command::SetFilePath("runs/a.toml".into()));
         let mut h = harness(app, egui::vec2(1280.0, 800.0));
         h.get_by_label("screenshot").click();
         h.run_steps(1);
         assert_eq!(
-            h.state().screenshot_requested.as_deref(),
+            h.state().screenshot_requested(),
             Some("runs/a-screenshot.png")
         );
     }
@@ -565,23 +570,23 @@ mod window {
 fn the_bode_view_follows_the_sliders() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
     app.apply(Command::SetView(View::Bode));
-    wait_for(&mut app, |a| a.bode.job.result().is_some());
-    let first = app.bode.job.result().cloned().expect("bode");
-    assert!(first.margins.stable && first.draws == app.robustness.draws);
+    wait_for(&mut app, |a| a.result(of::BODE).is_some());
+    let first = app.result(of::BODE).cloned().expect("bode");
+    assert!(first.margins.stable && first.draws == app.robustness().draws);
     eprintln!(
         "Bode job: {:.1} ms ({} frequencies, {} draws with their margins)",
-        app.bode.compute_ms,
+        app.slot(JobKind::Bode).ms,
         first.frequencies.len(),
         first.draws
     );
-    let v = app.bode.job.result_version();
-    let beta = app.q.len() - 1;
-    let value = app.q[beta] * 1.2;
+    let v = app.slot(JobKind::Bode).result_version();
+    let beta = app.q().len() - 1;
+    let value = app.q()[beta] * 1.2;
     app.apply(Command::SetQ { index: beta, value });
     wait_for(&mut app, |a| {
-        a.bode.job.result_version() > v && !a.bode.job.busy()
+        a.slot(JobKind::Bode).result_version() > v && !a.slot(JobKind::Bode).busy()
     });
-    let second = app.bode.job.result().cloned().expect("bode");
+    let second = app.result(of::BODE).cloned().expect("bode");
     assert_ne!(
         first.nominal, second.nominal,
         "the loop at the new q differs"
@@ -599,22 +604,22 @@ fn a_typed_plant_takes_an_initial_output_and_a_signal() {
     let mut app = HipsoApp::new(config, Execution::Blocking).expect("app");
     assert!(!app.has_drawing() && !app.uses_algorithm1());
     app.apply(Command::SetInitialOutput(0.1));
-    assert!((app.animation.initial_output() - 0.1).abs() < 1e-12);
-    let t = app.animation.trajectory().expect("trajectory");
+    assert!((app.animation().initial_output() - 0.1).abs() < 1e-12);
+    let t = app.trajectory().expect("trajectory");
     assert!(
         (t.signals[0][0] - 0.1).abs() < 1e-9,
         "x2(0) = {}",
         t.signals[0][0]
     );
     app.apply(Command::SetInitialOutput(f64::NAN));
-    assert!(app.messages.last().is_some_and(|m| m.contains("refused")));
+    assert!(app.messages().last().is_some_and(|m| m.contains("refused")));
     app.apply(Command::SetAnimationSignal(2));
-    assert_eq!(app.animation.signal, 2);
+    assert_eq!(app.animation().signal, 2);
     app.apply(Command::SetAnimationSignal(99));
-    assert_eq!(app.animation.signal, 2);
+    assert_eq!(app.animation().signal, 2);
     // No ε box to certify: asking for the certified box sends nothing.
     app.apply(Command::ShowCertifiedBox(true));
-    assert!(app.swarm.cert.result().is_none() && !app.swarm.cert.busy());
+    assert!(app.result(of::CERTIFIED_BOX).is_none() && !app.slot(JobKind::CertifiedBox).busy());
 }
 
 #[test]
@@ -635,9 +640,9 @@ fn the_comparison_designs_follow_the_gains_where_their_scales_do() {
     let designs = |app: &mut HipsoApp| -> Vec<String> {
         app.request_comparison_table();
         wait_for(app, |a| {
-            a.comparison.controllers.result().is_some() && !a.comparison.controllers.busy()
+            a.result(of::CONTROLLERS).is_some() && !a.slot(JobKind::Controllers).busy()
         });
-        let set = app.comparison.controllers.result().expect("designs");
+        let set = app.result(of::CONTROLLERS).expect("designs");
         set.controllers.iter().map(|c| c.summary()).collect()
     };
     let own = [
@@ -648,12 +653,12 @@ fn the_comparison_designs_follow_the_gains_where_their_scales_do() {
     ];
     let mut switched = HipsoApp::new(with_gains(&own), Execution::Background).expect("app");
     let before = designs(&mut switched);
-    wait_for(&mut switched, |a| a.design.robust.is_some());
+    wait_for(&mut switched, |a| a.design().robust.is_some());
     switched.apply(Command::UseDesign(hipso::core::design::modes::Mode::Robust));
-    assert_ne!(switched.gains, own);
+    assert_ne!(switched.gains(), own);
     let after = designs(&mut switched);
     let mut direct =
-        HipsoApp::new(with_gains(&switched.gains), Execution::Background).expect("app");
+        HipsoApp::new(with_gains(switched.gains()), Execution::Background).expect("app");
     let want = designs(&mut direct);
     assert_ne!(
         before, want,
@@ -666,18 +671,18 @@ fn the_comparison_designs_follow_the_gains_where_their_scales_do() {
 fn a_cancelled_redesign_gives_the_earlier_designs_back() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
     wait_for(&mut app, |a| {
-        a.design.robust.is_some() && a.design.paper.is_some() && !a.design.job.busy()
+        a.design().robust.is_some() && a.design().paper.is_some() && !a.slot(JobKind::Design).busy()
     });
     app.apply(Command::Redesign);
     app.apply(Command::CancelDesign);
     // Its progress is gone at once, and both designs can still be used.
-    assert!(app.design.job.progress().is_none());
-    assert!(app.design.robust.is_some() && app.design.paper.is_some());
+    assert!(app.slot(JobKind::Design).progress().is_none());
+    assert!(app.design().robust.is_some() && app.design().paper.is_some());
     app.apply(Command::UseDesign(hipso::core::design::modes::Mode::Robust));
     assert!(
-        app.gains_source.contains("robust-mode"),
+        app.gains_source().contains("robust-mode"),
         "{}",
-        app.gains_source
+        app.gains_source()
     );
 }
 
@@ -688,28 +693,27 @@ fn a_given_controller_runs_in_the_app_with_nothing_to_design() {
     let mut app = HipsoApp::new(config, Execution::Background).expect("app");
     assert!(app.has_controller(), "the given controller is the loop's");
     assert!(
-        app.gains_source.contains("given K(s)"),
+        app.gains_source().contains("given K(s)"),
         "{}",
-        app.gains_source
+        app.gains_source()
     );
     wait_for(&mut app, |a| {
-        a.robustness.snapshot().is_some() && a.animation.trajectory().is_some()
+        a.snapshot().is_some() && a.trajectory().is_some()
     });
-    let snap = app.robustness.snapshot().cloned().expect("snapshot");
+    let snap = app.snapshot().cloned().expect("snapshot");
     assert!(
         snap.max_real_part < 0.0,
         "the QFT loop is stable about nominal"
     );
     // No design ran, and the design panel says why.
-    assert!(app.design.paper.is_none() && app.design.robust.is_none());
+    assert!(app.design().paper.is_none() && app.design().robust.is_none());
     let why = app
-        .design
-        .job
+        .slot(JobKind::Design)
         .stale()
         .map(|s| s.reason())
         .unwrap_or_default();
     assert!(why.contains("given"), "{why}");
     // A redesign asks for nothing either.
     app.apply(Command::Redesign);
-    assert!(!app.design.job.busy());
+    assert!(!app.slot(JobKind::Design).busy());
 }

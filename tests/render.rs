@@ -3,9 +3,10 @@
 
 mod common;
 
-use hipso::app::View;
 use hipso::app::headless::{Renderer, headless_app, set_frame};
+use hipso::app::jobs::of;
 use hipso::app::ui::app_ui;
+use hipso::app::{Command, View};
 use hipso::core::config::Config;
 
 const SIZE: [u32; 2] = [960, 600];
@@ -66,7 +67,7 @@ fn headless_views_match_their_snapshots() {
     for view in View::ALL {
         let mut app = headless_app(Config::paper(), view).expect("app");
         set_frame(&mut app, usize::MAX);
-        app.animation.time = 2.0;
+        app.apply(Command::SetTime(2.0));
         let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
         assert_eq!(img.dimensions(), (SIZE[0], SIZE[1]));
         common::check_snapshot(&format!("view-{}", view.name()), &img);
@@ -84,15 +85,15 @@ fn a_typed_plant_renders_every_view_without_the_pendulum() {
     let mut app = headless_app(config, View::All).expect("app");
     assert!(!app.has_drawing());
     set_frame(&mut app, usize::MAX);
-    app.animation.time = 2.0;
+    app.apply(Command::SetTime(2.0));
     let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
     common::check_snapshot("typed-acc-benchmark-all", &img);
-    assert!(app.animation.trajectory().is_some());
-    assert!(!app.swarm.history.is_empty() && !app.design.bounds.is_empty());
+    assert!(app.trajectory().is_some());
+    assert!(!app.swarm().history.is_empty() && !app.design().bounds.is_empty());
     app.apply(hipso::app::Command::SetView(View::Bode));
     let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
     common::check_snapshot("typed-acc-benchmark-bode", &img);
-    let b = app.bode.job.result().expect("the Bode job ran");
+    let b = app.result(of::BODE).expect("the Bode job ran");
     assert!(b.margins.stable && b.margins.phase_margin.is_some());
 }
 
@@ -100,11 +101,13 @@ fn a_typed_plant_renders_every_view_without_the_pendulum() {
 fn the_swarm_view_outlines_the_certified_box() {
     let mut r = renderer();
     let mut app = headless_app(Config::paper(), View::Swarm).expect("app");
-    app.swarm.show_map = false;
+    app.apply(Command::ShowMap(false));
     set_frame(&mut app, usize::MAX);
     app.apply(hipso::app::Command::ShowCertifiedBox(true));
-    let cb = app.swarm.cert.result().expect("the certified box job ran");
-    assert!(cb.is_certified(), "{:?}", app.messages);
+    let cb = app
+        .result(of::CERTIFIED_BOX)
+        .expect("the certified box job ran");
+    assert!(cb.is_certified(), "{:?}", app.messages());
     let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
     // The outline's cyan.
     let cyan = img
@@ -146,7 +149,7 @@ fn swarm_view_marks_unstable_regions() {
     let mut r = renderer();
     let mut app = headless_app(Config::paper(), View::Swarm).expect("app");
     // The certified map's dots would cover some of the hatch; this test is about the hatch.
-    app.swarm.show_map = false;
+    app.apply(Command::ShowMap(false));
     set_frame(&mut app, usize::MAX);
     let img = r.frame(&mut app, SIZE, 0.0).expect("frame");
     let hatch = img
@@ -176,8 +179,8 @@ fn full_window_snapshot_through_kittest() {
     };
     let mut app = headless_app(Config::paper(), View::All).expect("app");
     set_frame(&mut app, usize::MAX);
-    app.animation.time = 2.0;
-    app.adapter = gpu.describe();
+    app.apply(Command::SetTime(2.0));
+    app.set_adapter(gpu.describe());
     let mut harness = egui_kittest::Harness::builder()
         .with_size(egui::vec2(1024.0, 640.0))
         .with_theme(egui::Theme::Dark)
@@ -204,7 +207,9 @@ fn f12_saves_a_screenshot_of_the_window_in_its_format() {
     let dir = std::env::temp_dir().join(format!("hipso-shot-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let mut app = headless_app(Config::paper(), View::Robustness).expect("app");
-    app.file_path = dir.join("study.toml").to_string_lossy().into_owned();
+    app.apply(Command::SetFilePath(
+        dir.join("study.toml").to_string_lossy().into_owned(),
+    ));
     let expected = dir.join("study-screenshot.png");
     let _ = std::fs::remove_file(&expected);
     let f12 = egui::Event::Key {
@@ -225,7 +230,7 @@ fn f12_saves_a_screenshot_of_the_window_in_its_format() {
     // The same pixels as the frame, channels in RGBA order.
     let (differing, _) = common::compare(&frame, &shot);
     assert_eq!(differing, 0, "the screenshot differs from the frame");
-    let said = app.messages.last().cloned().unwrap_or_default();
+    let said = app.messages().last().cloned().unwrap_or_default();
     assert!(
         said.contains("screenshot saved to") && said.contains("study-screenshot.png"),
         "status: {said}"
@@ -258,7 +263,7 @@ fn the_all_view_adapts_from_800x600_to_1920x1080() {
     for size in [[800, 600], [1920, 1080]] {
         let mut app = headless_app(Config::paper(), View::All).expect("app");
         set_frame(&mut app, usize::MAX);
-        app.animation.time = 2.0;
+        app.apply(Command::SetTime(2.0));
         let img = r.frame(&mut app, size, 0.0).expect("frame");
         common::check_snapshot(&format!("size-{}x{}", size[0], size[1]), &img);
     }
@@ -301,7 +306,7 @@ fn a_scenario_that_loses_robustness_shows_red_poles() {
     let mut r = renderer();
     let mut app = headless_app(Config::paper(), View::Robustness).expect("app");
     app.apply(hipso::app::Command::LoadScenario(1));
-    let snap = app.robustness.snapshot().expect("draws");
+    let snap = app.snapshot().expect("draws");
     assert!(
         snap.report.unstable_runs > 0,
         "the paper's gains lose robustness here"
@@ -385,7 +390,7 @@ fn our_mesh_painter_draws_what_egui_wgpu_draws() {
         hipso::app::headless::setup_context(&ctx);
         let mut app = headless_app(Config::paper(), view).expect("app");
         set_frame(&mut app, usize::MAX);
-        app.adapter = gpu.describe();
+        app.set_adapter(gpu.describe());
         let input = hipso::app::headless::raw_input(size, 0.0);
         let out = ctx.run_ui(input, |ui| app_ui(&mut app, ui));
         let mut ours = UiRenderer::new(&gpu.device, format);

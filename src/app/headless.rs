@@ -104,17 +104,14 @@ pub fn serve_screenshot(
     painted: &egui::FullOutput,
     size: [u32; 2],
 ) {
-    let Some(path) = app.screenshot_requested.take() else {
+    let Some(path) = app.take_screenshot_request() else {
         return;
     };
-    let result = screenshot_image(gpu, renderer, format, ctx, painted, size)
-        .map_err(|e| e.to_string())
-        .and_then(|img| app.save_png(&img, &path));
-    let msg = match result {
-        Ok(()) => format!("screenshot saved to {path}"),
-        Err(e) => format!("screenshot failed: {e}"),
-    };
-    app.messages.push(msg);
+    // The frame is read back here; the worker encodes and writes it, and says so.
+    match screenshot_image(gpu, renderer, format, ctx, painted, size) {
+        Ok(img) => app.save_screenshot(img, &path),
+        Err(e) => app.say(format!("screenshot failed: {e}")),
+    }
 }
 
 pub struct Renderer {

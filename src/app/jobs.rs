@@ -1,4 +1,7 @@
-//! One slot per kind of job. A slot holds the version of the latest request, the job running
+//! One slot per kind of job, in one table indexed by [`JobKind`] ([`Slots`]): each
+//! [`Entry`] holds the slot, the cache key its latest request was made for, and the job's
+//! compute time. [`JobKind::ALL`] is the table of kinds (name, pool, policy, and the app's
+//! request that sends it again), so a new job is one row there. A slot holds the version of the latest request, the job running
 //! for it (if any), the latest result, why the latest request gave none (failed or cancelled:
 //! the panels it feeds are then marked stale with that reason), the running job's cancel flag
 //! and its progress.
@@ -13,8 +16,316 @@
 //! - a failure or a cancellation concerns the slot it came from, and only when it answers the
 //!   latest request: a superseded job's failure is not news.
 
+use super::HipsoApp;
+use std::any::Any;
+use std::marker::PhantomData;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The kinds of job, one slot each in the app ([`Slots`]), in the order the status bar
+/// lists them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum JobKind {
+    /// The robust-mode PSO (streamed iteration by iteration), then the paper pipeline.
+    Design,
+    /// The Monte Carlo draws about the sliders' q.
+    Robustness,
+    /// The loop's frequency response and margins at the sliders' q, with the draws' band.
+    Bode,
+    /// The animation's simulation and its ghosts.
+    Animation,
+    /// The cost surface of the swarm's plane (and its texture).
+    Heatmap,
+    /// The certified stability map of the swarm's plane, coarse to fine.
+    StabilityMap,
+    /// The certified box of gains about the gains in use (once per configuration and gains).
+    CertifiedBox,
+    /// The comparison study's four standard designs (once per configuration).
+    Controllers,
+    /// The five controllers' responses at the sliders' q.
+    Compare,
+    /// The comparison table for one variation.
+    CompareTable,
+    /// A new configuration's `Problem` (loaded, a scenario, one more uncertain parameter).
+    Problem,
+    /// The check of a value typed or dragged for a slider (the model, the simulation's steps).
+    PointCheck,
+    /// A file written: a configuration, a design, the traces' CSV, a screenshot's PNG.
+    Save,
+}
+
+/// Which pool a job runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Lane {
+    Live,
+    Heavy,
+}
+
+/// One row of the table of kinds.
+pub struct KindRow {
+    pub kind: JobKind,
+    /// What the job is, for messages ("design failed: …").
+    pub name: &'static str,
+    pub lane: Lane,
+    pub policy: Policy,
+    /// Send the request again (its key forgotten) when a waiting request is due; None for
+    /// jobs whose requests carry their own input and never wait.
+    pub resend: Option<fn(&mut HipsoApp)>,
+}
+
+const fn row(
+    kind: JobKind,
+    name: &'static str,
+    lane: Lane,
+    policy: Policy,
+    resend: Option<fn(&mut HipsoApp)>,
+) -> KindRow {
+    KindRow {
+        kind,
+        name,
+        lane,
+        policy,
+        resend,
+    }
+}
+
+use JobKind as K;
+use Lane::{Heavy, Live};
+use Policy::{Coalesce, Supersede};
+
+/// Every kind, in [`JobKind`]'s order (a kind's row is `ROWS[kind as usize]`).
+const ROWS: [KindRow; JobKind::COUNT] = [
+    row(
+        K::Design,
+        "design",
+        Heavy,
+        Supersede,
+        Some(HipsoApp::start_design),
+    ),
+    row(
+        K::Robustness,
+        "robustness draws",
+        Live,
+        Supersede,
+        Some(HipsoApp::request_robustness),
+    ),
+    row(
+        K::Bode,
+        "Bode plot",
+        Live,
+        Supersede,
+        Some(HipsoApp::request_bode),
+    ),
+    row(
+        K::Animation,
+        "animation",
+        Heavy,
+        Coalesce,
+        Some(HipsoApp::request_animation),
+    ),
+    row(
+        K::Heatmap,
+        "heat map",
+        Heavy,
+        Coalesce,
+        Some(HipsoApp::request_heatmap),
+    ),
+    row(
+        K::StabilityMap,
+        "certified map",
+        Heavy,
+        Supersede,
+        Some(HipsoApp::request_stability_map),
+    ),
+    row(
+        K::CertifiedBox,
+        "certified box",
+        Heavy,
+        Supersede,
+        Some(HipsoApp::request_certified_box),
+    ),
+    row(
+        K::Controllers,
+        "comparison designs",
+        Heavy,
+        Coalesce,
+        Some(HipsoApp::request_controllers),
+    ),
+    row(
+        K::Compare,
+        "comparison responses",
+        Heavy,
+        Coalesce,
+        Some(HipsoApp::request_comparison),
+    ),
+    row(
+        K::CompareTable,
+        "comparison table",
+        Heavy,
+        Supersede,
+        Some(HipsoApp::request_comparison_table),
+    ),
+    row(K::Problem, "configuration", Live, Supersede, None),
+    row(K::PointCheck, "point check", Live, Supersede, None),
+    row(K::Save, "saving", Heavy, Supersede, None),
+];
+
+impl JobKind {
+    pub const COUNT: usize = 13;
+    /// Every kind, in the status bar's order.
+    pub const ALL: [JobKind; JobKind::COUNT] = [
+        K::Design,
+        K::Robustness,
+        K::Bode,
+        K::Animation,
+        K::Heatmap,
+        K::StabilityMap,
+        K::CertifiedBox,
+        K::Controllers,
+        K::Compare,
+        K::CompareTable,
+        K::Problem,
+        K::PointCheck,
+        K::Save,
+    ];
+
+    pub fn row(self) -> &'static KindRow {
+        &ROWS[self as usize]
+    }
+    pub fn lane(self) -> Lane {
+        self.row().lane
+    }
+    pub fn policy(self) -> Policy {
+        self.row().policy
+    }
+    /// What the job is, for messages ("design failed: …").
+    pub fn name(self) -> &'static str {
+        self.row().name
+    }
+}
+
+/// What a request was made for (versions, axes, iteration, a variation's bits): a request
+/// whose key equals the entry's is not sent again.
+pub type Key = Vec<u64>;
+
+/// A result of any kind, as the table holds it (an `Arc<T>` inside).
+type Erased = Box<dyn Any + Send + Sync>;
+
+/// A kind with the type of its result: the typed way into [`Slots`].
+pub struct Of<T>(pub JobKind, PhantomData<fn() -> T>);
+
+impl<T> Clone for Of<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for Of<T> {}
+
+impl<T> Of<T> {
+    const fn new(kind: JobKind) -> Self {
+        Of(kind, PhantomData)
+    }
+}
+
+/// The typed handles, one per kind with a result.
+pub mod of {
+    use super::{JobKind, Of};
+    use crate::app::views::swarm::HeatData;
+    use crate::app::worker::AnimationRun;
+    use crate::core::analysis::compare::{ControllerKind, ControllerRun, VariationTable};
+    use crate::core::analysis::explore::{BodeSnapshot, RobustnessSnapshot, StandardControllers};
+    use crate::core::analysis::stability_map::StabilityMap;
+    use crate::core::design::regions::CertifiedBox;
+
+    pub const DESIGN: Of<()> = Of::new(JobKind::Design);
+    pub const ROBUSTNESS: Of<RobustnessSnapshot> = Of::new(JobKind::Robustness);
+    pub const BODE: Of<BodeSnapshot> = Of::new(JobKind::Bode);
+    pub const ANIMATION: Of<AnimationRun> = Of::new(JobKind::Animation);
+    pub const HEATMAP: Of<HeatData> = Of::new(JobKind::Heatmap);
+    pub const STABILITY_MAP: Of<StabilityMap> = Of::new(JobKind::StabilityMap);
+    pub const CERTIFIED_BOX: Of<CertifiedBox> = Of::new(JobKind::CertifiedBox);
+    pub const CONTROLLERS: Of<StandardControllers> = Of::new(JobKind::Controllers);
+    pub const COMPARE: Of<Vec<(ControllerKind, ControllerRun)>> = Of::new(JobKind::Compare);
+    pub const COMPARE_TABLE: Of<VariationTable> = Of::new(JobKind::CompareTable);
+}
+
+/// One kind's slot with what its latest request was made for.
+pub struct Entry {
+    pub slot: Slot<Erased>,
+    /// The cache key of the latest request sent (None: send the next one).
+    pub key: Option<Key>,
+    /// The compute time of the result shown, in ms (jobs that report it).
+    pub ms: f64,
+}
+
+impl std::ops::Deref for Entry {
+    type Target = Slot<Erased>;
+    fn deref(&self) -> &Self::Target {
+        &self.slot
+    }
+}
+
+impl std::ops::DerefMut for Entry {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.slot
+    }
+}
+
+impl Entry {
+    /// The cache key of the latest request sent.
+    pub fn key(&self) -> Option<&[u64]> {
+        self.key.as_deref()
+    }
+    /// A new configuration: the result and the key no longer apply.
+    pub fn reset(&mut self) {
+        self.slot.clear();
+        self.key = None;
+    }
+}
+
+/// The table of slots, indexed by [`JobKind`].
+pub struct Slots([Entry; JobKind::COUNT]);
+
+impl Default for Slots {
+    fn default() -> Self {
+        Slots(std::array::from_fn(|i| Entry {
+            slot: Slot::new(ROWS[i].policy),
+            key: None,
+            ms: 0.0,
+        }))
+    }
+}
+
+impl std::ops::Index<JobKind> for Slots {
+    type Output = Entry;
+    fn index(&self, k: JobKind) -> &Entry {
+        &self.0[k as usize]
+    }
+}
+
+impl std::ops::IndexMut<JobKind> for Slots {
+    fn index_mut(&mut self, k: JobKind) -> &mut Entry {
+        &mut self.0[k as usize]
+    }
+}
+
+impl Slots {
+    /// Some job runs or waits.
+    pub fn busy(&self) -> bool {
+        self.0.iter().any(|e| e.busy())
+    }
+
+    /// The result shown for a kind, typed.
+    pub fn result<T: Send + Sync + 'static>(&self, of: Of<T>) -> Option<&Arc<T>> {
+        self[of.0].result().and_then(|b| b.downcast_ref::<Arc<T>>())
+    }
+
+    /// Offer a result of the job of `version` (see [`Slot::offer`]).
+    pub fn offer<T: Send + Sync + 'static>(&mut self, of: Of<T>, version: u64, value: T) -> bool {
+        let erased: Erased = Box::new(Arc::new(value));
+        self[of.0].offer(version, erased)
+    }
+}
 
 /// What a request made while the slot's job runs does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -225,37 +536,17 @@ impl<T> Slot<T> {
     }
 }
 
-/// The part of a slot that does not depend on its result type: what the app does with any
-/// reply's version.
-pub trait SlotControl {
-    fn version(&self) -> u64;
-    fn fail(&mut self, version: u64, reason: String);
-    fn cancelled(&mut self, version: u64, reason: String);
-    fn progress(&mut self, version: u64, progress: Progress);
-    fn finish(&mut self, version: u64) -> bool;
-}
-
-impl<T> SlotControl for Slot<T> {
-    fn version(&self) -> u64 {
-        Slot::version(self)
-    }
-    fn fail(&mut self, version: u64, reason: String) {
-        Slot::fail(self, version, reason)
-    }
-    fn cancelled(&mut self, version: u64, reason: String) {
-        Slot::cancelled(self, version, reason)
-    }
-    fn progress(&mut self, version: u64, progress: Progress) {
-        Slot::set_progress(self, version, progress)
-    }
-    fn finish(&mut self, version: u64) -> bool {
-        Slot::finish(self, version)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_table_of_kinds_is_in_the_enums_order() {
+        for (i, k) in JobKind::ALL.iter().enumerate() {
+            assert_eq!(*k as usize, i);
+            assert_eq!(k.row().kind, *k);
+        }
+    }
 
     #[test]
     fn a_late_reply_never_replaces_a_newer_result() {

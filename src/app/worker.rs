@@ -4,22 +4,29 @@
 //!
 //! Two lanes keep the interactive work live under load:
 //! - **live** (the robustness draws: traces, poles and metrics; the Bode plot and its draws'
-//!   margins): a pool of its own, so a slider drag is answered while other jobs compute;
+//!   margins; a slider's point check and a new configuration's problem): a pool of its own,
+//!   so a slider drag is answered while other jobs compute;
 //! - **heavy** (the design, the heat map, the certified map and box, the comparison study, and the
-//!   animation, whose nonlinear simulation takes a hundred times the draws' time): a second
+//!   animation, whose nonlinear simulation takes a hundred times the draws' time, and the
+//!   files written: CSV, PNG, TOML): a second
 //!   pool whose threads run in Linux's idle scheduling class, so they use only the cores the
 //!   live lane, the frame and the rest of the desktop leave free.
 //!
 //! Every reply names its job's kind and version; [`super::jobs::Slot`] decides what to do
 //! with it.
 
+use super::AfterConfig;
+use super::files::{save_file, save_png, traces_csv};
+use super::views::swarm::HeatData;
 use crate::core::analysis::compare::{ControllerKind, ControllerRun, VariationTable};
 use crate::core::analysis::explore::{
-    BodeSnapshot, Plane, RobustnessSnapshot, StandardControllers, bode_about, comparison_responses,
-    comparison_table, cost_surface, cost_surface_gains, ghosts_about, robustness_about,
+    BodeSnapshot, Plane, RobustnessSnapshot, StandardControllers, bode_about, check_point,
+    comparison_responses, comparison_table, cost_surface, cost_surface_gains, ghosts_about,
+    robustness_about,
 };
 use crate::core::analysis::montecarlo::MonteCarloSettings;
 use crate::core::analysis::stability_map::{MapSpec, StabilityMap, stability_map};
+use crate::core::config::Config;
 use crate::core::design::modes::{Design, Hooks, Mode, design};
 use crate::core::design::pso::{ChannelObserver, IterationRecord};
 use crate::core::design::regions::{
@@ -27,6 +34,7 @@ use crate::core::design::regions::{
 };
 use crate::core::design::seeded::uses_algorithm1;
 use crate::core::error::HipsoError;
+use crate::core::model::plant::Signal;
 use crate::core::model::problem::Problem;
 use crate::core::sim::{SimSettings, Trajectory, simulate};
 use crate::core::verify::gainbox::GrowthSettings;
@@ -35,62 +43,7 @@ use std::sync::mpsc::{Receiver, Sender, channel, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-/// The kinds of job, one slot each in the app.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum JobKind {
-    /// The robust-mode PSO (streamed iteration by iteration), then the paper pipeline.
-    Design,
-    /// The cost surface of the swarm's plane.
-    Heatmap,
-    /// The certified stability map of the swarm's plane, coarse to fine.
-    StabilityMap,
-    /// The Monte Carlo draws about the sliders' q.
-    Robustness,
-    /// The animation's simulation and its ghosts.
-    Animation,
-    /// The comparison study's four standard designs (once per configuration).
-    Controllers,
-    /// The five controllers' responses at the sliders' q.
-    Compare,
-    /// The comparison table for one variation.
-    CompareTable,
-    /// The loop's frequency response and margins at the sliders' q, with the draws' band.
-    Bode,
-    /// The certified box of gains about the gains in use (once per configuration and gains).
-    CertifiedBox,
-}
-
-/// Which pool a job runs on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Lane {
-    Live,
-    Heavy,
-}
-
-impl JobKind {
-    pub fn lane(self) -> Lane {
-        match self {
-            JobKind::Robustness | JobKind::Bode => Lane::Live,
-            _ => Lane::Heavy,
-        }
-    }
-
-    /// What the job is, for messages ("design failed: …").
-    pub fn name(self) -> &'static str {
-        match self {
-            JobKind::Design => "design",
-            JobKind::Heatmap => "heat map",
-            JobKind::StabilityMap => "certified map",
-            JobKind::Robustness => "robustness draws",
-            JobKind::Animation => "animation",
-            JobKind::Controllers => "comparison designs",
-            JobKind::Compare => "comparison responses",
-            JobKind::CompareTable => "comparison table",
-            JobKind::Bode => "Bode plot",
-            JobKind::CertifiedBox => "certified box",
-        }
-    }
-}
+pub use super::jobs::{JobKind, Lane};
 
 /// The animation's run at the sliders' q, and the draws' ghosts from the same initial angle.
 pub struct AnimationRun {
@@ -162,6 +115,39 @@ pub enum Work {
         ctx: Arc<RegionContext>,
         seed: Vec<f64>,
     },
+    /// Build a configuration's problem; `then` says what the app does with it.
+    Problem {
+        config: Box<Config>,
+        then: AfterConfig,
+    },
+    /// Check a value for slider `index` (`q` holds it) before the app takes it.
+    PointCheck {
+        problem: Arc<Problem>,
+        q: Vec<f64>,
+        gains: Vec<f64>,
+        settings: SimSettings,
+        index: usize,
+        value: f64,
+    },
+    /// Encode and write files, each whole or not at all, in order until one fails; `done`
+    /// is said when all are written, `failed` put before the reason otherwise.
+    Save {
+        files: Vec<(String, SaveContent)>,
+        done: String,
+        failed: &'static str,
+    },
+}
+
+/// What a [`Work::Save`] writes.
+pub enum SaveContent {
+    Bytes(Vec<u8>),
+    /// A frame, encoded as PNG.
+    Png(Box<image::RgbaImage>),
+    /// Every draw's trajectory as CSV ([`super::files::traces_csv`]).
+    Traces {
+        snapshot: Arc<RobustnessSnapshot>,
+        signals: Vec<Signal>,
+    },
 }
 
 pub struct Reply {
@@ -185,9 +171,9 @@ pub enum Body {
     /// The robust-mode design, or why it failed (the paper pipeline runs next either way).
     RobustDesign(Result<Box<Design>, String>),
     PaperDesign(Box<Design>),
+    /// The cost surface with its texture (the scale sorted here, not on the UI thread).
     Heatmap {
-        plane: Plane,
-        values: Vec<f64>,
+        data: Box<HeatData>,
         elapsed_s: f64,
     },
     StabilityMap {
@@ -201,6 +187,19 @@ pub enum Body {
     CompareTable(Box<VariationTable>),
     Bode(Box<BodeSnapshot>),
     CertifiedBox(Box<CertifiedBox>),
+    Problem {
+        problem: Result<Arc<Problem>, String>,
+        then: AfterConfig,
+    },
+    /// The slider's value checked: taken when Ok (`q` is the point with it).
+    PointChecked {
+        index: usize,
+        value: f64,
+        q: Vec<f64>,
+        result: Result<(), String>,
+    },
+    /// A file written (the message to say), or why not.
+    Saved(Result<String, String>),
     Failed(String),
     Cancelled,
 }
@@ -255,9 +254,9 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
                 Some(ctx) => cost_surface(&problem, ctx, &q, &plane),
                 None => cost_surface_gains(&problem, &q, &plane),
             };
+            let data = HeatData::new(plane, values, version);
             reply(Body::Heatmap {
-                plane,
-                values,
+                data: Box::new(data),
                 elapsed_s: start.elapsed().as_secs_f64(),
             });
         }
@@ -356,6 +355,47 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
                 Some(&cancel),
             );
             reply(outcome(r, |b| Body::CertifiedBox(Box::new(b))));
+        }
+        Work::Problem { config, then } => {
+            let problem = Problem::new(*config)
+                .map(Arc::new)
+                .map_err(|e| e.to_string());
+            reply(Body::Problem { problem, then });
+        }
+        Work::PointCheck {
+            problem,
+            q,
+            gains,
+            settings,
+            index,
+            value,
+        } => {
+            let result = check_point(&problem, &q, &gains, &settings).map_err(|e| e.to_string());
+            reply(Body::PointChecked {
+                index,
+                value,
+                q,
+                result,
+            });
+        }
+        Work::Save {
+            files,
+            done,
+            failed,
+        } => {
+            let written = files
+                .into_iter()
+                .try_for_each(|(path, content)| match content {
+                    SaveContent::Bytes(b) => save_file(&path, &b),
+                    SaveContent::Png(img) => save_png(std::path::Path::new(&path), &img)
+                        .map_err(|e| format!("cannot write {path}: {e}")),
+                    SaveContent::Traces { snapshot, signals } => {
+                        save_file(&path, traces_csv(&snapshot, &signals).as_bytes())
+                    }
+                });
+            reply(Body::Saved(
+                written.map(|()| done).map_err(|e| format!("{failed}{e}")),
+            ));
         }
     }
 }

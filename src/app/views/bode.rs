@@ -1,0 +1,426 @@
+//! The Bode view: the loop broken at the plant input at the sliders' q, magnitude and phase
+//! with the draws' band (`bode_charts`), and the margins' table.
+
+use super::*;
+use crate::app::chart::{self, ChartData, LegendEntry, Mark};
+use crate::app::jobs::{JobKind, of};
+use crate::app::{Command, HipsoApp, format};
+use crate::render::scene::Rgba;
+use crate::render::{Prim, Scene};
+use egui::{RichText, Ui};
+
+const PANEL_BODE_MAG: u64 = 9;
+
+const PANEL_BODE_PHASE: u64 = 10;
+
+/// The view's layout: what the user asked for in it.
+pub fn ui(app: &HipsoApp, ui: &mut Ui) -> Vec<Command> {
+    let mut out = Out::new();
+    show(app, ui, &mut out);
+    out
+}
+
+/// The Bode view: magnitude and phase of the loop broken at the plant input, at the sliders'
+/// q, with the robustness view's draws as a band, and the margins beside.
+pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, _out: &mut Out) {
+    let rb = &app.robustness;
+    ui.label(
+        RichText::new(format!(
+            "Bode: loop broken at the plant input, at the sliders' q; band: {} draws ±{} %; gains: {}",
+            rb.draws,
+            format::number(rb.variation),
+            app.gains_source
+        ))
+        .strong(),
+    );
+    let avail = ui.available_size();
+    let side = avail.x >= 760.0;
+    let table_w = if side {
+        400.0f32.min(0.42 * avail.x)
+    } else {
+        avail.x
+    };
+    let (cw, ch) = if side {
+        (avail.x - table_w - 8.0, avail.y)
+    } else {
+        (avail.x, (avail.y * 0.7).max(200.0))
+    };
+    let stale = stale_mark(app, &[JobKind::Bode]);
+    let charts = |ui: &mut Ui| {
+        let size = egui::vec2(cw.max(100.0), 0.5 * ch - 4.0);
+        match bode_charts(app) {
+            Some((mag, ph)) => {
+                let readout = |w: f64, _: f64, _: &chart::Plot| bode_readout(app, w);
+                ui.vertical(|ui| {
+                    ui.set_width(size.x);
+                    chart::chart(ui, PANEL_BODE_MAG, size, mag, stale.as_deref(), &readout);
+                    chart::chart(ui, PANEL_BODE_PHASE, size, ph, stale.as_deref(), &readout);
+                });
+            }
+            None => waiting_ui(app, ui, size, JobKind::Bode, "the frequency response"),
+        }
+    };
+    if side {
+        ui.horizontal_top(|ui| {
+            charts(ui);
+            ui.vertical(|ui| {
+                ui.set_width(table_w);
+                margins_table(app, ui);
+            });
+        });
+    } else {
+        charts(ui);
+        margins_table(app, ui);
+    }
+}
+
+/// The margins of the loop at q and the worst over the stable draws.
+fn margins_table(app: &HipsoApp, ui: &mut Ui) {
+    use crate::core::analysis::margins::GainMargin;
+    let Some(b) = app.result(of::BODE) else {
+        return;
+    };
+    let m = &b.margins;
+    let w = &b.worst;
+    let at = |f: f64| {
+        if f.is_infinite() {
+            "ω = inf".to_string()
+        } else {
+            format!("ω = {} rad/s", format::number_sig(f, 4))
+        }
+    };
+    let gain = |g: &GainMargin| {
+        format!(
+            "×{} ({} dB)\n{}",
+            format::number_sig(g.factor, 4),
+            format::number_sig(g.db(), 3),
+            at(g.frequency)
+        )
+    };
+    let none = || "—".to_string();
+    egui::ScrollArea::vertical()
+        .id_salt("margins-scroll")
+        .auto_shrink([false, true])
+        .show(ui, |ui| {
+            ui.label(RichText::new("margins, loop broken at the plant input").strong());
+            if !m.stable {
+                ui.label(
+                    RichText::new(format!(
+                        "the closed loop at q is unstable (max Re = {} 1/s): no margins",
+                        format::number_sig(m.closed_loop_max_real_part, 3)
+                    ))
+                    .color(STALE),
+                );
+            }
+            egui::Grid::new("margins").striped(true).show(ui, |ui| {
+                ui.label("");
+                ui.label(RichText::new("at q").strong());
+                ui.label(
+                    RichText::new(format!(
+                        "worst, {} stable draws",
+                        b.draws - b.unstable_draws
+                    ))
+                    .strong(),
+                );
+                ui.end_row();
+                ui.label("lower gain margin");
+                ui.label(m.lower_gain_margin().as_ref().map_or_else(none, gain));
+                ui.label(w.lower_gain.as_ref().map_or_else(none, gain));
+                ui.end_row();
+                ui.label("upper gain margin");
+                ui.label(m.upper_gain_margin().as_ref().map_or_else(none, gain));
+                ui.label(w.upper_gain.as_ref().map_or_else(none, gain));
+                ui.end_row();
+                ui.label("phase margin");
+                let pm = |p: &crate::core::analysis::margins::PhaseMargin| {
+                    format!("{}°\n{}", format::number_sig(p.degrees, 4), at(p.frequency))
+                };
+                ui.label(m.phase_margin.as_ref().map_or_else(none, pm));
+                ui.label(w.phase.as_ref().map_or_else(none, pm));
+                ui.end_row();
+                ui.label("delay margin");
+                let dm = |d: &crate::core::analysis::margins::DelayMargin| {
+                    format!(
+                        "{} s\n{}",
+                        format::number_sig(d.seconds, 4),
+                        at(d.frequency)
+                    )
+                };
+                ui.label(m.delay_margin.as_ref().map_or_else(none, dm));
+                ui.label(w.delay.as_ref().map_or_else(none, dm));
+                ui.end_row();
+                ui.label("disk margin");
+                let disk = |d: &crate::core::analysis::margins::DiskMargin| {
+                    format!(
+                        "α = {}, ±{}°\ngain ×{} to ×{}\n{}",
+                        format::number_sig(d.alpha, 4),
+                        format::number_sig(d.phase_deg, 3),
+                        format::number_sig(d.gain_range[0], 3),
+                        format::number_sig(d.gain_range[1], 3),
+                        at(d.frequency)
+                    )
+                };
+                ui.label(m.disk_margin.as_ref().map_or_else(none, disk));
+                ui.label(w.disk.as_ref().map_or_else(none, disk));
+                ui.end_row();
+            });
+            if m.gain_margins.len() > 1 {
+                let all: Vec<String> = m
+                    .gain_margins
+                    .iter()
+                    .map(|g| {
+                        format!(
+                            "×{} at {}",
+                            format::number_sig(g.factor, 4),
+                            at(g.frequency)
+                        )
+                    })
+                    .collect();
+                ui.add(
+                    egui::Label::new(format!("every −180° crossing: {}", all.join("; "))).wrap(),
+                );
+            }
+            if m.phase_margins.len() > 1 {
+                let all: Vec<String> = m
+                    .phase_margins
+                    .iter()
+                    .map(|p| {
+                        format!(
+                            "{}° at {} rad/s",
+                            format::number_sig(p.degrees, 4),
+                            format::number_sig(p.frequency, 4)
+                        )
+                    })
+                    .collect();
+                ui.add(egui::Label::new(format!("every crossover: {}", all.join("; "))).wrap());
+            }
+            ui.add(
+                egui::Label::new(format!(
+                    "{} in the right half plane, {} on the jω axis{}",
+                    plural(
+                        m.open_loop_unstable_poles,
+                        "open-loop pole",
+                        "open-loop poles"
+                    ),
+                    m.open_loop_imaginary_axis_poles,
+                    if m.lower_gain_margin().is_some() {
+                        "; the lower gain margin is the factor the loop gain may shrink by"
+                    } else {
+                        ""
+                    }
+                ))
+                .wrap(),
+            );
+        });
+}
+
+/// The colour of the gain crossovers (where the phase margin is read) and of the phase
+/// crossovers (where the gain margins are read).
+pub const GAIN_CROSSOVER: Rgba = [1.0, 0.55, 0.1, 1.0];
+pub const PHASE_CROSSOVER: Rgba = [0.4, 0.9, 0.5, 1.0];
+
+/// The view of a Bode chart: log10 ω across the grid, `values` and the band padded.
+fn chart_view(freqs: &[f64], series: [&[f64]; 3], extra: &[f64]) -> Option<[f32; 4]> {
+    let (w0, w1) = (*freqs.first()?, *freqs.last()?);
+    if !(w0 > 0.0 && w1 > w0) {
+        return None;
+    }
+    let (lo, hi) = series
+        .iter()
+        .flat_map(|v| v.iter())
+        .chain(extra)
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return None;
+    }
+    let [lo, hi] = format::padded(lo, hi, 0.06);
+    Some([w0.log10() as f32, w1.log10() as f32, lo as f32, hi as f32])
+}
+
+/// One Bode chart: the draws' band, the nominal curve, and the crossings' vertical lines.
+fn bode_scene(
+    freqs: &[f64],
+    nominal: &[f64],
+    band: &[Vec<f64>; 2],
+    view: [f32; 4],
+    crossings: [&[(f64, f64)]; 2],
+) -> Scene {
+    let mut s = Scene::new(view);
+    let x = |w: f64| w.log10() as f32;
+    let mut prev: Option<[f32; 3]> = None;
+    for (i, &w) in freqs.iter().enumerate() {
+        let (lo, hi) = (band[0][i], band[1][i]);
+        if !(lo.is_finite() && hi.is_finite()) {
+            prev = None;
+            continue;
+        }
+        let cur = [x(w), lo as f32, hi as f32];
+        if let Some(p) = prev {
+            s.push(Prim::band(p, cur, BAND));
+        }
+        prev = Some(cur);
+    }
+    for (list, color) in crossings.iter().zip([GAIN_CROSSOVER, PHASE_CROSSOVER]) {
+        let faint = [color[0], color[1], color[2], 0.45];
+        for &(w, _) in list.iter() {
+            s.push(Prim::segment([x(w), view[2]], [x(w), view[3]], 1.0, faint));
+        }
+    }
+    // The nominal curve, broken where it has no value.
+    let mut run: Vec<[f32; 2]> = Vec::new();
+    for (&w, &v) in freqs.iter().zip(nominal) {
+        if v.is_finite() {
+            run.push([x(w), v as f32]);
+        } else if !run.is_empty() {
+            s.polyline(&run, 2.0, NOMINAL);
+            run.clear();
+        }
+    }
+    s.polyline(&run, 2.0, NOMINAL);
+    s
+}
+
+/// The Bode magnitude and phase of the loop broken at the plant input, at the sliders' q,
+/// with the draws' min–max band and the crossings marked.
+pub fn bode_charts(app: &HipsoApp) -> Option<(ChartData, ChartData)> {
+    let b = app.result(of::BODE)?;
+    let f = &b.frequencies;
+    let nom = &b.nominal;
+    let x = |w: f64| w.log10() as f32;
+    // Where the gain margins are read: the magnitude there is −(margin in dB).
+    let gm_points: Vec<(f64, f64)> = b
+        .margins
+        .gain_margins
+        .iter()
+        .filter(|g| g.frequency > 0.0 && g.frequency.is_finite())
+        .map(|g| (g.frequency, -g.db()))
+        .collect();
+    let mag_view = chart_view(
+        f,
+        [
+            &nom.magnitude_db,
+            &b.magnitude_band[0],
+            &b.magnitude_band[1],
+        ],
+        &[0.0],
+    )?;
+    let mut ms = bode_scene(
+        f,
+        &nom.magnitude_db,
+        &b.magnitude_band,
+        mag_view,
+        [&b.gain_crossovers, &b.phase_crossovers],
+    );
+    ms.push(Prim::segment(
+        [mag_view[0], 0.0],
+        [mag_view[1], 0.0],
+        1.0,
+        [0.85, 0.85, 0.88, 0.6],
+    ));
+    for &(w, _) in &b.gain_crossovers {
+        ms.push(Prim::disc([x(w), 0.0], 4.5, GAIN_CROSSOVER));
+    }
+    for &(w, m) in &gm_points {
+        ms.push(Prim::disc([x(w), m as f32], 4.5, PHASE_CROSSOVER));
+    }
+    let phase_extra: Vec<f64> = b.phase_crossovers.iter().map(|p| p.1).collect();
+    let ph_view = chart_view(
+        f,
+        [&nom.phase_deg, &b.phase_band[0], &b.phase_band[1]],
+        &phase_extra,
+    )?;
+    let mut ps = bode_scene(
+        f,
+        &nom.phase_deg,
+        &b.phase_band,
+        ph_view,
+        [&b.gain_crossovers, &b.phase_crossovers],
+    );
+    // −180° + k·360° inside the view: where a phase crossover lies.
+    let k0 = ((ph_view[2] as f64 + 180.0) / 360.0).ceil() as i64;
+    let k1 = ((ph_view[3] as f64 + 180.0) / 360.0).floor() as i64;
+    for k in k0..=k1 {
+        let y = (-180.0 + 360.0 * k as f64) as f32;
+        ps.push(Prim::segment(
+            [ph_view[0], y],
+            [ph_view[1], y],
+            1.0,
+            [0.85, 0.85, 0.88, 0.6],
+        ));
+    }
+    for &(w, p) in &b.gain_crossovers {
+        ps.push(Prim::disc([x(w), p as f32], 4.5, GAIN_CROSSOVER));
+    }
+    for &(w, p) in &b.phase_crossovers {
+        ps.push(Prim::disc([x(w), p as f32], 4.5, PHASE_CROSSOVER));
+    }
+    let legend = vec![
+        LegendEntry::new("at q", NOMINAL, Mark::Line),
+        LegendEntry::new(
+            format!("{} draws (min–max)", b.draws),
+            [0.35, 0.65, 1.0, 0.6],
+            Mark::Band,
+        ),
+        LegendEntry::new("gain crossover |L| = 1", GAIN_CROSSOVER, Mark::Dot),
+        LegendEntry::new("phase crossover (−180°)", PHASE_CROSSOVER, Mark::Dot),
+    ];
+    let mut mag = ChartData::new(ms, "ω [rad/s]", "|L| [dB]");
+    mag.x_log = true;
+    mag.legend = legend;
+    if !b.margins.stable {
+        mag.notes
+            .push(("closed loop unstable at q: no margins".into(), BAD));
+    }
+    if b.unstable_draws > 0 {
+        mag.notes.push((
+            format!(
+                "{} of {} draws unstable (in the band, not in the worst margins)",
+                b.unstable_draws, b.draws
+            ),
+            BAD,
+        ));
+    }
+    let mut ph = ChartData::new(ps, "ω [rad/s]", "phase of L [°]");
+    ph.x_log = true;
+    Some((mag, ph))
+}
+
+/// The readout of the Bode charts at frequency `w`: the nominal magnitude and phase at the
+/// nearest grid frequency and the draws' range there.
+pub fn bode_readout(app: &HipsoApp, w: f64) -> Vec<String> {
+    let Some(b) = app.result(of::BODE) else {
+        return Vec::new();
+    };
+    let f = &b.frequencies;
+    if f.is_empty() {
+        return Vec::new();
+    }
+    let i = f.partition_point(|&x| x < w).min(f.len() - 1);
+    let i = if i > 0 && (w / f[i - 1]).ln().abs() < (f[i] / w).ln().abs() {
+        i - 1
+    } else {
+        i
+    };
+    let g = |v: &[f64]| v.get(i).copied().unwrap_or(f64::NAN);
+    vec![
+        format!("ω = {} rad/s", format::number_sig(f[i], 4)),
+        format!(
+            "|L| = {} dB",
+            format::number_sig(g(&b.nominal.magnitude_db), 4)
+        ),
+        format!("phase {}°", format::number_sig(g(&b.nominal.phase_deg), 4)),
+        format!(
+            "draws {} to {} dB",
+            format::number_sig(g(&b.magnitude_band[0]), 3),
+            format::number_sig(g(&b.magnitude_band[1]), 3)
+        ),
+        format!(
+            "draws {}° to {}°",
+            format::number_sig(g(&b.phase_band[0]), 4),
+            format::number_sig(g(&b.phase_band[1]), 4)
+        ),
+    ]
+}

@@ -1,0 +1,242 @@
+//! The side panel: the scenario, the sliders of q, the draws' spread and number, a parameter
+//! made uncertain, and the design (the gains in use, the designs to use, redesign, cancel).
+
+use super::*;
+use crate::app::jobs::{JobKind, Status};
+use crate::app::{Command, HipsoApp, format, scenarios};
+use crate::core::design::modes::Mode;
+use egui::{Color32, RichText, Ui};
+
+pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    ui.horizontal_wrapped(|ui| {
+        ui.label("scenario:");
+        let current = app
+            .scenario
+            .and_then(|i| scenarios::SCENARIOS.get(i))
+            .map_or("(as started)", |s| s.title);
+        egui::ComboBox::new("scenario", "")
+            .selected_text(current)
+            .width(190.0)
+            .show_ui(ui, |ui| {
+                for (i, s) in scenarios::SCENARIOS.iter().enumerate() {
+                    if ui
+                        .selectable_label(app.scenario == Some(i), s.title)
+                        .on_hover_text(s.summary)
+                        .clicked()
+                    {
+                        out.push(Command::LoadScenario(i));
+                    }
+                }
+            })
+            .response
+            .on_hover_text("a built-in configuration laid over the paper's, shown with the paper's printed gains");
+    });
+    ui.heading("uncertainty q");
+    let specs = app.problem.plant.parameters();
+    for (k, u) in app.problem.qbox.params.iter().enumerate() {
+        let unit = specs.get(u.index).map_or("", |s| &s.unit);
+        let r = app
+            .sliders
+            .get(k)
+            .copied()
+            .unwrap_or(crate::app::SliderRange::around(u.lo, u.hi));
+        ui.label(format!(
+            "{} [{unit}]  Q: {} to {}",
+            u.name,
+            format::number(u.lo),
+            format::number(u.hi)
+        ));
+        let tip = format!(
+            "{}: drag, or click the number and type a value (Enter). Values outside the slider are taken when the model accepts them.",
+            specs
+                .get(u.index)
+                .map_or(u.name.as_str(), |s| &s.description)
+        );
+        if let Some(v) = checked_slider(ui, app.q[k], r.lo..=r.hi, r.log, &u.name, &tip) {
+            out.push(Command::SetQ { index: k, value: v });
+        }
+        range_bar(ui, r.lo, r.hi, u.lo, u.hi, app.q[k], r.log);
+    }
+    if ui
+        .button("back to nominal")
+        .on_hover_text("every slider to its nominal value")
+        .clicked()
+    {
+        out.push(Command::Nominal);
+    }
+    ui.separator();
+    ui.label("draws about q:");
+    if let Some(v) = checked_slider(
+        ui,
+        app.robustness.variation,
+        0.0..=100.0,
+        false,
+        "± %",
+        "spread of the Monte Carlo draws about the sliders' q, in percent of each value",
+    ) {
+        out.push(Command::SetVariation(v));
+    }
+    if let Some(n) = checked_slider(
+        ui,
+        app.robustness.draws as f64,
+        1.0..=500.0,
+        false,
+        "N",
+        "number of Monte Carlo draws",
+    ) {
+        out.push(Command::SetDraws(n));
+    }
+    ui.separator();
+    // Make another plant parameter uncertain (±20 % about its nominal value).
+    let certain: Vec<String> = specs
+        .iter()
+        .filter(|s| !app.problem.qbox.params.iter().any(|u| u.name == s.name))
+        .map(|s| s.name.to_string())
+        .collect();
+    if !certain.is_empty() {
+        ui.horizontal_wrapped(|ui| {
+            let id = egui::Id::unique("add_param");
+            let mut pick: usize = ui
+                .data(|d| d.get_temp(id))
+                .unwrap_or(0)
+                .min(certain.len() - 1);
+            egui::ComboBox::new("add_param", "parameter")
+                .selected_text(certain[pick].as_str())
+                .show_ui(ui, |ui| {
+                    for (i, n) in certain.iter().enumerate() {
+                        ui.selectable_value(&mut pick, i, n.as_str());
+                    }
+                })
+                .response
+                .on_hover_text("a plant parameter that is certain now");
+            ui.data_mut(|d| d.insert_temp(id, pick));
+            if ui
+                .button("make uncertain ±20 %")
+                .on_hover_text("add it to Q, ±20 % about its nominal value; the design reruns")
+                .clicked()
+            {
+                out.push(Command::MakeUncertain(certain[pick].to_string()));
+            }
+        });
+    }
+    ui.separator();
+    ui.heading("design");
+    ui.label(format!("in use: {}", app.gains_source));
+    let gains: Vec<String> = app.gains.iter().map(|g| format::exact(*g)).collect();
+    for (i, g) in gains.iter().enumerate() {
+        ui.monospace(format!("f{} = {g}", i + 1));
+    }
+    if !gains.is_empty()
+        && ui
+            .button("copy gains")
+            .on_hover_text("copy them as f1,…,fn, the form `hipso evaluate --gains` reads")
+            .clicked()
+    {
+        ui.ctx().copy_text(gains.join(","));
+        out.push(Command::Say(format!(
+            "copied the {} gains to the clipboard",
+            gains.len()
+        )));
+    }
+    if app.problem.given.is_some() {
+        ui.label("nothing to design: the loop is analysed as it is");
+        return;
+    }
+    ui.label("use:");
+    ui.horizontal_wrapped(|ui| {
+        if ui
+            .add_enabled(
+                app.has_paper_gains(),
+                egui::Button::new("paper's printed gains"),
+            )
+            .on_hover_text("the gains printed in the paper (Section 5)")
+            .on_disabled_hover_text("this plant has no printed gains of the loop's size")
+            .clicked()
+        {
+            out.push(Command::UsePaperGains);
+        }
+        let designs = [
+            (
+                Mode::Paper,
+                app.design.paper.is_some(),
+                "paper-mode PSO design",
+                "hipso's run of the paper's method: one PSO per grid case, then the best average",
+            ),
+            (
+                Mode::Robust,
+                app.design.robust.is_some(),
+                "robust-mode design",
+                "one PSO on the mean cost over the grid, unstable anywhere costs infinity",
+            ),
+        ];
+        for (mode, ready, label, tip) in designs {
+            if ui
+                .add_enabled(ready, egui::Button::new(label))
+                .on_hover_text(tip)
+                .on_disabled_hover_text(format!(
+                    "the {}-mode design is computing or failed",
+                    mode.as_str()
+                ))
+                .clicked()
+            {
+                out.push(Command::UseDesign(mode));
+            }
+        }
+    });
+    ui.horizontal_wrapped(|ui| {
+        if ui
+            .button("redesign")
+            .on_hover_text("run both designs again on this configuration")
+            .clicked()
+        {
+            out.push(Command::Redesign);
+        }
+        if ui
+            .add_enabled(
+                app.slot(JobKind::Design).busy(),
+                egui::Button::new("cancel"),
+            )
+            .on_hover_text("stop the running design")
+            .clicked()
+        {
+            out.push(Command::CancelDesign);
+        }
+    });
+    match app.status(JobKind::Design) {
+        Status::Computing(p) => {
+            let what = p.map_or("starting".to_string(), |p| {
+                format!("{} {} of {}", p.what, p.done, p.total)
+            });
+            ui.label(RichText::new(format!("designing: {what}")).color(Color32::LIGHT_BLUE));
+        }
+        Status::Stale(s) => {
+            ui.label(RichText::new(format!("design {}", s.reason())).color(STALE));
+        }
+        Status::Current => {}
+    }
+    let ms = |d: &crate::core::design::modes::Design| {
+        if app.show_timings {
+            format!(", {:.0} ms", d.elapsed_s * 1e3)
+        } else {
+            String::new()
+        }
+    };
+    if let Some(d) = &app.design.paper {
+        ui.label(format!(
+            "paper mode: mean ISE {}, {} evaluations{}",
+            format::number_sig(d.mean_ise, 5),
+            d.evaluations,
+            ms(d)
+        ));
+    }
+    if let Some(d) = &app.design.robust {
+        ui.label(format!(
+            "robust mode: mean ISE {}{}",
+            format::number_sig(d.mean_ise, 5),
+            ms(d)
+        ));
+    }
+    if let Some(e) = &app.design.robust_error {
+        ui.label(RichText::new(format!("robust mode failed: {e}")).color(STALE));
+    }
+}

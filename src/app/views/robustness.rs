@@ -1,0 +1,516 @@
+//! The robustness view: the Monte Carlo draws about the sliders' q: each draw's response
+//! (`traces_chart`), the closed-loop poles (`poles_chart`) and the step metrics' table.
+
+use super::*;
+use crate::app::chart::{self, ChartData, LegendEntry, Mark};
+use crate::app::jobs::JobKind;
+use crate::app::{Command, HipsoApp, format};
+use crate::core::analysis::explore::RobustnessSnapshot;
+use crate::render::{Prim, Scene};
+use egui::{RichText, Ui};
+
+const PANEL_TRACES: u64 = 3;
+
+const PANEL_POLES: u64 = 4;
+
+/// The largest N of the robustness draws (every trajectory is kept for plotting).
+pub const MAX_DRAWS: usize = 2000;
+
+/// What the robustness traces show.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TraceDisplay {
+    /// Each draw, the min–max envelope and the nominal response.
+    Responses,
+    /// Each draw's deviation from the nominal response, with its envelope.
+    Deviation,
+}
+
+/// The robustness view's settings (its job is `JobKind::Robustness`; the Bode view uses
+/// the same draws).
+pub struct RobustnessState {
+    pub draws: usize,
+    pub variation: f64,
+    pub signal: usize,
+    pub pole_zoom: f64,
+    pub display: TraceDisplay,
+}
+
+impl RobustnessState {
+    pub(crate) fn new(variation: f64) -> Self {
+        RobustnessState {
+            draws: 100,
+            variation,
+            signal: 0,
+            pole_zoom: 5.0,
+            display: TraceDisplay::Responses,
+        }
+    }
+}
+
+/// The view's layout: what the user asked for in it.
+pub fn ui(app: &HipsoApp, ui: &mut Ui) -> Vec<Command> {
+    let mut out = Out::new();
+    show(app, ui, &mut out);
+    out
+}
+
+pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
+    let rb = &app.robustness;
+    ui.label(
+        RichText::new(format!(
+            "robustness: {} draws ±{} % about the sliders' q, gains: {}",
+            rb.draws,
+            format::number(rb.variation),
+            app.gains_source
+        ))
+        .strong(),
+    );
+    let signals = app.problem.plant.signals();
+    ui.horizontal_wrapped(|ui| {
+        if let Some(sig) = signal_picker(ui, "signal", signals, rb.signal) {
+            out.push(Command::SetSignal(sig));
+        }
+        let dev = rb.display == TraceDisplay::Deviation;
+        if ui
+            .selectable_label(!dev, "responses")
+            .on_hover_text("every draw, their envelope, the nominal response at q")
+            .clicked()
+        {
+            out.push(Command::SetTraceDisplay(TraceDisplay::Responses));
+        }
+        if ui
+            .selectable_label(dev, "deviation from nominal")
+            .on_hover_text("each draw minus the nominal response: small spreads become visible")
+            .clicked()
+        {
+            out.push(Command::SetTraceDisplay(TraceDisplay::Deviation));
+        }
+        if let Some(z) = checked_slider(
+            ui,
+            rb.pole_zoom,
+            0.5..=20000.0,
+            true,
+            "pole zoom [1/s]",
+            "the s-plane shown: Re from −zoom to zoom/5",
+        ) {
+            out.push(Command::SetPoleZoom(z));
+        }
+    });
+    let avail = ui.available_size();
+    let table_h = 128.0f32.min(avail.y * 0.4);
+    let w = avail.x.max(100.0);
+    let h = (avail.y - table_h).max(80.0);
+    let stale = stale_mark(app, &[JobKind::Robustness]);
+    // Side by side when wide enough, else one above the other.
+    let side = w >= 420.0;
+    let (tw, th, pw, ph) = if side {
+        (w * 0.6 - 6.0, h, w * 0.4 - 6.0, h)
+    } else {
+        (w, 0.55 * h, w, 0.45 * h - 6.0)
+    };
+    let draw = |ui: &mut Ui| {
+        let size = egui::vec2(tw, th);
+        match traces_chart(app, tw) {
+            Some(c) => {
+                let readout = |t: f64, _: f64, _: &chart::Plot| traces_readout(app, t);
+                ui.vertical(|ui| {
+                    ui.set_width(tw);
+                    chart::chart(ui, PANEL_TRACES, size, c, stale.as_deref(), &readout);
+                });
+            }
+            None => waiting_ui(app, ui, size, JobKind::Robustness, "the draws"),
+        }
+        let size = egui::vec2(pw, ph);
+        match poles_chart(app, ph / pw) {
+            Some(c) => {
+                let readout =
+                    |_: f64, _: f64, plot: &chart::Plot| pole_readout(app, plot, ui_pointer(plot));
+                ui.vertical(|ui| {
+                    ui.set_width(pw);
+                    chart::chart(ui, PANEL_POLES, size, c, stale.as_deref(), &readout);
+                });
+            }
+            None => waiting_ui(app, ui, size, JobKind::Robustness, "the poles"),
+        }
+    };
+    if side {
+        ui.horizontal_top(|ui| draw(ui));
+    } else {
+        draw(ui);
+    }
+    metrics_table(app, ui);
+}
+
+/// The pole under the pointer: its draw, Re, Im and the draw's q.
+fn pole_readout(app: &HipsoApp, plot: &chart::Plot, pos: egui::Pos2) -> Vec<String> {
+    let Some(snap) = app.snapshot() else {
+        return Vec::new();
+    };
+    let (re, im) = plot.to_data(pos);
+    let Some((i, pre, pim)) = pole_near(snap, plot, pos, 10.0) else {
+        return vec![
+            format!("Re = {} 1/s", format::number_sig(re, 3)),
+            format!("Im = {} 1/s", format::number_sig(im, 3)),
+        ];
+    };
+    let mut l = vec![
+        format!("draw {i}"),
+        format!("Re = {} 1/s", format::number_sig(pre, 4)),
+        format!("Im = {} 1/s", format::number_sig(pim, 4)),
+    ];
+    let specs = app.problem.plant.parameters();
+    if let Some(run) = snap.report.runs.get(i) {
+        for (u, v) in app.problem.qbox.params.iter().zip(&run.q) {
+            let unit = specs.get(u.index).map_or("", |s| &s.unit);
+            l.push(format!(
+                "{} = {}",
+                u.name,
+                format::with_unit_sig(*v, unit, 4)
+            ));
+        }
+        if !RobustnessSnapshot::is_bounded(run) {
+            l.push("unstable".into());
+        }
+    }
+    l
+}
+
+/// Table 2's metrics: at q itself, the mean of the draws, and their least and greatest.
+fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
+    let Some(s) = app.snapshot() else {
+        return;
+    };
+    // The step metrics are the tracked output's, whichever signal the chart shows.
+    let output = app.problem.output_signal();
+    let unit = output.map_or("", |s| &s.unit);
+    let ise_unit = format!("{unit}² s");
+    let cols: [(&str, &str, usize); 5] = [
+        ("steady-state error", unit, 3),
+        ("time to peak", "s", 5),
+        ("settling", "s", 5),
+        ("rise (10–90 %)", "s", 5),
+        ("ISE", &ise_unit, 5),
+    ];
+    let fields = |m: &crate::core::analysis::metrics::StepMetrics| {
+        [
+            m.steady_state_error,
+            m.time_to_peak,
+            m.settling_time,
+            m.rise_time,
+            m.ise,
+        ]
+    };
+    // The caption above the table, so the first column is only as wide as its row names.
+    ui.label(
+        RichText::new(if s.report.diverged_runs > 0 {
+            format!(
+                "step metrics of {}: {} draws, {} unstable, {} diverged",
+                output.map_or("the output", |o| &o.name),
+                s.report.runs.len(),
+                s.report.unstable_runs,
+                s.report.diverged_runs
+            )
+        } else {
+            format!(
+                "step metrics of {}: {} draws, {} unstable",
+                output.map_or("the output", |o| &o.name),
+                s.report.runs.len(),
+                s.report.unstable_runs
+            )
+        })
+        .strong(),
+    );
+    ui.spacing_mut().scroll = egui::style::ScrollStyle::solid();
+    egui::ScrollArea::both()
+        .id_salt("metrics-scroll")
+        .auto_shrink([false, true])
+        .show(ui, |ui| {
+            egui::Grid::new("metrics").striped(true).show(ui, |ui| {
+                ui.label("");
+                for (h, _, _) in cols {
+                    ui.label(RichText::new(h).strong());
+                }
+                ui.end_row();
+                let mut row =
+                    |name: &str, m: Option<&crate::core::analysis::metrics::StepMetrics>| {
+                        ui.label(name);
+                        for (j, (_, u, sig)) in cols.iter().enumerate() {
+                            ui.label(m.map_or("—".into(), |m| {
+                                // A steady-state error below the simulation's resolution is noise.
+                                if j == 0
+                                    && m.steady_state_error.is_finite()
+                                    && !m.steady_state_resolved()
+                                {
+                                    format!("< {:.0e} {u}", m.steady_state_resolution())
+                                } else {
+                                    format::with_unit_sig(fields(m)[j], u, *sig)
+                                }
+                            }));
+                        }
+                        ui.end_row();
+                    };
+                row("at q", s.metrics.nominal.as_ref());
+                row("mean of draws", Some(&s.report.average));
+                row("least", Some(&s.metrics.min));
+                row("greatest", Some(&s.metrics.max));
+            });
+        });
+}
+
+/// The Monte Carlo traces of the chosen signal: every draw, the envelope of the stable draws,
+/// the nominal response at q and the reference; or each draw's deviation from the nominal
+/// response. Diverging draws do not set the range: they are drawn clipped, in red, and counted.
+pub fn traces_chart(app: &HipsoApp, width_px: f32) -> Option<ChartData> {
+    let snap = app.snapshot()?;
+    let k = app.robustness.signal;
+    let sig = app.problem.plant.signals().get(k)?;
+    let spread = snap.spread.get(k)?;
+    let dev = app.robustness.display == TraceDisplay::Deviation;
+    let nominal = snap.nominal.as_ref();
+    let nom_series = nominal.and_then(|t| t.signals.get(k));
+    if dev && nom_series.is_none() {
+        return None;
+    }
+    let range = if dev { spread.dev_range } else { spread.range };
+    let [lo, hi] = format::padded(range[0], range[1], 0.06);
+    let times: &[f64] = nominal.map(|t| t.t.as_slice()).or_else(|| {
+        snap.report
+            .runs
+            .iter()
+            .filter_map(|r| r.trajectory.as_ref())
+            .map(|t| t.t.as_slice())
+            .max_by_key(|t| t.len())
+    })?;
+    let tmax = times.last().copied().unwrap_or(1.0).max(1e-9);
+    let view = [0.0, tmax as f32, lo as f32, hi as f32];
+    // Values far outside the view are pulled in to its edge: the panel clips them there,
+    // and f32 stays finite.
+    let span = hi - lo;
+    let clip = |v: f64| v.clamp(lo - span, hi + span) as f32;
+    let mut s = Scene::new(view);
+    let step = step_for(times.len(), width_px, CURVE_PX);
+    let draw_step = step_for(times.len(), width_px, DRAW_PX);
+    // The envelope, bucket by bucket so no peak is lost.
+    let (elo, ehi) = if dev {
+        (&spread.dev_lo, &spread.dev_hi)
+    } else {
+        (&spread.lo, &spread.hi)
+    };
+    let mut prev: Option<[f32; 3]> = None;
+    let n = elo.len().min(times.len());
+    for start in (0..n).step_by(step) {
+        let end = (start + step).min(n);
+        let (bl, bh) = (start..end).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), i| {
+            (a.min(elo[i]), b.max(ehi[i]))
+        });
+        if !(bl.is_finite() && bh.is_finite()) {
+            prev = None;
+            continue;
+        }
+        let cur = [times[start] as f32, clip(bl), clip(bh)];
+        if let Some(p) = prev {
+            s.push(Prim::band(
+                [p[0], p[1], p[2]],
+                [cur[0], cur[1], cur[2]],
+                BAND,
+            ));
+        }
+        prev = Some(cur);
+    }
+    // The draws go on the one-pixel lines layer, above the envelope, below the curves.
+    s.lines_here();
+    let mut shown = 0;
+    for run in &snap.report.runs {
+        let Some(t) = &run.trajectory else { continue };
+        let Some(v) = t.signals.get(k) else {
+            continue;
+        };
+        let bounded = RobustnessSnapshot::is_bounded(run);
+        let mut pts: Vec<[f32; 2]> = Vec::new();
+        for i in decimated(t.t.len().min(v.len()), draw_step) {
+            let y = match (dev, nom_series.and_then(|n| n.get(i))) {
+                (false, _) => v[i],
+                (true, Some(n)) => v[i] - n,
+                (true, None) => break,
+            };
+            if !y.is_finite() {
+                break;
+            }
+            pts.push([t.t[i] as f32, clip(y)]);
+            // A diverging draw is drawn up to where it leaves the chart, then stops there.
+            if !bounded && !(lo..=hi).contains(&y) {
+                break;
+            }
+        }
+        s.thin_polyline(&pts, if bounded { TRACE } else { BAD_TRACE });
+        shown += 1;
+    }
+    let mut legend = vec![
+        LegendEntry::new(format!("{shown} draws"), [0.35, 0.65, 1.0, 1.0], Mark::Line),
+        LegendEntry::new("envelope (min–max)", [0.35, 0.65, 1.0, 0.6], Mark::Band),
+    ];
+    if let Some(nv) = nom_series {
+        let t = &nominal?.t;
+        let pts: Vec<[f32; 2]> = decimated(t.len().min(nv.len()), step)
+            .map(|i| [t[i] as f32, if dev { 0.0 } else { clip(nv[i]) }])
+            .collect();
+        s.polyline(&pts, 2.0, NOMINAL);
+        legend.push(LegendEntry::new("nominal at q", NOMINAL, Mark::Line));
+        if k == 0 && !dev {
+            let yr = &nominal?.y_ref;
+            let pts: Vec<[f32; 2]> = decimated(t.len().min(yr.len()), step)
+                .map(|i| [t[i] as f32, clip(yr[i])])
+                .collect();
+            s.polyline(&pts, 2.0, ACCENT);
+            legend.push(LegendEntry::new("reference y_r", ACCENT, Mark::Line));
+        }
+    }
+    if snap.diverged > 0 {
+        legend.push(LegendEntry::new(
+            format!("{} unstable or diverging (clipped)", snap.diverged),
+            BAD,
+            Mark::Line,
+        ));
+    }
+    let y_title = if dev {
+        titled(&format!("{} − nominal", sig.name), &sig.unit)
+    } else {
+        titled(&sig.name, &sig.unit)
+    };
+    let mut c = ChartData::new(s, "t [s]", y_title);
+    c.legend = legend;
+    if dev {
+        let m = spread.dev_range[0].abs().max(spread.dev_range[1].abs());
+        c.notes.push((
+            format!("largest deviation {}", format::with_unit(m, &sig.unit)),
+            FG,
+        ));
+    }
+    Some(c)
+}
+
+/// The readout of the traces chart at time `t`: nominal, envelope and reference there.
+pub fn traces_readout(app: &HipsoApp, t: f64) -> Vec<String> {
+    let Some(snap) = app.snapshot() else {
+        return Vec::new();
+    };
+    let k = app.robustness.signal;
+    let Some(sig) = app.problem.plant.signals().get(k) else {
+        return Vec::new();
+    };
+    let Some(sp) = snap.spread.get(k) else {
+        return Vec::new();
+    };
+    let Some(nom) = snap.nominal.as_ref() else {
+        return vec![format!("t = {} s", format::number_sig(t, 4))];
+    };
+    let Some(i) = index_at(&nom.t, t) else {
+        return Vec::new();
+    };
+    let u: &str = &sig.unit;
+    let dev = app.robustness.display == TraceDisplay::Deviation;
+    let mut lines = vec![format!("t = {} s", format::number_sig(nom.t[i], 4))];
+    if let Some(v) = nom.signals.get(k).and_then(|v| v.get(i)) {
+        lines.push(format!("nominal {}", format::with_unit_sig(*v, u, 5)));
+    }
+    let (lo, hi) = if dev {
+        (sp.dev_lo.get(i), sp.dev_hi.get(i))
+    } else {
+        (sp.lo.get(i), sp.hi.get(i))
+    };
+    if let (Some(lo), Some(hi)) = (lo, hi) {
+        let what = if dev { "deviation" } else { "draws" };
+        lines.push(format!(
+            "{what} {} to {}",
+            format::with_unit_sig(*lo, u, 4),
+            format::with_unit_sig(*hi, u, 4)
+        ));
+    }
+    if k == 0
+        && !dev
+        && let Some(r) = nom.y_ref.get(i)
+    {
+        lines.push(format!("reference {}", format::with_unit_sig(*r, u, 5)));
+    }
+    lines
+}
+
+/// Closed-loop poles of every draw on the s-plane, zoomed on [−zoom, zoom/5] × ±zoom·aspect.
+pub fn poles_chart(app: &HipsoApp, aspect: f32) -> Option<ChartData> {
+    let snap = app.snapshot()?;
+    let z = app.robustness.pole_zoom.max(1e-9) as f32;
+    let h = z * 1.2 * aspect.max(0.1) * 0.5;
+    let view = [-z, 0.2 * z, -h, h];
+    let mut s = Scene::new(view);
+    s.push(Prim::segment([view[0], 0.0], [view[1], 0.0], 1.0, GRID));
+    s.push(Prim::segment([0.0, view[2]], [0.0, view[3]], 1.5, FG));
+    let worst = snap.max_real_part as f32;
+    if worst.is_finite() && worst > view[0] {
+        s.push(Prim::segment(
+            [worst, view[2]],
+            [worst, view[3]],
+            1.0,
+            ACCENT,
+        ));
+    }
+    let clip = |v: f32, lo: f32, hi: f32| v.clamp(lo - (hi - lo), hi + (hi - lo));
+    let mut bad = 0;
+    for run in &snap.report.runs {
+        // The poles are the linear loop's: coloured by its verdict. A draw that is Hurwitz
+        // but whose simulation diverged (saturation, stroke) is counted apart below.
+        let stable = run.stable;
+        bad += usize::from(!stable);
+        for &(re, im) in &run.poles {
+            let color = if stable { [0.5, 0.8, 1.0, 0.6] } else { BAD };
+            let p = [
+                clip(re as f32, view[0], view[1]),
+                clip(im as f32, view[2], view[3]),
+            ];
+            s.push(Prim::disc(p, if stable { 2.5 } else { 3.5 }, color));
+        }
+    }
+    let mut c = ChartData::new(s, "Re [1/s]", "Im [1/s]");
+    c.legend = vec![
+        LegendEntry::new(
+            format!("poles of {} stable draws", snap.report.runs.len() - bad),
+            [0.5, 0.8, 1.0, 1.0],
+            Mark::Dot,
+        ),
+        LegendEntry::new(format!("{bad} unstable draws"), BAD, Mark::Dot),
+    ];
+    if snap.report.diverged_runs > 0 {
+        c.legend.push(LegendEntry::new(
+            format!("{} diverged (stable poles)", snap.report.diverged_runs),
+            [0.5, 0.8, 1.0, 1.0],
+            Mark::Dot,
+        ));
+    }
+    c.legend.extend([LegendEntry::new(
+        format!(
+            "worst Re = {} 1/s",
+            format::number_sig(snap.max_real_part, 3)
+        ),
+        ACCENT,
+        Mark::Line,
+    )]);
+    Some(c)
+}
+
+/// The pole nearest the pointer (within `reach` screen points), as (draw, re, im).
+pub fn pole_near(
+    snap: &RobustnessSnapshot,
+    plot: &super::chart::Plot,
+    pos: egui::Pos2,
+    reach: f32,
+) -> Option<(usize, f64, f64)> {
+    let mut best: Option<(f32, usize, f64, f64)> = None;
+    for (i, run) in snap.report.runs.iter().enumerate() {
+        for &(re, im) in &run.poles {
+            let d = plot.to_screen(re, im).distance(pos);
+            if d <= reach && best.is_none_or(|b| d < b.0) {
+                best = Some((d, i, re, im));
+            }
+        }
+    }
+    best.map(|(_, i, re, im)| (i, re, im))
+}
