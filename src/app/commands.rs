@@ -7,7 +7,7 @@ use super::files::{csv_path, design_path};
 use super::jobs::JobKind;
 use super::{
     AfterConfig, Command, HipsoApp, MAX_DRAWS, MAX_INITIAL_OUTPUT_DEG, format, initial_source,
-    paper_gains_for, scenarios, sliders_for,
+    scenarios, sliders_for,
 };
 use crate::core::analysis::stability_map::MapSpace;
 use crate::core::config::Config;
@@ -374,7 +374,12 @@ impl HipsoApp {
     }
 
     /// Put a new configuration's problem in use, then finish what asked for it.
-    pub(super) fn install_problem(&mut self, problem: Arc<Problem>, then: AfterConfig) {
+    pub(super) fn install_problem(
+        &mut self,
+        problem: Arc<Problem>,
+        paper_gains: Option<Vec<f64>>,
+        then: AfterConfig,
+    ) {
         self.q = problem.qbox.nominal_q();
         self.sliders = sliders_for(&problem);
         if problem.given.is_some() {
@@ -383,7 +388,7 @@ impl HipsoApp {
         } else if self.gains.len() != problem.gains_dim() || self.problem.given.is_some() {
             // The gains in use do not fit the new loop: fall back to the paper's where they
             // fit, and otherwise wait for the design rather than run an arbitrary loop.
-            match paper_gains_for(&problem) {
+            match paper_gains.clone() {
                 Some(f) => {
                     self.gains = f;
                     self.gains_source = "the paper's printed gains".into();
@@ -395,6 +400,7 @@ impl HipsoApp {
             }
         }
         self.problem = problem;
+        self.paper_gains = paper_gains;
         self.animation.signal = 0;
         self.robustness.signal = 0;
         self.config_version += 1;
@@ -426,7 +432,7 @@ impl HipsoApp {
             }
             AfterConfig::Scenario(i) => {
                 self.scenario = Some(i);
-                if let Some(f) = paper_gains_for(&self.problem) {
+                if let Some(f) = self.paper_gains.clone() {
                     self.set_gains(f, "the paper's printed gains");
                 }
                 if let Some(sc) = scenarios::SCENARIOS.get(i) {

@@ -302,6 +302,9 @@ pub struct HipsoApp {
     comparison: ComparisonState,
     /// Every job's slot, cache key and compute time, indexed by [`JobKind`].
     slots: Slots,
+    /// The plant's own gains in the problem's realization, where the loop has their size
+    /// (computed with the problem, on the worker for a new configuration).
+    paper_gains: Option<Vec<f64>>,
     /// What the app said, oldest first (the status bar shows the last).
     messages: Vec<String>,
     frame_ms: f64,
@@ -337,7 +340,8 @@ const MESSAGES_KEPT: usize = 50;
 impl HipsoApp {
     pub fn new(config: Config, execution: Execution) -> crate::core::error::Result<Self> {
         let problem = Arc::new(Problem::new(config)?);
-        let gains = paper_gains_for(&problem).unwrap_or_default();
+        let paper_gains = paper_gains_for(&problem);
+        let gains = paper_gains.clone().unwrap_or_default();
         let gains_source = initial_source(&problem, &gains);
         let q = problem.qbox.nominal_q();
         let sliders = sliders_for(&problem);
@@ -361,6 +365,7 @@ impl HipsoApp {
             robustness: RobustnessState::new(variation),
             comparison: ComparisonState::new(variation),
             slots: Slots::default(),
+            paper_gains,
             messages: Vec::new(),
             frame_ms: 0.0,
             adapter: String::new(),
@@ -531,7 +536,7 @@ impl HipsoApp {
 
     /// Whether the plant has printed gains of the loop's size (the paper's, for its plant).
     pub fn has_paper_gains(&self) -> bool {
-        paper_gains_for(&self.problem).is_some()
+        self.paper_gains.is_some()
     }
 
     /// True when the certified stability map applies: the state feedback, whose gains enter
@@ -613,7 +618,7 @@ impl HipsoApp {
 
     /// Use the paper's printed gains (Section 5), where the loop has their size.
     pub fn use_paper_gains(&mut self) {
-        if let Some(f) = paper_gains_for(&self.problem) {
+        if let Some(f) = self.paper_gains.clone() {
             self.set_gains(f, "the paper's printed gains");
         } else {
             self.say(format!(
@@ -674,7 +679,7 @@ fn sliders_for(problem: &Problem) -> Vec<SliderRange> {
 
 /// The plant's own gains (the paper's printed gains for its plant) in the problem's
 /// realization, when the loop has their size.
-fn paper_gains_for(problem: &Problem) -> Option<Vec<f64>> {
+pub(crate) fn paper_gains_for(problem: &Problem) -> Option<Vec<f64>> {
     let own = problem
         .plant
         .default_gains(problem.reference.order())

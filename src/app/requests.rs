@@ -558,7 +558,7 @@ impl HipsoApp {
                 self.slots.offer(of::CERTIFIED_BOX, version, *b);
             }
             Body::Problem { problem, then } if latest => match problem {
-                Ok(p) => self.install_problem(p, then),
+                Ok((p, paper_gains)) => self.install_problem(p, paper_gains, then),
                 Err(e) => self.config_refused(e, then),
             },
             Body::PointChecked {

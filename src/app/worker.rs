@@ -187,8 +187,9 @@ pub enum Body {
     CompareTable(Box<VariationTable>),
     Bode(Box<BodeSnapshot>),
     CertifiedBox(Box<CertifiedBox>),
+    /// The problem and the plant's own gains for it ([`super::paper_gains_for`]).
     Problem {
-        problem: Result<Arc<Problem>, String>,
+        problem: Result<(Arc<Problem>, Option<Vec<f64>>), String>,
         then: AfterConfig,
     },
     /// The slider's value checked: taken when Ok (`q` is the point with it).
@@ -358,7 +359,10 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
         }
         Work::Problem { config, then } => {
             let problem = Problem::new(*config)
-                .map(Arc::new)
+                .map(|p| {
+                    let own = super::paper_gains_for(&p);
+                    (Arc::new(p), own)
+                })
                 .map_err(|e| e.to_string());
             reply(Body::Problem { problem, then });
         }
