@@ -717,3 +717,42 @@ fn a_given_controller_runs_in_the_app_with_nothing_to_design() {
     app.apply(Command::Redesign);
     assert!(!app.slot(JobKind::Design).busy());
 }
+
+#[test]
+fn a_configuration_and_the_files_are_made_on_the_worker() {
+    let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
+    wait_for(&mut app, |a| a.snapshot().is_some());
+    // The new configuration's problem is built on the worker, then put in use.
+    let v = app.config_version();
+    let mut cfg = app.config().clone();
+    cfg.pso.particles = 7;
+    app.set_config(cfg);
+    wait_for(&mut app, |a| a.config_version() > v);
+    assert_eq!(app.config().pso.particles, 7);
+    // The writes too, each saying so when done.
+    let dir = std::env::temp_dir().join(format!("hipso-worker-files-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let design = dir.join("d.toml").to_string_lossy().into_owned();
+    app.save_design(&design).unwrap();
+    wait_for(&mut app, |a| {
+        a.messages()
+            .iter()
+            .any(|m| m.starts_with("design saved to"))
+    });
+    assert!(std::path::Path::new(&design).exists());
+    wait_for(&mut app, |a| a.snapshot().is_some());
+    let csv = dir.join("t.csv").to_string_lossy().into_owned();
+    app.export_traces(&csv).unwrap();
+    wait_for(&mut app, |a| {
+        a.messages()
+            .iter()
+            .any(|m| m.starts_with("traces written to"))
+    });
+    assert!(std::fs::read_to_string(&csv).unwrap().starts_with("run,"));
+    // A slider's value is checked there as well, and taken when it replies.
+    app.apply(Command::SetQ {
+        index: 0,
+        value: 1.25,
+    });
+    wait_for(&mut app, |a| a.q()[0] == 1.25);
+}

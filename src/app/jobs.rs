@@ -549,6 +549,25 @@ mod tests {
     }
 
     #[test]
+    fn the_table_holds_each_kinds_result_typed_and_its_key() {
+        let mut slots = Slots::default();
+        assert!(!slots.busy());
+        let t = slots[JobKind::Compare].request().expect("runs");
+        slots[JobKind::Compare].key = Some(vec![1, 2, 3]);
+        assert!(slots.busy(), "one running job makes the table busy");
+        assert!(slots.offer(of::COMPARE, t.version, Vec::new()));
+        slots[JobKind::Compare].finish(t.version);
+        assert!(!slots.busy());
+        assert!(slots.result(of::COMPARE).is_some_and(|r| r.is_empty()));
+        assert_eq!(slots[JobKind::Compare].key(), Some(&[1, 2, 3][..]));
+        // Another kind's slot is its own.
+        assert!(slots.result(of::ROBUSTNESS).is_none());
+        assert_eq!(slots[JobKind::Robustness].version(), 0);
+        slots[JobKind::Compare].reset();
+        assert!(slots.result(of::COMPARE).is_none() && slots[JobKind::Compare].key().is_none());
+    }
+
+    #[test]
     fn a_late_reply_never_replaces_a_newer_result() {
         let mut s: Slot<&str> = Slot::new(Policy::Supersede);
         let a = s.request().expect("first runs");

@@ -12,10 +12,6 @@ use egui::{Color32, RichText, Ui};
 use glam::Vec2;
 use std::sync::Arc;
 
-const PANEL_ANIMATION: u64 = 1;
-
-const PANEL_SIGNALS: u64 = 11;
-
 /// The animation view's state (its job is `JobKind::Animation`).
 pub struct AnimationState {
     pub playing: bool,

@@ -9,10 +9,6 @@ use crate::render::scene::Rgba;
 use crate::render::{Prim, Scene};
 use egui::{RichText, Ui};
 
-const PANEL_BODE_MAG: u64 = 9;
-
-const PANEL_BODE_PHASE: u64 = 10;
-
 /// The view's layout: what the user asked for in it.
 pub fn ui(app: &HipsoApp, ui: &mut Ui) -> Vec<Command> {
     let mut out = Out::new();

@@ -10,8 +10,6 @@ use crate::render::Scene;
 use crate::render::scene::Rgba;
 use egui::{RichText, Ui};
 
-const PANEL_COMPARE: u64 = 5;
-
 /// The comparison view's state (its jobs are `JobKind::Controllers`, `Compare` and
 /// `CompareTable`).
 pub struct ComparisonState {

@@ -8,12 +8,6 @@ use crate::app::{Command, HipsoApp, format};
 use crate::render::{Prim, Scene};
 use egui::{RichText, Ui};
 
-const PANEL_HISTORY: u64 = 6;
-
-const PANEL_CASES: u64 = 7;
-
-const PANEL_AVERAGES: u64 = 8;
-
 /// The view's layout: what the user asked for in it.
 pub fn ui(app: &HipsoApp, ui: &mut Ui) -> Vec<Command> {
     let mut out = Out::new();

@@ -20,6 +20,20 @@ use super::{Command, HipsoApp, format};
 use crate::render::scene::Rgba;
 use egui::{Color32, RichText, Ui};
 
+/// The wgpu panels' ids, one per chart (unique: the renderer keeps each panel's buffers by
+/// its id).
+pub(crate) const PANEL_ANIMATION: u64 = 1;
+pub(crate) const PANEL_SWARM: u64 = 2;
+pub(crate) const PANEL_TRACES: u64 = 3;
+pub(crate) const PANEL_POLES: u64 = 4;
+pub(crate) const PANEL_COMPARE: u64 = 5;
+pub(crate) const PANEL_HISTORY: u64 = 6;
+pub(crate) const PANEL_CASES: u64 = 7;
+pub(crate) const PANEL_AVERAGES: u64 = 8;
+pub(crate) const PANEL_BODE_MAG: u64 = 9;
+pub(crate) const PANEL_BODE_PHASE: u64 = 10;
+pub(crate) const PANEL_SIGNALS: u64 = 11;
+
 /// What the views asked for this frame.
 pub type Out = Vec<Command>;
 

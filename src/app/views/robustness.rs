@@ -9,10 +9,6 @@ use crate::core::analysis::explore::RobustnessSnapshot;
 use crate::render::{Prim, Scene};
 use egui::{RichText, Ui};
 
-const PANEL_TRACES: u64 = 3;
-
-const PANEL_POLES: u64 = 4;
-
 /// The largest N of the robustness draws (every trajectory is kept for plotting).
 pub const MAX_DRAWS: usize = 2000;
 

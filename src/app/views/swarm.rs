@@ -15,8 +15,6 @@ use crate::render::{Prim, Scene};
 use egui::{RichText, Ui};
 use std::sync::Arc;
 
-const PANEL_SWARM: u64 = 2;
-
 /// The cost surface's cells per side.
 pub const HEAT_RESOLUTION: usize = 128;
 /// The certified map's cells per side.
