@@ -133,6 +133,11 @@ fn drag(c: &mut Criterion) {
                     let value = lo + (hi - lo) * (0.5 + 0.45 * (0.35 * k as f64).sin());
                     let start = Instant::now();
                     app.apply(Command::SetQ { index, value });
+                    // The value is checked on the worker; its reply asks for the draws.
+                    while app.slot(JobKind::PointCheck).busy() {
+                        std::thread::sleep(Duration::from_micros(200));
+                        app.poll();
+                    }
                     app.request_heatmap();
                     let v = app.slot(JobKind::Robustness).version();
                     while app.slot(JobKind::Robustness).result_version() < v {
