@@ -278,9 +278,10 @@ pub struct Overlays {
 /// The bound on |φ0| in degrees (and on |y(0)| in radians' worth of the output's unit).
 const MAX_INITIAL_OUTPUT_DEG: f64 = 90.0;
 
-/// The app's state. Its fields are private: the views (descendants of `app`) read them
-/// through `&HipsoApp`, everything else through the methods below; a change goes through
-/// [`HipsoApp::apply`] or a method that bumps the versions it must.
+/// The app's state. Its fields are private: the views, the CLI, the tests and the benchmarks
+/// read it through the methods below; a change goes through [`HipsoApp::apply`] or a method
+/// that bumps the versions it must. (Only `app`'s own job and command code, `headless` and
+/// `window` touch the fields.)
 pub struct HipsoApp {
     /// The configuration lives in `problem.config`, its one copy.
     problem: Arc<Problem>,
@@ -468,6 +469,10 @@ impl HipsoApp {
     }
     pub fn show_timings(&self) -> bool {
         self.show_timings
+    }
+    /// The last frame's time on the UI thread, in ms.
+    pub fn frame_ms(&self) -> f64 {
+        self.frame_ms
     }
 
     // ----- the window's own state ---------------------------------------------------------------

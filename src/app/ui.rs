@@ -27,7 +27,7 @@ pub fn window_ui(app: &HipsoApp, ui: &mut Ui) -> Out {
     keyboard(app, ui, &mut out);
     egui::Panel::top("top").show(ui, |ui| top_bar(app, ui, &mut out));
     egui::Panel::bottom("status").show(ui, |ui| status_bar(app, ui, &mut out));
-    if !app.overlays.hide_controls {
+    if !app.overlays().hide_controls {
         let narrow = ui.available_width() < 1000.0;
         egui::Panel::left("controls")
             .default_size(if narrow { 220.0 } else { 260.0 })
@@ -37,7 +37,7 @@ pub fn window_ui(app: &HipsoApp, ui: &mut Ui) -> Out {
                     .show(ui, |ui| views::controls::show(app, ui, &mut out));
             });
     }
-    egui::CentralPanel::default_margins().show(ui, |ui| match app.view {
+    egui::CentralPanel::default_margins().show(ui, |ui| match app.view() {
         View::Animation => views::animation::show(app, ui, &mut out),
         View::Swarm => views::swarm::show(app, ui, &mut out),
         View::Robustness => views::robustness::show(app, ui, &mut out),
@@ -115,7 +115,7 @@ pub const SHORTCUTS: [(&str, &str); 9] = [
 ];
 
 fn help_window(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
-    if !app.overlays.help {
+    if !app.overlays().help {
         return;
     }
     let mut open = true;
@@ -142,7 +142,7 @@ fn help_window(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
 }
 
 fn messages_window(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
-    if !app.overlays.messages {
+    if !app.overlays().messages {
         return;
     }
     let mut open = true;
@@ -158,7 +158,7 @@ fn messages_window(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                 .max_height(360.0)
                 .stick_to_bottom(true)
                 .show(ui, |ui| {
-                    for m in &app.messages {
+                    for m in app.messages() {
                         ui.add(egui::Label::new(m).wrap());
                         ui.separator();
                     }
@@ -187,9 +187,9 @@ fn keyboard(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         }
         // Esc closes the overlays: the help first, then the message log.
         if i.key_pressed(Key::Escape) {
-            if app.overlays.help {
+            if app.overlays().help {
                 out.push(Command::ShowHelp(false));
-            } else if app.overlays.messages {
+            } else if app.overlays().messages {
                 out.push(Command::ShowMessages(false));
             }
         }
@@ -197,8 +197,8 @@ fn keyboard(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             return;
         }
         if i.consume_key(Modifiers::NONE, Key::Space) {
-            out.push(if app.view == View::Swarm {
-                Command::SwarmPlaying(!app.swarm.playing)
+            out.push(if app.view() == View::Swarm {
+                Command::SwarmPlaying(!app.swarm().playing)
             } else {
                 Command::TogglePlay
             });
@@ -228,7 +228,7 @@ fn top_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         ui.separator();
         for v in View::ALL {
             if ui
-                .selectable_label(app.view == v, v.name())
+                .selectable_label(app.view() == v, v.name())
                 .on_hover_text(v.describe())
                 .clicked()
             {
@@ -237,7 +237,7 @@ fn top_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         }
         ui.separator();
         let label = ui.label("file:");
-        let mut path = app.file_path.clone();
+        let mut path = app.file_path().to_string();
         let r = ui
             .add(egui::TextEdit::singleline(&mut path).desired_width(140.0))
             .labelled_by(label.id)
@@ -285,7 +285,7 @@ fn top_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         }
         ui.separator();
         if ui
-            .selectable_label(!app.overlays.hide_controls, "controls")
+            .selectable_label(!app.overlays().hide_controls, "controls")
             .on_hover_text("the side panel with the sliders and the design")
             .clicked()
         {
@@ -303,18 +303,18 @@ fn top_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
 
 fn status_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     ui.horizontal(|ui| {
-        if app.show_timings {
-            ui.label(format!("frame {:.1} ms", app.frame_ms))
+        if app.show_timings() {
+            ui.label(format!("frame {:.1} ms", app.frame_ms()))
                 .on_hover_text("the last frame's time on the UI thread");
             ui.separator();
             ui.label(format!(
                 "{} draws in {:.1} ms",
-                app.robustness.draws,
+                app.robustness().draws,
                 app.slot(JobKind::Robustness).ms
             ))
             .on_hover_text("the last robustness job's time on the live pool");
             ui.separator();
-            if app.view == View::Bode {
+            if app.view() == View::Bode {
                 ui.label(format!("Bode in {:.1} ms", app.slot(JobKind::Bode).ms))
                     .on_hover_text(
                         "the last Bode job's time on the live pool (with the draws' margins)",
@@ -341,7 +341,7 @@ fn status_bar(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             );
             ui.separator();
         }
-        if let Some(m) = app.messages.last() {
+        if let Some(m) = app.messages().last() {
             let r = ui
                 .add(
                     egui::Label::new(RichText::new(m).color(Color32::LIGHT_YELLOW))

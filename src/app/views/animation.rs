@@ -55,9 +55,9 @@ pub fn ui(app: &HipsoApp, ui: &mut Ui) -> Vec<Command> {
 }
 
 pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
-    let a = &app.animation;
+    let a = &app.animation();
     let drawn = app.has_drawing();
-    let signals = app.problem.plant.signals();
+    let signals = app.problem().plant.signals();
     let output = signals.first();
     if drawn {
         ui.label(RichText::new("cart-pendulum (animation)").strong());
@@ -65,7 +65,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         ui.label(
             RichText::new(format!(
                 "{}: simulated at the sliders' q",
-                app.problem.plant.name()
+                app.problem().plant.name()
             ))
             .strong(),
         );
@@ -144,7 +144,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                 out.push(Command::SetInitialOutput(v));
             }
         }
-        if app.problem.plant.nonlinear().is_some() {
+        if app.problem().plant.nonlinear().is_some() {
             let mut nonlinear = a.nonlinear;
             if ui
                 .checkbox(&mut nonlinear, "nonlinear")
@@ -352,8 +352,8 @@ pub struct AnimationReadout {
 /// time. `aspect` = height/width. The cylinder is fixed to the ground; its piston rod drives
 /// the cart, so the piston moves with it, and its stroke is marked.
 pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout) {
-    let a = &app.animation;
-    let stroke = app.problem.config.app.cylinder_stroke;
+    let a = &app.animation();
+    let stroke = app.problem().config.app.cylinder_stroke;
     let mut r = AnimationReadout {
         stroke,
         ..AnimationReadout::default()
@@ -554,11 +554,11 @@ pub fn animation_scene(app: &HipsoApp, aspect: f32) -> (Scene, AnimationReadout)
 /// the draws' runs from the same initial output (faint), the reference for the output, and
 /// the playback time marked.
 pub fn signals_chart(app: &HipsoApp, width_px: f32) -> Option<ChartData> {
-    let a = &app.animation;
+    let a = &app.animation();
     let run = app.result(of::ANIMATION)?;
     let t = &run.trajectory;
     let k = a.signal;
-    let sig = app.problem.plant.signals().get(k)?;
+    let sig = app.problem().plant.signals().get(k)?;
     let v = t.signals.get(k)?;
     let ghosts: Vec<(&[f64], &[f64])> = if a.ghosts {
         run.ghosts
@@ -650,8 +650,8 @@ pub fn signals_readout(app: &HipsoApp, time: f64) -> Vec<String> {
         return Vec::new();
     };
     let t = &run.trajectory;
-    let k = app.animation.signal;
-    let (Some(sig), Some(v)) = (app.problem.plant.signals().get(k), t.signals.get(k)) else {
+    let k = app.animation().signal;
+    let (Some(sig), Some(v)) = (app.problem().plant.signals().get(k), t.signals.get(k)) else {
         return Vec::new();
     };
     let Some(i) = index_at(&t.t, time) else {

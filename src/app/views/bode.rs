@@ -19,13 +19,13 @@ pub fn ui(app: &HipsoApp, ui: &mut Ui) -> Vec<Command> {
 /// The Bode view: magnitude and phase of the loop broken at the plant input, at the sliders'
 /// q, with the robustness view's draws as a band, and the margins beside.
 pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, _out: &mut Out) {
-    let rb = &app.robustness;
+    let rb = &app.robustness();
     ui.label(
         RichText::new(format!(
             "Bode: loop broken at the plant input, at the sliders' q; band: {} draws ±{} %; gains: {}",
             rb.draws,
             format::number(rb.variation),
-            app.gains_source
+            app.gains_source()
         ))
         .strong(),
     );

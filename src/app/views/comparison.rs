@@ -39,10 +39,10 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     ui.label(
         RichText::new("comparison: five controllers at the sliders' q (linear plant)").strong(),
     );
-    let c = &app.comparison;
+    let c = &app.comparison();
     ui.horizontal_wrapped(|ui| {
         ui.label("table at variation:");
-        for v in &app.problem.config.compare.variations {
+        for v in &app.problem().config.compare.variations {
             if ui
                 .selectable_label(c.variation == *v, format!("{} %", format::number(*v)))
                 .on_hover_text("the variation of the table's draws (Tables 2–4)")
@@ -57,7 +57,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             _ if running || c.table_wanted => "computing…".to_string(),
             _ => format!(
                 "compute table ({} draws)",
-                app.problem.config.montecarlo.runs
+                app.problem().config.montecarlo.runs
             ),
         };
         // Cancel comes first: the progress label beside it grows as runs finish, and a
@@ -111,7 +111,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         format::number(t.variation),
         t.runs
     ));
-    let unit = app.problem.output_unit();
+    let unit = app.problem().output_unit();
     // A wide table's scroll bars are solid, not floating: a narrow window shows that the
     // last columns are there.
     ui.spacing_mut().scroll = egui::style::ScrollStyle::solid();
@@ -179,7 +179,7 @@ fn compare_color(kind: ControllerKind) -> Rgba {
 /// The five controllers' output responses at the sliders' q, with the reference.
 pub fn comparison_chart(app: &HipsoApp, width_px: f32) -> Option<ChartData> {
     let runs = app.result(of::COMPARE)?;
-    let sig = app.problem.plant.signals().first()?;
+    let sig = app.problem().plant.signals().first()?;
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     let mut tmax: f64 = 1.0;
@@ -248,7 +248,12 @@ pub fn comparison_readout(app: &HipsoApp, t: f64) -> Vec<String> {
     let Some(runs) = app.result(of::COMPARE) else {
         return Vec::new();
     };
-    let unit = app.problem.plant.signals().first().map_or("", |s| &s.unit);
+    let unit = app
+        .problem()
+        .plant
+        .signals()
+        .first()
+        .map_or("", |s| &s.unit);
     let mut lines = vec![format!("t = {} s", format::number_sig(t, 4))];
     for (kind, r) in runs.iter() {
         let tr = &r.trajectory;

@@ -20,7 +20,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             .show_ui(ui, |ui| {
                 for (i, s) in scenarios::SCENARIOS.iter().enumerate() {
                     if ui
-                        .selectable_label(app.scenario == Some(i), s.title)
+                        .selectable_label(app.scenario() == Some(i), s.title)
                         .on_hover_text(s.summary)
                         .clicked()
                     {
@@ -32,8 +32,8 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             .on_hover_text("a built-in configuration laid over the paper's, shown with the paper's printed gains");
     });
     ui.heading("uncertainty q");
-    let specs = app.problem.plant.parameters();
-    for (k, u) in app.problem.qbox.params.iter().enumerate() {
+    let specs = app.problem().plant.parameters();
+    for (k, u) in app.problem().qbox.params.iter().enumerate() {
         let unit = specs.get(u.index).map_or("", |s| &s.unit);
         let r = app
             .sliders
@@ -52,10 +52,10 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                 .get(u.index)
                 .map_or(u.name.as_str(), |s| &s.description)
         );
-        if let Some(v) = checked_slider(ui, app.q[k], r.lo..=r.hi, r.log, &u.name, &tip) {
+        if let Some(v) = checked_slider(ui, app.q()[k], r.lo..=r.hi, r.log, &u.name, &tip) {
             out.push(Command::SetQ { index: k, value: v });
         }
-        range_bar(ui, r.lo, r.hi, u.lo, u.hi, app.q[k], r.log);
+        range_bar(ui, r.lo, r.hi, u.lo, u.hi, app.q()[k], r.log);
     }
     if ui
         .button("back to nominal")
@@ -68,7 +68,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     ui.label("draws about q:");
     if let Some(v) = checked_slider(
         ui,
-        app.robustness.variation,
+        app.robustness().variation,
         0.0..=100.0,
         false,
         "± %",
@@ -78,7 +78,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     }
     if let Some(n) = checked_slider(
         ui,
-        app.robustness.draws as f64,
+        app.robustness().draws as f64,
         1.0..=500.0,
         false,
         "N",
@@ -90,7 +90,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     // Make another plant parameter uncertain (±20 % about its nominal value).
     let certain: Vec<String> = specs
         .iter()
-        .filter(|s| !app.problem.qbox.params.iter().any(|u| u.name == s.name))
+        .filter(|s| !app.problem().qbox.params.iter().any(|u| u.name == s.name))
         .map(|s| s.name.to_string())
         .collect();
     if !certain.is_empty() {
@@ -121,8 +121,8 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
     }
     ui.separator();
     ui.heading("design");
-    ui.label(format!("in use: {}", app.gains_source));
-    let gains: Vec<String> = app.gains.iter().map(|g| format::exact(*g)).collect();
+    ui.label(format!("in use: {}", app.gains_source()));
+    let gains: Vec<String> = app.gains().iter().map(|g| format::exact(*g)).collect();
     for (i, g) in gains.iter().enumerate() {
         ui.monospace(format!("f{} = {g}", i + 1));
     }
@@ -138,7 +138,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             gains.len()
         )));
     }
-    if app.problem.given.is_some() {
+    if app.problem().given.is_some() {
         ui.label("nothing to design: the loop is analysed as it is");
         return;
     }
@@ -158,13 +158,13 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         let designs = [
             (
                 Mode::Paper,
-                app.design.paper.is_some(),
+                app.design().paper.is_some(),
                 "paper-mode PSO design",
                 "hipso's run of the paper's method: one PSO per grid case, then the best average",
             ),
             (
                 Mode::Robust,
-                app.design.robust.is_some(),
+                app.design().robust.is_some(),
                 "robust-mode design",
                 "one PSO on the mean cost over the grid, unstable anywhere costs infinity",
             ),
@@ -215,13 +215,13 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         Status::Current => {}
     }
     let ms = |d: &crate::core::design::modes::Design| {
-        if app.show_timings {
+        if app.show_timings() {
             format!(", {:.0} ms", d.elapsed_s * 1e3)
         } else {
             String::new()
         }
     };
-    if let Some(d) = &app.design.paper {
+    if let Some(d) = &app.design().paper {
         ui.label(format!(
             "paper mode: mean ISE {}, {} evaluations{}",
             format::number_sig(d.mean_ise, 5),
@@ -229,14 +229,14 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             ms(d)
         ));
     }
-    if let Some(d) = &app.design.robust {
+    if let Some(d) = &app.design().robust {
         ui.label(format!(
             "robust mode: mean ISE {}{}",
             format::number_sig(d.mean_ise, 5),
             ms(d)
         ));
     }
-    if let Some(e) = &app.design.robust_error {
+    if let Some(e) = &app.design().robust_error {
         ui.label(RichText::new(format!("robust mode failed: {e}")).color(STALE));
     }
 }

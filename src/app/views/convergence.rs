@@ -17,7 +17,7 @@ pub fn ui(app: &HipsoApp, ui: &mut Ui) -> Vec<Command> {
 
 pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, _out: &mut Out) {
     ui.label(RichText::new("convergence").strong());
-    let unit = app.problem.output_unit();
+    let unit = app.problem().output_unit();
     let cost_unit = format!("{unit}² s");
     let avail = ui.available_size();
     // Three charts when there is room for them, else the history and Figs. 4/7.
@@ -31,7 +31,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, _out: &mut Out) {
             c.title = Some("robust-mode PSO: cost per iteration".into());
             let readout = |x: f64, _: f64, _: &chart::Plot| {
                 let i = x.round().max(0.0) as usize;
-                app.swarm.history.get(i).map_or(Vec::new(), |r| {
+                app.swarm().history.get(i).map_or(Vec::new(), |r| {
                     vec![
                         format!("iteration {}", r.iteration),
                         format!("best {}", format::number_sig(r.global_best_cost, 5)),
@@ -43,7 +43,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, _out: &mut Out) {
         }
         None => waiting_ui(app, ui, size, JobKind::Design, "the robust-mode PSO"),
     }
-    let Some(d) = app.design.paper.clone() else {
+    let Some(d) = app.design().paper.clone() else {
         waiting_ui(app, ui, size, JobKind::Design, "the paper-mode design");
         return;
     };
@@ -84,7 +84,7 @@ fn bar_readout(values: &[f64], x: f64) -> Vec<String> {
 
 /// Best and mean cost per PSO iteration, with the iteration shown in the swarm view.
 pub fn history_chart(app: &HipsoApp, cost_unit: &str) -> Option<ChartData> {
-    let h = &app.swarm.history;
+    let h = &app.swarm().history;
     if h.is_empty() {
         return None;
     }
@@ -119,7 +119,7 @@ pub fn history_chart(app: &HipsoApp, cost_unit: &str) -> Option<ChartData> {
     let mean_color = [0.35, 0.65, 1.0, 1.0];
     s.polyline(&to32(&mean), 1.5, mean_color);
     s.polyline(&to32(&best), 2.0, ACCENT);
-    let it = app.swarm.iteration as f32;
+    let it = app.swarm().iteration as f32;
     s.push(Prim::segment([it, view[2]], [it, view[3]], 1.0, FG));
     let mut c = ChartData::new(s, "iteration", format!("cost (ISE) [{cost_unit}]"));
     c.legend = vec![

@@ -51,17 +51,17 @@ pub fn ui(app: &HipsoApp, ui: &mut Ui) -> Vec<Command> {
 }
 
 pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
-    let rb = &app.robustness;
+    let rb = &app.robustness();
     ui.label(
         RichText::new(format!(
             "robustness: {} draws ±{} % about the sliders' q, gains: {}",
             rb.draws,
             format::number(rb.variation),
-            app.gains_source
+            app.gains_source()
         ))
         .strong(),
     );
-    let signals = app.problem.plant.signals();
+    let signals = app.problem().plant.signals();
     ui.horizontal_wrapped(|ui| {
         if let Some(sig) = signal_picker(ui, "signal", signals, rb.signal) {
             out.push(Command::SetSignal(sig));
@@ -154,9 +154,9 @@ fn pole_readout(app: &HipsoApp, plot: &chart::Plot, pos: egui::Pos2) -> Vec<Stri
         format!("Re = {} 1/s", format::number_sig(pre, 4)),
         format!("Im = {} 1/s", format::number_sig(pim, 4)),
     ];
-    let specs = app.problem.plant.parameters();
+    let specs = app.problem().plant.parameters();
     if let Some(run) = snap.report.runs.get(i) {
-        for (u, v) in app.problem.qbox.params.iter().zip(&run.q) {
+        for (u, v) in app.problem().qbox.params.iter().zip(&run.q) {
             let unit = specs.get(u.index).map_or("", |s| &s.unit);
             l.push(format!(
                 "{} = {}",
@@ -177,7 +177,7 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
         return;
     };
     // The step metrics are the tracked output's, whichever signal the chart shows.
-    let output = app.problem.output_signal();
+    let output = app.problem().output_signal();
     let unit = output.map_or("", |s| &s.unit);
     let ise_unit = format!("{unit}² s");
     let cols: [(&str, &str, usize); 5] = [
@@ -258,10 +258,10 @@ fn metrics_table(app: &HipsoApp, ui: &mut Ui) {
 /// response. Diverging draws do not set the range: they are drawn clipped, in red, and counted.
 pub fn traces_chart(app: &HipsoApp, width_px: f32) -> Option<ChartData> {
     let snap = app.snapshot()?;
-    let k = app.robustness.signal;
-    let sig = app.problem.plant.signals().get(k)?;
+    let k = app.robustness().signal;
+    let sig = app.problem().plant.signals().get(k)?;
     let spread = snap.spread.get(k)?;
-    let dev = app.robustness.display == TraceDisplay::Deviation;
+    let dev = app.robustness().display == TraceDisplay::Deviation;
     let nominal = snap.nominal.as_ref();
     let nom_series = nominal.and_then(|t| t.signals.get(k));
     if dev && nom_series.is_none() {
@@ -390,8 +390,8 @@ pub fn traces_readout(app: &HipsoApp, t: f64) -> Vec<String> {
     let Some(snap) = app.snapshot() else {
         return Vec::new();
     };
-    let k = app.robustness.signal;
-    let Some(sig) = app.problem.plant.signals().get(k) else {
+    let k = app.robustness().signal;
+    let Some(sig) = app.problem().plant.signals().get(k) else {
         return Vec::new();
     };
     let Some(sp) = snap.spread.get(k) else {
@@ -404,7 +404,7 @@ pub fn traces_readout(app: &HipsoApp, t: f64) -> Vec<String> {
         return Vec::new();
     };
     let u: &str = &sig.unit;
-    let dev = app.robustness.display == TraceDisplay::Deviation;
+    let dev = app.robustness().display == TraceDisplay::Deviation;
     let mut lines = vec![format!("t = {} s", format::number_sig(nom.t[i], 4))];
     if let Some(v) = nom.signals.get(k).and_then(|v| v.get(i)) {
         lines.push(format!("nominal {}", format::with_unit_sig(*v, u, 5)));
@@ -434,7 +434,7 @@ pub fn traces_readout(app: &HipsoApp, t: f64) -> Vec<String> {
 /// Closed-loop poles of every draw on the s-plane, zoomed on [−zoom, zoom/5] × ±zoom·aspect.
 pub fn poles_chart(app: &HipsoApp, aspect: f32) -> Option<ChartData> {
     let snap = app.snapshot()?;
-    let z = app.robustness.pole_zoom.max(1e-9) as f32;
+    let z = app.robustness().pole_zoom.max(1e-9) as f32;
     let h = z * 1.2 * aspect.max(0.1) * 0.5;
     let view = [-z, 0.2 * z, -h, h];
     let mut s = Scene::new(view);

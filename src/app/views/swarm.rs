@@ -54,21 +54,21 @@ pub fn ui(app: &HipsoApp, ui: &mut Ui) -> Vec<Command> {
 }
 
 pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
-    let title = match app.design.space {
+    let title = match app.design().space {
         MapSpace::Eps => "swarm over the cost surface (robust-mode PSO in Algorithm 1's ε box)",
         MapSpace::Gains => "swarm over the cost surface (robust-mode PSO in a seeded box of gains)",
     };
     ui.label(RichText::new(title).strong());
-    let n = app.swarm.history.len();
-    let dims = app.design.bounds.len();
+    let n = app.swarm().history.len();
+    let dims = app.design().bounds.len();
     ui.horizontal_wrapped(|ui| {
-        let label = if app.swarm.playing { "pause" } else { "run" };
+        let label = if app.swarm().playing { "pause" } else { "run" };
         if ui
             .button(label)
             .on_hover_text("play the recorded iterations (Space in this view)")
             .clicked()
         {
-            out.push(Command::SwarmPlaying(!app.swarm.playing));
+            out.push(Command::SwarmPlaying(!app.swarm().playing));
         }
         if ui
             .button("< step back")
@@ -87,7 +87,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         if n > 0
             && let Some(it) = checked_slider(
                 ui,
-                app.swarm.iteration as f64,
+                app.swarm().iteration as f64,
                 0.0..=(n - 1) as f64,
                 false,
                 "iteration",
@@ -96,7 +96,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
         {
             out.push(Command::SetIterationTyped(it));
         }
-        let mut axes = app.swarm.axes;
+        let mut axes = app.swarm().axes;
         for (label, axis) in [("x", &mut axes.0), ("y", &mut axes.1)] {
             egui::ComboBox::new(label, "axis")
                 .selected_text(format!("{label}: {}", app.axis_name(*axis)))
@@ -110,10 +110,10 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                     "the coordinate along this axis (ε of Algorithm 1, or a gain f of a seeded box); the others stay at the global best",
                 );
         }
-        if axes != app.swarm.axes {
+        if axes != app.swarm().axes {
             out.push(Command::SetAxes(axes.0, axes.1));
         }
-        let mut show = app.swarm.show_map && app.has_stability_map();
+        let mut show = app.swarm().show_map && app.has_stability_map();
         if ui
             .add_enabled(
                 app.has_stability_map(),
@@ -128,7 +128,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
             out.push(Command::ShowMap(show));
         }
         if app.uses_algorithm1() {
-            let mut cert = app.swarm.show_cert;
+            let mut cert = app.swarm().show_cert;
             if ui
                 .checkbox(&mut cert, "certified box")
                 .on_hover_text(
@@ -151,7 +151,7 @@ pub(crate) fn show(app: &HipsoApp, ui: &mut Ui, out: &mut Out) {
                 &[JobKind::Design, JobKind::Heatmap, JobKind::StabilityMap],
             );
             let readout = |x: f64, y: f64, _: &chart::Plot| {
-                let (ax, ay) = app.swarm.axes;
+                let (ax, ay) = app.swarm().axes;
                 let mut l = vec![
                     format!("{} = {}", app.axis_name(ax), format::number_sig(x, 4)),
                     format!("{} = {}", app.axis_name(ay), format::number_sig(y, 4)),
@@ -277,9 +277,9 @@ pub fn heat_ramp(t: f32) -> [f32; 4] {
 
 /// Particles over the cost surface in the plane of two ε axes, with the certified map.
 pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
-    let (ax, ay) = app.swarm.axes;
-    let bx = *app.design.bounds.get(ax)?;
-    let by = *app.design.bounds.get(ay)?;
+    let (ax, ay) = app.swarm().axes;
+    let bx = *app.design().bounds.get(ax)?;
+    let by = *app.design().bounds.get(ay)?;
     // The certified box's projection on the plane, when shown (in ε, as the plane).
     let cert = app
         .swarm
@@ -332,7 +332,7 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
     // The certified map over Q, as a dot at each cell's centre: green certified stable, red
     // proven unstable somewhere in Q, grey undecided. Dots, not tints: a tint would mix with
     // the heat map's colour under it into colours the key does not have.
-    if app.swarm.show_map
+    if app.swarm().show_map
         && app.has_stability_map()
         && let Some(m) = app.result(of::STABILITY_MAP)
     {
@@ -385,7 +385,7 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
         FG,
     );
     let mut notes = Vec::new();
-    if app.swarm.show_cert {
+    if app.swarm().show_cert {
         let label = match (&cert, app.status(JobKind::CertifiedBox)) {
             (_, Status::Computing(_)) => "certified box: computing…".to_string(),
             (_, Status::Stale(st)) => {
@@ -413,7 +413,7 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
             CERT_BOX,
         );
     }
-    if let Some(rec) = app.swarm.history.get(app.swarm.iteration) {
+    if let Some(rec) = app.swarm().history.get(app.swarm().iteration) {
         for (x, v) in rec.positions.iter().zip(&rec.velocities) {
             let p = [x[ax] as f32, x[ay] as f32];
             let q = [(x[ax] + v[ax]) as f32, (x[ay] + v[ay]) as f32];
@@ -441,12 +441,12 @@ pub fn swarm_chart(app: &HipsoApp) -> Option<ChartData> {
     let mut c = ChartData::new(s, app.axis_name(ax), app.axis_name(ay));
     c.legend = legend;
     c.notes = notes;
-    if let Some(rec) = app.swarm.history.get(app.swarm.iteration) {
+    if let Some(rec) = app.swarm().history.get(app.swarm().iteration) {
         c.notes.push((
             format!(
                 "iteration {} of {}, best cost {}",
-                app.swarm.iteration,
-                app.swarm.history.len().saturating_sub(1),
+                app.swarm().iteration,
+                app.swarm().history.len().saturating_sub(1),
                 format::number_sig(rec.global_best_cost, 5)
             ),
             FG,
