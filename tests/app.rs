@@ -238,12 +238,12 @@ fn design_and_config_files_round_trip() {
     let mut gains = app.gains().to_vec();
     gains[1] = 150.0;
     app.set_gains(gains, "a test's gains");
-    app.save_design(&design).unwrap();
+    app.save_design(&design);
     let mut cfg = app.problem().config.clone();
     cfg.pso.particles = 7;
     app.set_config(cfg);
     assert_eq!(app.config().pso.particles, 7);
-    app.save_config(&config).unwrap();
+    app.save_config(&config);
     let mut other = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
     other.load_file(&design).unwrap();
     assert_eq!(other.gains()[1], 150.0);
@@ -733,7 +733,7 @@ fn a_configuration_and_the_files_are_made_on_the_worker() {
     let dir = std::env::temp_dir().join(format!("hipso-worker-files-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let design = dir.join("d.toml").to_string_lossy().into_owned();
-    app.save_design(&design).unwrap();
+    app.save_design(&design);
     wait_for(&mut app, |a| {
         a.messages()
             .iter()

@@ -223,21 +223,15 @@ impl HipsoApp {
             }
             Command::SaveConfig => {
                 let path = self.file_path.clone();
-                if let Err(e) = self.save_config(&path) {
-                    self.say(e);
-                }
+                self.save_config(&path);
             }
             Command::SaveDesign => {
                 let path = design_path(&self.file_path);
-                if let Err(e) = self.save_design(&path) {
-                    self.say(e);
-                }
+                self.save_design(&path);
             }
             Command::SaveBoth => {
                 let path = self.file_path.clone();
-                if let Err(e) = self.save_both(&path) {
-                    self.say(e);
-                }
+                self.save_both(&path);
             }
             Command::ExportTraces => {
                 let path = csv_path(&self.file_path);

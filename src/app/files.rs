@@ -39,52 +39,48 @@ impl HipsoApp {
         );
     }
 
-    fn config_bytes(&self) -> Result<SaveContent, String> {
-        let text = self.problem.config.to_toml().map_err(|e| e.to_string())?;
-        Ok(SaveContent::Bytes(text.into_bytes()))
+    fn config_content(&self) -> SaveContent {
+        SaveContent::Config(Box::new(self.problem.config.clone()))
     }
 
-    fn design_bytes(&self) -> Result<SaveContent, String> {
-        let file = DesignFile {
+    fn design_content(&self) -> SaveContent {
+        SaveContent::Design(DesignFile {
             gains: self.gains.clone(),
             realization: self.problem.realization(),
             source: self.gains_source.clone(),
-        };
-        let text = toml::to_string_pretty(&file).map_err(|e| e.to_string())?;
-        Ok(SaveContent::Bytes(text.into_bytes()))
+        })
     }
 
-    /// Write the configuration to `path` (on the worker; it says when written).
-    pub fn save_config(&mut self, path: &str) -> Result<(), String> {
-        let c = self.config_bytes()?;
+    /// Write the configuration to `path` (encoded and written on the worker, which says
+    /// when it is written or why not).
+    pub fn save_config(&mut self, path: &str) {
+        let c = self.config_content();
         self.save(
             vec![(path.into(), c)],
             format!("configuration saved to {path}"),
             "",
         );
-        Ok(())
     }
 
-    /// The gains in use as a small TOML file that [`HipsoApp::load_file`] reads back.
-    pub fn save_design(&mut self, path: &str) -> Result<(), String> {
-        let d = self.design_bytes()?;
+    /// The gains in use as a small TOML file that [`HipsoApp::load_file`] reads back
+    /// (encoded and written on the worker).
+    pub fn save_design(&mut self, path: &str) {
+        let d = self.design_content();
         self.save(
             vec![(path.into(), d)],
             format!("design saved to {path}"),
             "",
         );
-        Ok(())
     }
 
     /// The configuration to `path` and the design beside it (Ctrl+S).
-    pub(super) fn save_both(&mut self, path: &str) -> Result<(), String> {
+    pub(super) fn save_both(&mut self, path: &str) {
         let design = design_path(path);
         let files = vec![
-            (path.to_string(), self.config_bytes()?),
-            (design.clone(), self.design_bytes()?),
+            (path.to_string(), self.config_content()),
+            (design.clone(), self.design_content()),
         ];
         self.save(files, format!("saved {path} and {design}"), "");
-        Ok(())
     }
 
     /// Every draw's trajectory as CSV at `path` (built and written on the worker).

@@ -16,7 +16,7 @@
 //! with it.
 
 use super::AfterConfig;
-use super::files::{save_file, save_png, traces_csv};
+use super::files::{DesignFile, save_file, save_png, traces_csv};
 use super::views::swarm::HeatData;
 use crate::core::analysis::compare::{ControllerKind, ControllerRun, VariationTable};
 use crate::core::analysis::explore::{
@@ -140,7 +140,10 @@ pub enum Work {
 
 /// What a [`Work::Save`] writes.
 pub enum SaveContent {
-    Bytes(Vec<u8>),
+    /// A configuration, as TOML.
+    Config(Box<Config>),
+    /// A design file, as TOML.
+    Design(DesignFile),
     /// A frame, encoded as PNG.
     Png(Box<image::RgbaImage>),
     /// Every draw's trajectory as CSV ([`super::files::traces_csv`]).
@@ -390,7 +393,13 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
             let written = files
                 .into_iter()
                 .try_for_each(|(path, content)| match content {
-                    SaveContent::Bytes(b) => save_file(&path, &b),
+                    SaveContent::Config(c) => c
+                        .to_toml()
+                        .map_err(|e| e.to_string())
+                        .and_then(|t| save_file(&path, t.as_bytes())),
+                    SaveContent::Design(d) => toml::to_string_pretty(&d)
+                        .map_err(|e| e.to_string())
+                        .and_then(|t| save_file(&path, t.as_bytes())),
                     SaveContent::Png(img) => save_png(std::path::Path::new(&path), &img)
                         .map_err(|e| format!("cannot write {path}: {e}")),
                     SaveContent::Traces { snapshot, signals } => {
