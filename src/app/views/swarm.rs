@@ -218,6 +218,7 @@ impl HeatData {
 }
 
 /// The cost surface as texture values: log10 of the ISE mapped to [0, 1]; −1 where unstable.
+/// Run on the worker ([`HeatData::new`], from the heat map job), never in a frame.
 pub fn heatmap_from_costs(plane: &Plane, costs: &[f64], version: u64) -> Heatmap {
     let logs: Vec<f64> = costs
         .iter()
