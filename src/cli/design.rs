@@ -126,6 +126,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
     pb.finish_and_clear();
     let d = result?;
     let names = problem.qbox.names();
+    let draws = constraint_draws(&problem, &d.gains)?;
     if args.common.json {
         let regions = d
             .regions
@@ -163,6 +164,19 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
                 "worst": num(v.worst),
                 "at": named(&names, &v.at),
                 "met": v.met,
+            })).collect::<Vec<_>>(),
+            "constraints_montecarlo": draws.iter().map(|(plant, r)| json!({
+                "plant": plant,
+                "runs": r.runs.len(),
+                "initial_angle_deg": r.settings.initial_angle_deg,
+                "unstable_runs": r.unstable_runs,
+                "diverged_runs": r.diverged_runs,
+                "worst_peak_input": r.worst_peak_input.map(|(v, i)| json!({
+                    "value": num(v), "q": named(&names, &r.runs[i].q),
+                })),
+                "worst_peak_signal": r.worst_peak_signal.as_ref().map(|(s, v, i)| json!({
+                    "signal": s, "value": num(*v), "q": named(&names, &r.runs[*i].q),
+                })),
             })).collect::<Vec<_>>(),
             "max_real_part": num(d.verification.max_real_part),
             "worst_q": named(&names, &d.verification.worst_q),
@@ -310,6 +324,19 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
             fmt_q(&names, &v.at)
         );
     }
+    for (plant, r) in &draws {
+        outln!(
+            o,
+            "  constraints over {} Monte Carlo draws ({plant} plant under its limits, initial angle {}°, with the reference): {} unstable, {} diverged",
+            r.runs.len(),
+            r.settings.initial_angle_deg,
+            r.unstable_runs,
+            r.diverged_runs
+        );
+        for line in super::output::worst_peak_lines(&problem, r) {
+            outln!(o, "  {line}");
+        }
+    }
     for s in &d.skipped {
         let which = match s.case {
             Some(c) => format!("the candidate of grid case {c}"),
@@ -349,4 +376,30 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
         d.elapsed_s
     );
     emit(&o)
+}
+
+/// Under `[design.constraints]`, the design's Monte Carlo study of `[montecarlo]` on the
+/// linear plant under its limits (the input saturated) and, where the plant has one, on the
+/// nonlinear plant: where the constraints, checked on the unsaturated linear loop at the check
+/// points, are seen to hold (or not) as the rig would run it.
+fn constraint_draws(
+    problem: &Problem,
+    gains: &[f64],
+) -> CliResult<Vec<(&'static str, crate::core::analysis::montecarlo::MonteCarloReport)>> {
+    use crate::core::analysis::montecarlo::{self, MonteCarloSettings};
+    if problem.config.design.constraints.is_none() {
+        return Ok(Vec::new());
+    }
+    let mut out = Vec::new();
+    let kinds: &[(&'static str, bool)] = if problem.plant.nonlinear().is_some() {
+        &[("linear", false), ("nonlinear", true)]
+    } else {
+        &[("linear", false)]
+    };
+    for &(name, nonlinear) in kinds {
+        let mut s = MonteCarloSettings::from_config(&problem.config);
+        s.nonlinear = nonlinear;
+        out.push((name, montecarlo::run(problem, gains, &s, None)?));
+    }
+    Ok(out)
 }

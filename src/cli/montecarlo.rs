@@ -149,6 +149,15 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
                 "peak_input": num(w.peak_input.0),
                 "peak_input_q": named(&names, &report.runs[w.peak_input.1].q),
             })),
+            "worst_peak_input": report.worst_peak_input.map(|(v, i)| json!({
+                "value": num(v),
+                "q": named(&names, &report.runs[i].q),
+            })),
+            "worst_peak_signal": report.worst_peak_signal.as_ref().map(|(name, v, i)| json!({
+                "signal": name,
+                "value": num(*v),
+                "q": named(&names, &report.runs[*i].q),
+            })),
             "per_run": runs,
         }));
     }
@@ -205,6 +214,9 @@ pub fn run(args: &MonteCarloArgs) -> CliResult<()> {
         outln!(o, "    settling time       {:.4} s", a.settling_time);
         outln!(o, "    rise time (10-90%)  {:.4} s", a.rise_time);
         outln!(o, "    ISE (sampled)       {:.6e}", a.ise);
+    }
+    for line in crate::cli::output::worst_peak_lines(&problem, &report) {
+        outln!(o, "{line}");
     }
     if let Some(w) = &report.worst_disturbance {
         let unit = problem.output_unit();

@@ -194,3 +194,45 @@ pub fn cost_name(problem: &Problem) -> String {
         format!("ISE over {horizon}")
     }
 }
+
+/// The worst peak |u| and the worst peak of the constrained signal over a Monte Carlo
+/// study's linearly stable runs, each with the limit it is held to where one is set, as
+/// report lines.
+pub fn worst_peak_lines(
+    problem: &crate::core::model::problem::Problem,
+    report: &crate::core::analysis::montecarlo::MonteCarloReport,
+) -> Vec<String> {
+    use crate::core::config::limits::short_num;
+    let names = problem.qbox.names();
+    let at = |i: usize| crate::cli::output::fmt_q(&names, &report.runs[i].q);
+    let against = |v: f64, limit: Option<f64>| match limit {
+        Some(l) if v <= l => format!(" against {} (met)", short_num(l)),
+        Some(l) => format!(" against {} (NOT met)", short_num(l)),
+        None => String::new(),
+    };
+    let constraints = problem.config.design.constraints.as_ref();
+    let mut out = Vec::new();
+    if let Some((v, i)) = report.worst_peak_input {
+        let limit = constraints.and_then(|c| c.peak_input);
+        out.push(format!(
+            "  peak |u|, worst over the stable runs: {v:.4e}{} at {}",
+            against(v, limit),
+            at(i)
+        ));
+    }
+    if let Some((name, v, i)) = &report.worst_peak_signal {
+        let limit = constraints.and_then(|c| c.peak_signal.as_ref()).map(|s| s.max);
+        let unit = problem
+            .plant
+            .signals()
+            .iter()
+            .find(|s| s.name == name.as_str())
+            .map_or(String::new(), |s| format!(" {}", s.unit));
+        out.push(format!(
+            "  peak |{name}|, worst over the stable runs: {v:.4e}{unit}{} at {}",
+            against(*v, limit),
+            at(*i)
+        ));
+    }
+    out
+}

@@ -113,6 +113,13 @@ pub struct RunResult {
     pub disturbance: Option<DisturbanceMetrics>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<Trajectory>,
+    /// Peak |u| of the run as simulated (saturated where the plant has an input limit), +∞
+    /// for a run that diverged; NaN for a run not simulated.
+    pub peak_input: f64,
+    /// Peak |s| of the signal that `[design.constraints] peak_signal` names, on the same
+    /// terms; None where no constraint names one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_signal: Option<f64>,
     /// The linear closed-loop poles at q (re, im), which decide `max_real_part`; kept for
     /// the app's pole cloud.
     #[serde(skip)]
@@ -138,6 +145,10 @@ pub struct MonteCarloReport {
     pub diverged_runs: usize,
     /// The worst disturbance response over the runs that have one.
     pub worst_disturbance: Option<WorstDisturbance>,
+    /// The worst peak |u| over the linearly stable runs, with its run (None: no such run).
+    pub worst_peak_input: Option<(f64, usize)>,
+    /// The worst peak of the constrained signal over the same runs: its name, value and run.
+    pub worst_peak_signal: Option<(String, f64, usize)>,
 }
 
 /// The worst of each disturbance figure over the runs, with the run it came from.
@@ -286,6 +297,20 @@ pub fn run_points_until(
         .collect::<Result<_>>()?;
     let (avg, _) = average(runs.iter().map(|r| r.metrics.as_ref()));
     let worst_disturbance = WorstDisturbance::of(&runs);
+    let worst = |value: &dyn Fn(&RunResult) -> Option<f64>| {
+        runs.iter()
+            .enumerate()
+            .filter(|(_, r)| r.stable)
+            .filter_map(|(i, r)| value(r).map(|v| (v, i)))
+            .fold(None, |m: Option<(f64, usize)>, (v, i)| match m {
+                Some((w, _)) if w >= v => m,
+                _ => Some((v, i)),
+            })
+    };
+    let worst_peak_input = worst(&|r| Some(r.peak_input).filter(|v| !v.is_nan()));
+    let worst_peak_signal = constrained_signal(problem).and_then(|name| {
+        worst(&|r| r.peak_signal.filter(|v| !v.is_nan())).map(|(v, i)| (name.to_string(), v, i))
+    });
     let unstable_runs = runs.iter().filter(|r| !r.stable).count();
     let diverged_runs = runs.iter().filter(|r| r.stable && r.diverged).count();
     Ok(MonteCarloReport {
@@ -303,7 +328,28 @@ pub fn run_points_until(
         unstable_runs,
         diverged_runs,
         worst_disturbance,
+        worst_peak_input,
+        worst_peak_signal,
     })
+}
+
+/// The signal `[design.constraints] peak_signal` names, if any.
+fn constrained_signal(problem: &Problem) -> Option<&str> {
+    problem
+        .config
+        .design
+        .constraints
+        .as_ref()
+        .and_then(|c| c.peak_signal.as_ref())
+        .map(|s| s.name.as_str())
+}
+
+/// max |x| over `v`, +∞ when the run diverged.
+fn peak_of(v: &[f64], diverged: bool) -> f64 {
+    if diverged {
+        return f64::INFINITY;
+    }
+    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
 fn run_one(
@@ -329,11 +375,15 @@ fn run_one(
             metrics: None,
             disturbance: None,
             trajectory: None,
+            peak_input: f64::NAN,
+            peak_signal: None,
             poles,
         });
     }
-    // Without kept trajectories only the metrics are wanted: record y_r, ε and u alone.
-    let recording = if settings.keep_trajectories {
+    // Without kept trajectories only the metrics are wanted: record y_r, ε and u alone (and
+    // the plant's signals where a constraint names one).
+    let signal = constrained_signal(problem);
+    let recording = if settings.keep_trajectories || signal.is_some() {
         Recording::Signals
     } else {
         Recording::Metrics
@@ -355,6 +405,11 @@ fn run_one(
     } else {
         None
     };
+    let peak_input = peak_of(&traj.u, traj.diverged);
+    let peak_signal = signal.map(|name| {
+        traj.signal(name)
+            .map_or(f64::NAN, |s| peak_of(s, traj.diverged))
+    });
     Ok(RunResult {
         q,
         stable: linear_stable,
@@ -363,6 +418,8 @@ fn run_one(
         metrics,
         disturbance,
         trajectory: settings.keep_trajectories.then_some(traj),
+        peak_input,
+        peak_signal,
         poles,
     })
 }
