@@ -25,6 +25,10 @@ fn wait_for(app: &mut HipsoApp, done: impl Fn(&HipsoApp) -> bool) {
     }
 }
 
+fn last_message(app: &HipsoApp) -> &str {
+    app.messages().last().map_or("", |m| m.as_str())
+}
+
 #[test]
 fn background_jobs_stream_back_to_the_ui() {
     let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
@@ -245,22 +249,36 @@ fn design_and_config_files_round_trip() {
     assert_eq!(app.config().pso.particles, 7);
     app.save_config(&config);
     let mut other = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
-    other.load_file(&design).unwrap();
+    // Each load says what it did or why not (read and parsed on the worker: at once here).
+    other.load_file(&design);
     assert_eq!(other.gains()[1], 150.0);
-    other.load_file(&config).unwrap();
+    assert!(last_message(&other).starts_with("loaded the design in"));
+    other.load_file(&config);
     assert_eq!(other.problem().config.pso.particles, 7);
-    assert!(other.load_file("/nonexistent/x.toml").is_err());
-    assert!(other.load_file("").unwrap_err().contains("empty"));
+    assert!(last_message(&other).starts_with("loaded the configuration in"));
+    other.load_file("/nonexistent/x.toml");
+    assert!(
+        last_message(&other).starts_with("cannot read /nonexistent/x.toml"),
+        "{}",
+        last_message(&other)
+    );
+    other.load_file("");
+    assert!(last_message(&other).contains("empty"));
     // An endless file is refused at the configuration's size limit, not read to the end.
     if std::path::Path::new("/dev/zero").exists() {
-        let e = other.load_file("/dev/zero").unwrap_err();
+        other.load_file("/dev/zero");
+        let e = last_message(&other);
         assert!(e.contains("limit"), "{e}");
     }
     std::fs::write(dir.join("bad.toml"), "[pso]\nparticles = 0\n").unwrap();
-    let err = other
-        .load_file(&dir.join("bad.toml").to_string_lossy())
-        .unwrap_err();
+    other.load_file(&dir.join("bad.toml").to_string_lossy());
+    let err = last_message(&other);
     assert!(err.contains("pso.particles"), "{err}");
+    assert_eq!(
+        other.problem().config.pso.particles,
+        7,
+        "a broken file changes nothing"
+    );
     let csv = dir.join("t.csv").to_string_lossy().into_owned();
     app.export_traces(&csv).unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
@@ -755,4 +773,70 @@ fn a_configuration_and_the_files_are_made_on_the_worker() {
         value: 1.25,
     });
     wait_for(&mut app, |a| a.q()[0] == 1.25);
+}
+
+#[test]
+fn a_file_and_a_scenario_are_read_and_parsed_on_the_worker() {
+    let mut app = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
+    wait_for(&mut app, |a| a.snapshot().is_some());
+    let dir = std::env::temp_dir().join(format!("hipso-worker-load-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let design = dir.join("d.toml").to_string_lossy().into_owned();
+    let mut gains = app.gains().to_vec();
+    gains[1] = 151.0;
+    app.set_gains(gains, "a test's gains");
+    app.save_design(&design);
+    wait_for(&mut app, |a| {
+        a.messages()
+            .iter()
+            .any(|m| m.starts_with("design saved to"))
+    });
+    // A design file: the load is a job, busy until its reply is taken, then applied.
+    let mut other = HipsoApp::new(Config::paper(), Execution::Background).expect("app");
+    let said = other.messages().len();
+    other.apply(Command::SetFilePath(design.clone()));
+    other.apply(Command::Load);
+    assert!(other.slot(JobKind::Load).busy(), "the read is a job");
+    assert_ne!(
+        other.gains()[1],
+        151.0,
+        "nothing is applied before the reply"
+    );
+    assert_eq!(other.messages().len(), said);
+    wait_for(&mut other, |a| !a.slot(JobKind::Load).busy());
+    assert_eq!(other.gains()[1], 151.0);
+    assert_eq!(
+        last_message(&other),
+        format!("loaded the design in {design}")
+    );
+    // A broken configuration: its one-line error arrives as before, and nothing changes.
+    let bad = dir.join("bad.toml").to_string_lossy().into_owned();
+    std::fs::write(&bad, "[pso]\nparticles = 0\n").unwrap();
+    let v = other.config_version();
+    other.load_file(&bad);
+    assert!(other.slot(JobKind::Load).busy());
+    wait_for(&mut other, |a| !a.slot(JobKind::Load).busy());
+    let err = last_message(&other);
+    assert!(err.contains("pso.particles"), "{err}");
+    assert_eq!(other.config_version(), v);
+    // A missing file too.
+    other.load_file("/nonexistent/x.toml");
+    wait_for(&mut other, |a| !a.slot(JobKind::Load).busy());
+    assert!(last_message(&other).starts_with("cannot read /nonexistent/x.toml"));
+    // A scenario: parsed on the worker, its problem built there, then put in use.
+    other.apply(Command::LoadScenario(1));
+    assert!(
+        other.slot(JobKind::Load).busy(),
+        "the scenario is parsed on the worker"
+    );
+    assert_eq!(other.scenario(), None);
+    wait_for(&mut other, |a| {
+        a.scenario() == Some(1) && !a.slot(JobKind::Load).busy() && !a.slot(JobKind::Problem).busy()
+    });
+    assert!(other.config_version() > v);
+    assert!(
+        other.messages().iter().any(|m| m.starts_with("scenario: ")),
+        "{:?}",
+        other.messages()
+    );
 }

@@ -1,10 +1,12 @@
 //! [`HipsoApp::apply`]: what the views asked for, carried out. Typed values are checked
 //! (a value for a slider on the worker, `Work::PointCheck`), refused with a message when
-//! they do not fit, never clamped; a new configuration's problem is built on the worker
-//! (`Work::Problem`) and put in use when it replies.
+//! they do not fit, never clamped; a file or a scenario is read and parsed on the worker
+//! (`Work::Load`), and a new configuration's problem built there (`Work::Problem`), each put
+//! in use when it replies.
 
 use super::files::{csv_path, design_path};
 use super::jobs::JobKind;
+use super::worker::LoadFrom;
 use super::{
     AfterConfig, Command, HipsoApp, MAX_DRAWS, MAX_INITIAL_OUTPUT_DEG, format, initial_source,
     scenarios, sliders_for,
@@ -217,9 +219,7 @@ impl HipsoApp {
             // Each says what it did (the writes when the worker has done them) or why not.
             Command::Load => {
                 let path = self.file_path.clone();
-                if let Err(e) = self.load_file(&path) {
-                    self.say(e);
-                }
+                self.load_file(&path);
             }
             Command::SaveConfig => {
                 let path = self.file_path.clone();
@@ -314,14 +314,11 @@ impl HipsoApp {
     }
 
     /// Lay scenario `i` over the paper's configuration and show the paper's printed gains on
-    /// it (where they fit): how the paper's design fares there.
+    /// it (where they fit): how the paper's design fares there. Parsed on the worker
+    /// ([`Work::Load`](super::worker::Work::Load)), put in use when it replies.
     fn load_scenario(&mut self, i: usize) {
-        let Some(sc) = scenarios::SCENARIOS.get(i) else {
-            return;
-        };
-        match sc.config() {
-            Ok(c) => self.set_config_then(c, AfterConfig::Scenario(i)),
-            Err(e) => self.say(format!("scenario {} not loaded: {e}", sc.id)),
+        if i < scenarios::SCENARIOS.len() {
+            self.request_load(LoadFrom::Scenario(i));
         }
     }
 

@@ -1,14 +1,17 @@
-//! Files: the design file's format, the paths beside the file field's, the writes (whole or
-//! not at all) and the traces' CSV. The app reads a file on the UI thread (bounded, then
-//! parsed); every write is a job on the worker ([`super::worker::Work::Save`]), which encodes
-//! (TOML, CSV, PNG) and writes, and replies with the message to say.
+//! Files: the design file's format, the paths beside the file field's, the reads, the writes
+//! (whole or not at all) and the traces' CSV. A file is read (bounded) and parsed on the
+//! worker ([`super::worker::Work::Load`], [`read_design_or_config`]), which replies with what
+//! it holds, and the app puts that in use; every write is a job on the worker
+//! ([`super::worker::Work::Save`]), which encodes (TOML, CSV, PNG) and writes, and replies with
+//! the message to say.
 
 use super::jobs::JobKind;
-use super::worker::{SaveContent, Work};
+use super::worker::{LoadFrom, Loaded, SaveContent, Work};
 use super::{AfterConfig, HipsoApp};
 use crate::core::analysis::explore::RobustnessSnapshot;
 use crate::core::config::Config;
 use crate::core::model::plant::Signal;
+use crate::core::model::problem::Problem;
 use crate::core::model::tracking::{Realization, convert_gains};
 
 /// A saved design: the gains and the realization they are in.
@@ -115,45 +118,80 @@ impl HipsoApp {
         self.screenshot_requested = Some(screenshot_path(&self.file_path));
     }
 
-    /// Load a design file (gains) or, failing that, a configuration (its problem is built
-    /// on the worker, which says when it is in use).
-    pub fn load_file(&mut self, path: &str) -> Result<(), String> {
+    /// Load a design file (gains) or, failing that, a configuration: read and parsed on the
+    /// worker ([`Work::Load`]), applied when it replies (`HipsoApp::loaded`); a
+    /// configuration's problem is then built on the worker too, which says when it is in use.
+    /// Every outcome is said (at once when jobs run blocking).
+    pub fn load_file(&mut self, path: &str) {
         if path.trim().is_empty() {
-            return Err("cannot load: the file field is empty".into());
+            self.say("cannot load: the file field is empty");
+            return;
         }
-        // Bounded like `--config`: /dev/zero or a huge file must not fill the memory.
-        use std::io::Read;
-        let limit = crate::core::config::limits::MAX_CONFIG_BYTES;
-        let mut bytes = Vec::new();
-        std::fs::File::open(path)
-            .and_then(|f| f.take(limit + 1).read_to_end(&mut bytes))
-            .map_err(|e| format!("cannot read {path}: {e}"))?;
-        if bytes.len() as u64 > limit {
-            return Err(format!(
-                "cannot read {path}: larger than the limit of {limit} bytes"
-            ));
-        }
-        let text =
-            String::from_utf8(bytes).map_err(|e| format!("cannot read {path}: not UTF-8 ({e})"))?;
-        if let Ok(d) = toml::from_str::<DesignFile>(&text) {
-            let f = convert_gains(
-                &d.gains,
-                d.realization,
-                self.problem.realization(),
-                &self.problem.reference,
-            )
-            .map_err(|e| e.to_string())?;
-            self.problem
-                .check_gains(&f)
-                .map_err(|e| format!("{path}: {e}"))?;
-            self.set_gains(f, format!("{path} ({})", d.source));
-            self.say(format!("loaded the design in {path}"));
-            return Ok(());
-        }
-        let cfg = Config::from_toml_str(&text, path).map_err(|e| e.to_string())?;
-        self.set_config_then(cfg, AfterConfig::File(path.to_string()));
-        Ok(())
+        self.request_load(LoadFrom::File(path.to_string()));
     }
+
+    /// What a [`Work::Load`] found, put in use as a load on the UI thread did: a design's
+    /// gains, a file's configuration or a scenario's (their problem built next), or the
+    /// reason it failed.
+    pub(super) fn loaded(&mut self, from: LoadFrom, loaded: Result<Loaded, String>) {
+        let then = match from {
+            LoadFrom::File(path) => AfterConfig::File(path),
+            LoadFrom::Scenario(i) => AfterConfig::Scenario(i),
+        };
+        match (loaded, then) {
+            (Ok(Loaded::Design { gains, source }), AfterConfig::File(path)) => {
+                // The gains were converted and checked for the problem of the request.
+                if self.slots[JobKind::Load].key() != Some(&[self.config_version][..]) {
+                    self.say(format!(
+                        "the design in {path} not loaded: the configuration changed while it was read; load it again"
+                    ));
+                    return;
+                }
+                self.set_gains(gains, format!("{path} ({source})"));
+                self.say(format!("loaded the design in {path}"));
+            }
+            (Ok(Loaded::Design { .. }), _) => {}
+            (Ok(Loaded::Config(c)), then) => self.set_config_then(*c, then),
+            (Err(e), then) => self.config_refused(e, then),
+        }
+    }
+}
+
+/// Read a design file or, failing that, a configuration at `path` (bounded like `--config`),
+/// a design's gains converted to `problem`'s realization and checked (on the worker).
+pub fn read_design_or_config(path: &str, problem: &Problem) -> Result<Loaded, String> {
+    // Bounded like `--config`: /dev/zero or a huge file must not fill the memory.
+    use std::io::Read;
+    let limit = crate::core::config::limits::MAX_CONFIG_BYTES;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(limit + 1).read_to_end(&mut bytes))
+        .map_err(|e| format!("cannot read {path}: {e}"))?;
+    if bytes.len() as u64 > limit {
+        return Err(format!(
+            "cannot read {path}: larger than the limit of {limit} bytes"
+        ));
+    }
+    let text =
+        String::from_utf8(bytes).map_err(|e| format!("cannot read {path}: not UTF-8 ({e})"))?;
+    if let Ok(d) = toml::from_str::<DesignFile>(&text) {
+        let gains = convert_gains(
+            &d.gains,
+            d.realization,
+            problem.realization(),
+            &problem.reference,
+        )
+        .map_err(|e| e.to_string())?;
+        problem
+            .check_gains(&gains)
+            .map_err(|e| format!("{path}: {e}"))?;
+        return Ok(Loaded::Design {
+            gains,
+            source: d.source,
+        });
+    }
+    let cfg = Config::from_toml_str(&text, path).map_err(|e| e.to_string())?;
+    Ok(Loaded::Config(Box::new(cfg)))
 }
 
 /// `<stem>-design.toml` beside the file field's path.

@@ -50,6 +50,8 @@ pub enum JobKind {
     Problem,
     /// The check of a value typed or dragged for a slider (the model, the simulation's steps).
     PointCheck,
+    /// A file read and parsed (a design or a configuration), or an embedded scenario parsed.
+    Load,
     /// A file written: a configuration, a design, the traces' CSV, a screenshot's PNG.
     Save,
 }
@@ -167,11 +169,12 @@ const ROWS: [KindRow; JobKind::COUNT] = [
     ),
     row(K::Problem, "configuration", Live, Supersede, None),
     row(K::PointCheck, "point check", Live, Supersede, None),
+    row(K::Load, "loading", Live, Supersede, None),
     row(K::Save, "saving", Heavy, Supersede, None),
 ];
 
 impl JobKind {
-    pub const COUNT: usize = 13;
+    pub const COUNT: usize = 14;
     /// Every kind, in the status bar's order.
     pub const ALL: [JobKind; JobKind::COUNT] = [
         K::Design,
@@ -186,6 +189,7 @@ impl JobKind {
         K::CompareTable,
         K::Problem,
         K::PointCheck,
+        K::Load,
         K::Save,
     ];
 

@@ -5,7 +5,7 @@
 
 use super::jobs::{JobKind, Key, Progress, Ticket, of};
 use super::views::swarm::{CERT_RESOLUTION, HEAT_RESOLUTION};
-use super::worker::{self, Body, Job, Reply, Work};
+use super::worker::{self, Body, Job, LoadFrom, Reply, Work};
 use super::{AfterConfig, Execution, HipsoApp, View};
 use crate::core::analysis::explore::{Plane, StandardControllers};
 use crate::core::analysis::montecarlo::MonteCarloSettings;
@@ -426,6 +426,22 @@ impl HipsoApp {
         self.submit(kind, t, work);
     }
 
+    /// Read and parse a file, or parse a scenario, on the worker; the reply is put in use
+    /// by [`HipsoApp::loaded`]. Keyed by the configuration: a design's gains are converted
+    /// and checked for the problem of now.
+    pub(super) fn request_load(&mut self, from: LoadFrom) {
+        let kind = JobKind::Load;
+        let Some(t) = self.slots[kind].request() else {
+            return;
+        };
+        self.slots[kind].key = Some(vec![self.config_version]);
+        let work = Work::Load {
+            from,
+            problem: self.problem.clone(),
+        };
+        self.submit(kind, t, work);
+    }
+
     /// Build `config`'s problem on the worker, then do `then` with it.
     pub(super) fn set_config_then(
         &mut self,
@@ -574,16 +590,18 @@ impl HipsoApp {
                     self.point_checked(index, value, q, result);
                 }
             }
+            Body::Loaded { from, loaded } if latest => self.loaded(from, loaded),
             Body::Saved(r) => {
                 let msg = r.unwrap_or_else(|e| e);
                 self.say(msg);
             }
-            // Parts of a superseded design, a superseded configuration or point check.
+            // Parts of a superseded design, a superseded configuration, point check or load.
             Body::Regions { .. }
             | Body::Iteration(_)
             | Body::RobustDesign(_)
             | Body::Problem { .. }
-            | Body::PointChecked { .. } => {}
+            | Body::PointChecked { .. }
+            | Body::Loaded { .. } => {}
         }
         if last && self.slots[kind].finish(version) {
             // A waiting request is due: send it again from the state of now.

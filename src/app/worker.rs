@@ -4,7 +4,8 @@
 //!
 //! Two lanes keep the interactive work live under load:
 //! - **live** (the robustness draws: traces, poles and metrics; the Bode plot and its draws'
-//!   margins; a slider's point check and a new configuration's problem): a pool of its own,
+//!   margins; a slider's point check, a file or scenario read and parsed, and a new
+//!   configuration's problem): a pool of its own,
 //!   so a slider drag is answered while other jobs compute;
 //! - **heavy** (the design, the heat map, the certified map and box, the comparison study, and the
 //!   animation, whose nonlinear simulation takes a hundred times the draws' time, and the
@@ -16,7 +17,7 @@
 //! with it.
 
 use super::AfterConfig;
-use super::files::{DesignFile, save_file, save_png, traces_csv};
+use super::files::{DesignFile, read_design_or_config, save_file, save_png, traces_csv};
 use super::views::swarm::HeatData;
 use crate::core::analysis::compare::{ControllerKind, ControllerRun, VariationTable};
 use crate::core::analysis::explore::{
@@ -129,6 +130,13 @@ pub enum Work {
         index: usize,
         value: f64,
     },
+    /// Read and parse a design file or a configuration, or parse an embedded scenario; the
+    /// app applies what it holds when it replies. A design's gains are converted to
+    /// `problem`'s realization and checked against it.
+    Load {
+        from: LoadFrom,
+        problem: Arc<Problem>,
+    },
     /// Encode and write files, each whole or not at all, in order until one fails; `done`
     /// is said when all are written, `failed` put before the reason otherwise.
     Save {
@@ -151,6 +159,23 @@ pub enum SaveContent {
         snapshot: Arc<RobustnessSnapshot>,
         signals: Vec<Signal>,
     },
+}
+
+/// Where a [`Work::Load`] reads from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LoadFrom {
+    /// A path (the file field's): a design file, or failing that a configuration.
+    File(String),
+    /// Embedded scenario `i` ([`super::scenarios::SCENARIOS`]).
+    Scenario(usize),
+}
+
+/// What a [`Work::Load`] found.
+pub enum Loaded {
+    /// A design file's gains, in the problem's realization and checked, with their source.
+    Design { gains: Vec<f64>, source: String },
+    /// A configuration (its problem is built next, by a [`Work::Problem`]).
+    Config(Box<Config>),
 }
 
 pub struct Reply {
@@ -201,6 +226,11 @@ pub enum Body {
         value: f64,
         q: Vec<f64>,
         result: Result<(), String>,
+    },
+    /// A file or scenario read and parsed, or why not (the one-line message to say).
+    Loaded {
+        from: LoadFrom,
+        loaded: Result<Loaded, String>,
     },
     /// A file written (the message to say), or why not.
     Saved(Result<String, String>),
@@ -385,6 +415,19 @@ pub fn run_job(job: Job, send: &(dyn Fn(Reply) + Sync)) {
                 q,
                 result,
             });
+        }
+        Work::Load { from, problem } => {
+            let loaded = match &from {
+                LoadFrom::File(path) => read_design_or_config(path, &problem),
+                LoadFrom::Scenario(i) => match super::scenarios::SCENARIOS.get(*i) {
+                    Some(sc) => sc
+                        .config()
+                        .map(|c| Loaded::Config(Box::new(c)))
+                        .map_err(|e| e.to_string()),
+                    None => Err(format!("no scenario {i}")),
+                },
+            };
+            reply(Body::Loaded { from, loaded });
         }
         Work::Save {
             files,
