@@ -334,3 +334,33 @@ fn unstable_runs_are_counted_and_skipped() {
             .all(|r| !r.stable && !r.diverged && r.trajectory.is_none())
     );
 }
+
+#[test]
+fn each_runs_peaks_and_their_worst_are_reported_for_the_constraints() {
+    // The paper's loop with a (loose) stroke constraint: every run carries its peak |u| and
+    // its peak |cart_position|, and the report's worst is the largest over the stable runs,
+    // the same as a look at the kept trajectories.
+    let text = "[design.constraints]\npeak_signal = { name = \"cart_position\", max = 100.0 }\n";
+    let pb = Problem::new(Config::from_toml_str(text, "t").unwrap()).unwrap();
+    let mut s = settings(6, Sampling::Uniform, 0.0);
+    s.keep_trajectories = true;
+    let r = hipso::core::analysis::montecarlo::run(&pb, &PAPER_GAINS, &s, None).unwrap();
+    let peak = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let mut worst = (0.0f64, 0.0f64);
+    for run in &r.runs {
+        let t = run.trajectory.as_ref().unwrap();
+        assert_eq!(run.peak_input, peak(&t.u));
+        let cart = peak(t.signal("cart_position").unwrap());
+        assert_eq!(run.peak_signal, Some(cart));
+        worst = (worst.0.max(run.peak_input), worst.1.max(cart));
+    }
+    assert_eq!(r.worst_peak_input.unwrap().0, worst.0);
+    let (name, v, _) = r.worst_peak_signal.clone().unwrap();
+    assert_eq!((name.as_str(), v), ("cart_position", worst.1));
+    // The paper's cart runs off: metres, not the 0.25 m stroke.
+    assert!(v > 1.0, "{v}");
+    // Without a constraint no signal is watched.
+    let plain = hipso::core::analysis::montecarlo::run(&problem(), &PAPER_GAINS, &s, None).unwrap();
+    assert!(plain.worst_peak_signal.is_none());
+    assert!(plain.runs.iter().all(|r| r.peak_signal.is_none()));
+}

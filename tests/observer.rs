@@ -164,6 +164,15 @@ fn the_acc_benchmark_as_posed_is_designed_within_its_constraints_and_certified()
         assert_eq!(c["met"], true, "{c}");
         assert!(c["worst"].as_f64().unwrap() <= c["limit"].as_f64().unwrap());
     }
+    // The [montecarlo] study on the plant under its |u| <= 1 saturation (no nonlinear model):
+    // every draw stable and within the limit.
+    let draws = v["constraints_montecarlo"].as_array().expect("draws");
+    assert_eq!(draws.len(), 1, "{v}");
+    assert_eq!(draws[0]["plant"], "linear");
+    assert_eq!(draws[0]["unstable_runs"], 0);
+    assert_eq!(draws[0]["diverged_runs"], 0);
+    let peak = draws[0]["worst_peak_input"]["value"].as_f64().unwrap();
+    assert!(peak > 0.0 && peak <= 1.0, "{peak}");
     // Tighter than the plant allows at this order: exit 1, naming the constraint and by how
     // much it is missed.
     let tight = text.replace("peak_input = 1.0", "peak_input = 0.001");

@@ -113,8 +113,9 @@ pub struct RunResult {
     pub disturbance: Option<DisturbanceMetrics>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<Trajectory>,
-    /// Peak |u| of the run as simulated (saturated where the plant has an input limit), +∞
-    /// for a run that diverged; NaN for a run not simulated.
+    /// Peak |u| of the run as simulated (saturated where the plant has an input limit) and of
+    /// its disturbance response where the plant has one, +∞ where one diverged; NaN for a run
+    /// not simulated.
     pub peak_input: f64,
     /// Peak |s| of the signal that `[design.constraints] peak_signal` names, on the same
     /// terms; None where no constraint names one.
@@ -401,15 +402,23 @@ fn run_one(
             ..*sim
         };
         simulate_disturbance(problem, &p, &controller, &lin)?
-            .map(|(d, t)| DisturbanceMetrics::of(&t, d.band))
     } else {
         None
     };
-    let peak_input = peak_of(&traj.u, traj.diverged);
+    // The peaks over both responses, as `[design.constraints]` bounds them.
+    let runs = [Some(&traj), disturbance.as_ref().map(|(_, t)| t)];
+    let peak_input = runs
+        .iter()
+        .flatten()
+        .map(|t| peak_of(&t.u, t.diverged))
+        .fold(0.0, f64::max);
     let peak_signal = signal.map(|name| {
-        traj.signal(name)
-            .map_or(f64::NAN, |s| peak_of(s, traj.diverged))
+        runs.iter()
+            .flatten()
+            .map(|t| t.signal(name).map_or(f64::NAN, |s| peak_of(s, t.diverged)))
+            .fold(0.0, f64::max)
     });
+    let disturbance = disturbance.map(|(d, t)| DisturbanceMetrics::of(&t, d.band));
     Ok(RunResult {
         q,
         stable: linear_stable,
