@@ -305,4 +305,15 @@ fn a_seed_of_the_users_centres_the_seeded_search_and_is_checked() {
         err.contains("design.seed_gains") && err.contains("not robustly stable"),
         "{err}"
     );
+    // Without a seed of its own the LQR scan still finds one: the cart position is a mode at
+    // s = 0 that y = φ does not see, so the tracking weight alone has no stabilising
+    // solution, and the scan adds a regularising weight on every state.
+    let lqr = cfg.replace(
+        "structure = \"observer\"",
+        "structure = \"state-feedback\"\n[design]\ntransform = \"seeded\"",
+    );
+    let (code, out, err) = with_config(&lqr, &["design", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["robust_stable"], true, "{v}");
 }
