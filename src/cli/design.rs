@@ -385,7 +385,12 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
 fn constraint_draws(
     problem: &Problem,
     gains: &[f64],
-) -> CliResult<Vec<(&'static str, crate::core::analysis::montecarlo::MonteCarloReport)>> {
+) -> CliResult<
+    Vec<(
+        &'static str,
+        crate::core::analysis::montecarlo::MonteCarloReport,
+    )>,
+> {
     use crate::core::analysis::montecarlo::{self, MonteCarloSettings};
     if problem.config.design.constraints.is_none() {
         return Ok(Vec::new());

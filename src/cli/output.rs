@@ -221,7 +221,9 @@ pub fn worst_peak_lines(
         ));
     }
     if let Some((name, v, i)) = &report.worst_peak_signal {
-        let limit = constraints.and_then(|c| c.peak_signal.as_ref()).map(|s| s.max);
+        let limit = constraints
+            .and_then(|c| c.peak_signal.as_ref())
+            .map(|s| s.max);
         let unit = problem
             .plant
             .signals()
