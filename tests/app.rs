@@ -840,3 +840,22 @@ fn a_file_and_a_scenario_are_read_and_parsed_on_the_worker() {
         other.messages()
     );
 }
+
+#[test]
+fn a_plant_without_a_nonlinear_model_runs_its_animation_on_the_linear_one() {
+    // The paper's plant animates its nonlinear model; loading a plant with none must not
+    // carry that over (the animation failed: "has no nonlinear model"), and the next plant
+    // that has one starts nonlinear again.
+    let mut app = HipsoApp::new(Config::paper(), Execution::Blocking).expect("app");
+    assert!(app.animation().nonlinear);
+    app.load_file("assets/plants/acc-benchmark.toml");
+    assert!(
+        last_message(&app).starts_with("loaded the configuration"),
+        "{}",
+        last_message(&app)
+    );
+    assert!(!app.animation().nonlinear);
+    assert!(app.trajectory().is_some(), "{}", last_message(&app));
+    app.load_file("assets/plants/hydraulic-pendulum.toml");
+    assert!(app.animation().nonlinear);
+}

@@ -371,6 +371,7 @@ impl HipsoApp {
         paper_gains: Option<Vec<f64>>,
         then: AfterConfig,
     ) {
+        let had_nonlinear = self.problem.plant.nonlinear().is_some();
         self.q = problem.qbox.nominal_q().into_vec();
         self.sliders = sliders_for(&problem);
         if problem.given.is_some() {
@@ -393,6 +394,10 @@ impl HipsoApp {
         self.problem = problem;
         self.paper_gains = paper_gains;
         self.animation.signal = 0;
+        // A plant with no nonlinear model runs the linear one; the first plant that has one
+        // after it starts nonlinear again, as at start.
+        self.animation.nonlinear = self.problem.plant.nonlinear().is_some()
+            && (self.animation.nonlinear || !had_nonlinear);
         self.robustness.signal = 0;
         self.config_version += 1;
         self.gains_version += 1;

@@ -327,7 +327,7 @@ pub fn run(args: &DesignArgs) -> CliResult<()> {
     for (plant, r) in &draws {
         outln!(
             o,
-            "  constraints over {} Monte Carlo draws ({plant} plant under its limits, initial angle {}°, with the reference): {} unstable, {} diverged",
+            "  constraints over {} Monte Carlo draws ({plant} plant under its limits, initial angle {}°; the reference and the disturbance responses): {} unstable, {} diverged",
             r.runs.len(),
             r.settings.initial_angle_deg,
             r.unstable_runs,

@@ -222,13 +222,10 @@ impl ControllerSection {
                     "only an observer-based controller takes it: set controller.structure = \"observer\"",
                 ));
             }
-            if let Some(k) = v
-                .iter()
-                .position(|&x| !(x > 0.0 && x.is_finite() && x <= 1e12))
-            {
+            if let Some(k) = v.iter().position(|&x| !(1e-12..=1e12).contains(&x)) {
                 return Err(HipsoError::invalid(
                     format!("controller.{key}[{k}]"),
-                    "must be a standard deviation in (0, 1e12]",
+                    "must be a standard deviation in [1e-12, 1e12], in the state's unit",
                 ));
             }
         }

@@ -48,7 +48,15 @@ pub struct Observer {
 impl Observer {
     /// The Kalman observer of `nominal` (the plant at nominal q) for the states `measured`,
     /// with the process noise's variances `q` (one per state) and the measurements' `r`.
-    pub fn kalman(nominal: &StateSpace, measured: &[usize], q: &[f64], r: &[f64]) -> Result<Self> {
+    /// A failed design is charged to `noise_key` where the noise was configured (None: to the
+    /// sensors, `plant.measured`).
+    pub fn kalman(
+        nominal: &StateSpace,
+        measured: &[usize],
+        q: &[f64],
+        r: &[f64],
+        noise_key: Option<&str>,
+    ) -> Result<Self> {
         let n = nominal.n_states;
         let p = measured.len();
         let a = DMatrix::from_fn(n, n, |i, j| nominal.a(i, j));
@@ -56,13 +64,19 @@ impl Observer {
         let q = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(q));
         let r = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(r));
         // The dual LQR: K = −R⁻¹ C P for (Aᵀ, Cᵀ), so L = −Kᵀ = P Cᵀ R⁻¹.
-        let (_, k) = lqr(&a.transpose(), &c.transpose(), &q, &r).map_err(|e| {
-            HipsoError::invalid(
+        let (_, k) = lqr(&a.transpose(), &c.transpose(), &q, &r).map_err(|e| match noise_key {
+            Some(key) => HipsoError::invalid(
+                key,
+                format!(
+                    "no Kalman observer at nominal q for these noise levels (the design failed: {e}); keep the standard deviations within a few decades of the states' sizes"
+                ),
+            ),
+            None => HipsoError::invalid(
                 "plant.measured",
                 format!(
                     "no observer from these states at nominal q (the Kalman design failed: {e}); measure states that make the plant detectable"
                 ),
-            )
+            ),
         })?;
         let mut gain = vec![0.0; n * p];
         for i in 0..n {

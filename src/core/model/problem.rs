@@ -130,11 +130,19 @@ impl Problem {
                     "measured state",
                 )?
                 .unwrap_or_else(|| vec![weight; measured.len()]);
+                let noise_key = if c.measurement_noise.is_some() {
+                    Some("controller.measurement_noise")
+                } else if c.process_noise.is_some() {
+                    Some("controller.process_noise")
+                } else {
+                    None
+                };
                 Some(Arc::new(Observer::kalman(
                     &plant.linearize(&qbox.nominal),
                     measured,
                     &q,
                     &r,
+                    noise_key,
                 )?))
             }
             _ => None,
@@ -175,6 +183,12 @@ impl Problem {
         }
         problem.check_finite_model()?;
         problem.check_disturbance_and_constraints()?;
+        if problem.config.design.seed_gains.is_some() && problem.uses_algorithm1() {
+            return Err(HipsoError::invalid(
+                "design.seed_gains",
+                "only the seeded search takes a seed: set design.transform = \"seeded\" (Algorithm 1 runs here)",
+            ));
+        }
         Ok(problem)
     }
 
