@@ -317,3 +317,19 @@ fn a_seed_of_the_users_centres_the_seeded_search_and_is_checked() {
     let v: Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["robust_stable"], true, "{v}");
 }
+
+#[test]
+fn a_transform_that_does_not_fit_the_plant_is_named_as_the_cause() {
+    // The pendulum with x1 has no T of its own, and a 2 × 2 T fits no loop: both are refused
+    // naming design.transform, not the paper's core rows or augmentations that follow.
+    let cfg = std::fs::read_to_string("tests/data/pendulum-observer.toml").unwrap();
+    for t in ["\"paper\"", "[[1, 0], [0, 1]]"] {
+        let text = cfg.replace(
+            "structure = \"observer\"",
+            &format!("structure = \"state-feedback\"\n[design]\ntransform = {t}"),
+        );
+        let (code, _, err) = with_config(&text, &["design"]);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("design.transform"), "{t}: {err}");
+    }
+}

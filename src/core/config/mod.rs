@@ -844,6 +844,21 @@ impl Config {
     pub fn validate_for_order(&self, n: usize, r: usize) -> Result<(usize, usize)> {
         let d = &self.design;
         let size = n + r + 1;
+        // The transform first: a T of the wrong size is the cause of what follows.
+        if let TransformSpec::Matrix(m) = &d.transform {
+            if m.len() != size {
+                return Err(HipsoError::invalid(
+                    "design.transform",
+                    format!("must be {size} × {size} (n + r + 1), got {} rows", m.len()),
+                ));
+            }
+            if m[0][0] != 1.0 || m[0][1..].iter().any(|&x| x != 0.0) {
+                return Err(HipsoError::invalid(
+                    "design.transform",
+                    "first row must be [1, 0, ..., 0] so that [1; f] = T [1; g]",
+                ));
+            }
+        }
         let rows = &d.core_rows;
         if rows.is_empty() || rows.windows(2).any(|w| w[0].checked_add(1) != Some(w[1])) {
             return Err(HipsoError::invalid(
@@ -902,20 +917,6 @@ impl Config {
                 ));
             }
             _ => {}
-        }
-        if let TransformSpec::Matrix(m) = &d.transform {
-            if m.len() != size {
-                return Err(HipsoError::invalid(
-                    "design.transform",
-                    format!("must be {size} × {size} (n + r + 1), got {} rows", m.len()),
-                ));
-            }
-            if m[0][0] != 1.0 || m[0][1..].iter().any(|&x| x != 0.0) {
-                return Err(HipsoError::invalid(
-                    "design.transform",
-                    "first row must be [1, 0, ..., 0] so that [1; f] = T [1; g]",
-                ));
-            }
         }
         // Empty: sized to the plant by the comparison study.
         if !self.compare.state_max.is_empty() && self.compare.state_max.len() != n {

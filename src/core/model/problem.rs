@@ -175,7 +175,16 @@ impl Problem {
             given,
             observer,
         };
-        if problem.given.is_none() && problem.uses_algorithm1() {
+        // "paper" on a plant with no T of its own for this r is refused by the design, naming
+        // design.transform; the paper's core rows and augmentations would not fit either.
+        let own_t_missing = matches!(
+            problem.config.design.transform,
+            TransformSpec::Named(NamedTransform::Paper)
+        ) && problem
+            .plant
+            .design_transform(&problem.qbox.nominal, problem.reference.order())
+            .is_none_or(|t| t.len() != (problem.gains_dim() + 1).pow(2));
+        if problem.given.is_none() && problem.uses_algorithm1() && !own_t_missing {
             // Algorithm 1's settings (core rows, augmentations, bounds, T) fit this loop.
             problem
                 .config
