@@ -19,32 +19,14 @@ fn benches(c: &mut Criterion) {
     let rho = spectral_radius(&pb.closed_loop(&p, &PAPER_GAINS).expect("loop"));
     let mc = &pb.config.montecarlo;
     let (horizon, dt) = (mc.horizon, mc.dt);
+    let k = pb.tracking_controller(&PAPER_GAINS).expect("controller");
     let mut g = c.benchmark_group("nonlinear_run_30s");
     g.sample_size(10);
     g.bench_function("exponential", |b| {
-        b.iter(|| {
-            simulate_nonlinear(
-                &pb,
-                black_box(&p),
-                &pb.tracking_controller(&PAPER_GAINS).unwrap(),
-                &x0,
-                horizon,
-                dt,
-            )
-        })
+        b.iter(|| simulate_nonlinear(&pb, black_box(&p), &k, &x0, horizon, dt))
     });
     g.bench_function("rk4_0.5_over_rho", |b| {
-        b.iter(|| {
-            simulate_nonlinear_rk4(
-                &pb,
-                black_box(&p),
-                &pb.tracking_controller(&PAPER_GAINS).unwrap(),
-                &x0,
-                horizon,
-                dt,
-                0.5 / rho,
-            )
-        })
+        b.iter(|| simulate_nonlinear_rk4(&pb, black_box(&p), &k, &x0, horizon, dt, 0.5 / rho))
     });
     g.finish();
 }

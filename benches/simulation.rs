@@ -24,16 +24,9 @@ fn benches(c: &mut Criterion) {
         plant_limits: true,
     };
     let mut g = c.benchmark_group("simulation");
+    let k = p.tracking_controller(&PAPER_GAINS).expect("controller");
     g.bench_function("linear_30s_dt_0.01", |b| {
-        b.iter(|| {
-            simulate(
-                &p,
-                black_box(&nominal),
-                &p.tracking_controller(&PAPER_GAINS).unwrap(),
-                &sim,
-            )
-            .expect("simulate")
-        })
+        b.iter(|| simulate(&p, black_box(&nominal), &k, &sim).expect("simulate"))
     });
     // The ACC benchmark's input saturates at |u| = 1 (RK4), with gains of its robust design.
     let sat = Problem::new(Config::from_file("assets/plants/acc-benchmark.toml").expect("acc"))
@@ -46,16 +39,9 @@ fn benches(c: &mut Criterion) {
         -13.767606144219577,
     ];
     let acc_nominal = sat.qbox.nominal.clone();
+    let acc_k = sat.tracking_controller(&acc_gains).expect("controller");
     g.bench_function("saturated_acc_30s_dt_0.01", |b| {
-        b.iter(|| {
-            simulate(
-                &sat,
-                black_box(&acc_nominal),
-                &sat.tracking_controller(&acc_gains).unwrap(),
-                &sim,
-            )
-            .expect("simulate")
-        })
+        b.iter(|| simulate(&sat, black_box(&acc_nominal), &acc_k, &sim).expect("simulate"))
     });
     let controllers = design_all(&p, &p.config.compare, &PAPER_GAINS).expect("designs");
     let q = p.qbox.nominal_q();

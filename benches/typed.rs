@@ -71,11 +71,9 @@ fn benches(c: &mut Criterion) {
             nonlinear: true,
             plant_limits: true,
         };
+        let k = p.tracking_controller(&f).expect("controller");
         g.bench_function(*name, |b| {
-            b.iter(|| {
-                simulate(p, &p.qbox.nominal, &p.tracking_controller(&f).unwrap(), &s)
-                    .expect("simulation")
-            })
+            b.iter(|| simulate(p, &p.qbox.nominal, &k, &s).expect("simulation"))
         });
     }
     g.finish();

@@ -15,6 +15,9 @@ use crate::core::design::modes::Mode;
 use crate::core::sim::SimSettings;
 use std::sync::Arc;
 
+/// A plane of the swarm's search: its axes, their ranges and the point it passes through.
+type SwarmPlane = ((usize, usize), [[f64; 2]; 2], Vec<f64>);
+
 /// Why a given controller's app runs no design.
 const GIVEN_NOTHING_TO_DESIGN: &str = "nothing to design: the controller is given (controller.structure = \"given\"), and its loop is analysed as it is";
 
@@ -46,6 +49,24 @@ impl HipsoApp {
     /// Whether a request for `kind` with `key` is already shown or asked for.
     fn asked(&self, kind: JobKind, key: &Key) -> bool {
         self.slots[kind].key.as_ref() == Some(key)
+    }
+
+    /// `kind`'s slot claimed for the work of `key`: its ticket, with the key recorded (None
+    /// while the slot cannot take the request).
+    fn claim(&mut self, kind: JobKind, key: Key) -> Option<Ticket> {
+        let t = self.slots[kind].request()?;
+        self.slots[kind].key = Some(key);
+        Some(t)
+    }
+
+    /// The swarm's plane at the shown iteration: its axes, their ranges in the design box and
+    /// the swarm's best point (None where the iteration or an axis is out of range).
+    fn swarm_plane(&self) -> Option<SwarmPlane> {
+        let rec = self.swarm.history.get(self.swarm.iteration)?;
+        let (ax, ay) = self.swarm.axes;
+        let b = &self.design.bounds;
+        let ranges = [*b.get(ax)?, *b.get(ay)?];
+        Some(((ax, ay), ranges, rec.global_best.clone()))
     }
 
     pub fn start_design(&mut self) {
@@ -207,10 +228,9 @@ impl HipsoApp {
         let Some(set) = self.standard_controllers() else {
             return;
         };
-        let Some(t) = self.slots[JobKind::Compare].request() else {
+        let Some(t) = self.claim(JobKind::Compare, key) else {
             return;
         };
-        self.slots[JobKind::Compare].key = Some(key);
         let settings = SimSettings {
             horizon: 20.0,
             dt: 0.01,
@@ -264,10 +284,9 @@ impl HipsoApp {
         if !self.swarm.show_map || !self.has_stability_map() {
             return;
         }
-        let Some(rec) = self.swarm.history.get(self.swarm.iteration) else {
+        let Some(((ax, ay), ranges, base)) = self.swarm_plane() else {
             return;
         };
-        let (ax, ay) = self.swarm.axes;
         let key = vec![
             ax as u64,
             ay as u64,
@@ -277,22 +296,17 @@ impl HipsoApp {
         if self.asked(JobKind::StabilityMap, &key) {
             return;
         }
-        let b = &self.design.bounds;
-        if ax >= b.len() || ay >= b.len() {
-            return;
-        }
         let spec = MapSpec {
             space: self.design.space,
             axes: [ax, ay],
-            ranges: [b[ax], b[ay]],
-            base: rec.global_best.clone(),
+            ranges,
+            base,
             resolution: CERT_RESOLUTION,
             max_boxes: 300,
         };
-        let Some(t) = self.slots[JobKind::StabilityMap].request() else {
+        let Some(t) = self.claim(JobKind::StabilityMap, key) else {
             return;
         };
-        self.slots[JobKind::StabilityMap].key = Some(key);
         let work = Work::StabilityMap {
             problem: self.problem.clone(),
             spec,
@@ -310,10 +324,9 @@ impl HipsoApp {
             },
             MapSpace::Gains => None,
         };
-        let Some(rec) = self.swarm.history.get(self.swarm.iteration) else {
+        let Some(((ax, ay), ranges, base)) = self.swarm_plane() else {
             return;
         };
-        let (ax, ay) = self.swarm.axes;
         let key = vec![
             ax as u64,
             ay as u64,
@@ -324,21 +337,16 @@ impl HipsoApp {
         if self.asked(JobKind::Heatmap, &key) {
             return;
         }
-        let b = &self.design.bounds;
-        if ax >= b.len() || ay >= b.len() {
-            return;
-        }
         let n = HEAT_RESOLUTION;
         let plane = Plane {
             axes: (ax, ay),
-            ranges: [b[ax], b[ay]],
-            base: rec.global_best.clone(),
+            ranges,
+            base,
             resolution: (n, n),
         };
-        let Some(t) = self.slots[JobKind::Heatmap].request() else {
+        let Some(t) = self.claim(JobKind::Heatmap, key) else {
             return;
         };
-        self.slots[JobKind::Heatmap].key = Some(key);
         let work = Work::Heatmap {
             problem: self.problem.clone(),
             ctx,
@@ -364,10 +372,9 @@ impl HipsoApp {
         if self.asked(JobKind::Bode, &key) {
             return;
         }
-        let Some(t) = self.slots[JobKind::Bode].request() else {
+        let Some(t) = self.claim(JobKind::Bode, key) else {
             return;
         };
-        self.slots[JobKind::Bode].key = Some(key);
         let work = Work::Bode {
             problem: self.problem.clone(),
             gains: self.gains.clone(),
@@ -393,10 +400,9 @@ impl HipsoApp {
         let Some(ctx) = self.design.regions.clone() else {
             return;
         };
-        let Some(t) = self.slots[JobKind::CertifiedBox].request() else {
+        let Some(t) = self.claim(JobKind::CertifiedBox, key) else {
             return;
         };
-        self.slots[JobKind::CertifiedBox].key = Some(key);
         let work = Work::CertifiedBox {
             problem: self.problem.clone(),
             ctx,

@@ -212,26 +212,21 @@ fn lqr_candidates(problem: &Problem) -> Result<Vec<LqrCandidate>> {
     // The tracking weight alone first; where it has no stabilising solution at all (a mode on
     // the imaginary axis unobservable from y, such as the cart position of the pendulum
     // whose output is φ), the same scan with a regularising weight on every balanced state.
-    scan_weights(
-        &mut out,
-        [&abar, &bmat],
-        &model,
-        &d,
-        [y0, horizon, su, anorm],
-        0.0,
-        r,
-    );
+    let scan = |out: &mut Vec<LqrCandidate>, regularise: f64| {
+        scan_weights(
+            out,
+            [&abar, &bmat],
+            &model,
+            &d,
+            [y0, horizon, su, anorm],
+            regularise,
+            r,
+        )
+    };
+    scan(&mut out, 0.0);
     if out.is_empty() {
         for regularise in REGULARISING_WEIGHTS {
-            scan_weights(
-                &mut out,
-                [&abar, &bmat],
-                &model,
-                &d,
-                [y0, horizon, su, anorm],
-                regularise,
-                r,
-            );
+            scan(&mut out, regularise);
         }
     }
     if out.is_empty() {

@@ -180,10 +180,7 @@ impl Problem {
         let own_t_missing = matches!(
             problem.config.design.transform,
             TransformSpec::Named(NamedTransform::Paper)
-        ) && problem
-            .plant
-            .design_transform(&problem.qbox.nominal, problem.reference.order())
-            .is_none_or(|t| t.len() != (problem.gains_dim() + 1).pow(2));
+        ) && !problem.has_own_transform();
         if problem.given.is_none() && problem.uses_algorithm1() && !own_t_missing {
             // Algorithm 1's settings (core rows, augmentations, bounds, T) fit this loop.
             problem
@@ -203,18 +200,21 @@ impl Problem {
 
     /// True when the design searches Algorithm 1's ε box through a transform T: a configured
     /// one, or the plant's own under `transform = "auto"`; false for the seeded gain box.
+    /// The plant has a T of its own that fits this loop (n + r + 1 square).
+    fn has_own_transform(&self) -> bool {
+        let size = self.gains_dim() + 1;
+        self.plant
+            .design_transform(&self.qbox.nominal, self.reference.order())
+            .is_some_and(|t| t.len() == size * size)
+    }
+
     pub fn uses_algorithm1(&self) -> bool {
         if self.observer.is_some() {
             return false;
         }
         match &self.config.design.transform {
             TransformSpec::Named(NamedTransform::Seeded) => false,
-            TransformSpec::Named(NamedTransform::Auto) => {
-                let size = self.gains_dim() + 1;
-                self.plant
-                    .design_transform(&self.qbox.nominal, self.reference.order())
-                    .is_some_and(|t| t.len() == size * size)
-            }
+            TransformSpec::Named(NamedTransform::Auto) => self.has_own_transform(),
             _ => true,
         }
     }

@@ -231,6 +231,15 @@ pub struct SimSettings {
 }
 
 impl SimSettings {
+    /// The limits the linear loop runs under: the plant's, or none.
+    pub fn limits(&self, problem: &Problem) -> Limits {
+        if self.plant_limits {
+            problem.plant.limits()
+        } else {
+            Limits::default()
+        }
+    }
+
     pub fn validate(&self) -> Result<()> {
         check_time_grid(self.horizon, self.dt)?;
         if !self.initial_angle_rad.is_finite() {
@@ -309,11 +318,7 @@ pub fn simulate_recording(
         let k = continuous_law(ctrl)?;
         nonlinear_run(problem, p, k, &x0, horizon, dt, None, recording)
     } else {
-        let limits = if settings.plant_limits {
-            problem.plant.limits()
-        } else {
-            Limits::default()
-        };
+        let limits = settings.limits(problem);
         simulate_linear_recording(
             problem,
             &plant,
@@ -529,11 +534,7 @@ pub fn simulate_disturbance(
 ) -> Result<Option<(Disturbance, Trajectory)>> {
     settings.validate()?;
     let controller = continuous_law(ctrl)?;
-    let limits = if settings.plant_limits {
-        problem.plant.limits()
-    } else {
-        Limits::default()
-    };
+    let limits = settings.limits(problem);
     check_parameters(problem, p)?;
     let Some(dist) = problem.plant.disturbance(p) else {
         return Ok(None);
